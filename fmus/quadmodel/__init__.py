@@ -1,0 +1,11 @@
+"""Model mathematics of the quadrotor-fmi project (no FMI in here).
+
+Gonzalez-Vazquez & Moreno-Valenzuela, "Motion Control of a Quadrotor Aircraft via Singular
+Perturbations", Int. J. Adv. Robot. Syst. 10:368 (2013); equations as checked in
+paper-model.md. Modules: ``plant`` (eqs. (1)-(5)), ``controller`` (Section 3.3, Steps 1-8),
+``trajectory`` (eqs. (65)-(67), (72)), ``rotation`` (R, W, W^-1), ``integrators`` (RK4 used
+inside do_step), ``parameters`` (defaults with units), ``errors``.
+"""
+from .errors import ModelError
+
+__all__ = ["ModelError"]

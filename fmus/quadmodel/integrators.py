@@ -1,0 +1,31 @@
+"""Fixed-step integration used inside the FMUs' ``do_step``.
+
+Every FMU advances its continuous states over the communication step it is given with
+classical Runge-Kutta 4 on sub-steps of at most ``max_substep``. Over a step the FMU's
+inputs are held (zero-order hold, the co-simulation assumption), so the only error that
+depends on the master step is the co-simulation (input hold) error itself: RK4 at a
+1 ms sub-step has a local error ~h^5 * |y^(5)|, many orders below it.
+"""
+from math import ceil
+
+DEFAULT_MAX_SUBSTEP = 1e-3  # [s]
+
+
+def substeps(h: float, max_substep: float = DEFAULT_MAX_SUBSTEP) -> tuple[int, float]:
+    """Number of equal sub-steps of at most ``max_substep`` covering ``h``, and their length."""
+    n = max(1, ceil(h / max_substep - 1e-9))
+    return n, h / n
+
+
+def rk4(derivatives, y: list, h: float, max_substep: float = DEFAULT_MAX_SUBSTEP) -> list:
+    """Integrate the autonomous ODE ``y' = derivatives(y)`` over ``h`` with RK4 sub-steps."""
+    n, dt = substeps(h, max_substep)
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    for _ in range(n):
+        k1 = derivatives(y)
+        k2 = derivatives([a + half * b for a, b in zip(y, k1)])
+        k3 = derivatives([a + half * b for a, b in zip(y, k2)])
+        k4 = derivatives([a + dt * b for a, b in zip(y, k3)])
+        y = [a + sixth * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]
+    return y

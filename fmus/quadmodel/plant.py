@@ -1,0 +1,65 @@
+"""The quadrotor plant, eqs. (1)-(5), paper-model.md §2.
+
+State (12): ``[x, y, z, vx, vy, vz, phi, theta, psi, wx, wy, wz]``; input: the four
+rotor lift forces ``f1..f4`` [N]. Inertial frame z up, gravity ``-g e3``.
+"""
+from math import cos, sin, tan
+
+from .parameters import PLANT, defaults
+
+
+class Plant:
+    """Right-hand side of the rigid-body model with the rotor layout of §2.
+
+    Rotor 1 on +x_b, 2 on +y_b, 3 on -x_b, 4 on -y_b; rotors 1,3 and 2,4 counter-rotate.
+    """
+
+    def __init__(self, **params: float):
+        p = defaults(PLANT)
+        unknown = set(params) - set(p)
+        if unknown:
+            raise KeyError(f"unknown plant parameter(s): {sorted(unknown)}")
+        p.update(params)
+        self.set_parameters(**p)
+
+    def set_parameters(self, m, l, Ixx, Iyy, Izz, kappa, g):
+        """Set the Table 1 parameters (SI units)."""
+        if m <= 0 or Ixx <= 0 or Iyy <= 0 or Izz <= 0:
+            raise ValueError("mass and inertias must be positive")
+        self.m, self.l, self.Ixx, self.Iyy, self.Izz, self.kappa, self.g = m, l, Ixx, Iyy, Izz, kappa, g
+
+    def thrust_and_torques(self, f1: float, f2: float, f3: float, f4: float) -> tuple:
+        """[T; tau_a] = A f, eq. (5) and §2: returns (T, tau_x, tau_y, tau_z)."""
+        return (
+            f1 + f2 + f3 + f4,
+            self.l * (f2 - f4),
+            self.l * (f3 - f1),
+            self.kappa * (f1 - f2 + f3 - f4),
+        )
+
+    def derivatives(self, s, f1: float, f2: float, f3: float, f4: float) -> list:
+        """d/dt of the 12-state, eqs. (1)-(4), for constant rotor forces."""
+        _, _, _, vx, vy, vz, phi, theta, psi, wx, wy, wz = s
+        l, kappa, Ixx, Iyy, Izz = self.l, self.kappa, self.Ixx, self.Iyy, self.Izz
+        thrust_per_mass = (f1 + f2 + f3 + f4) / self.m
+        tau_x = l * (f2 - f4)
+        tau_y = l * (f3 - f1)
+        tau_z = kappa * (f1 - f2 + f3 - f4)
+        cf, sf = cos(phi), sin(phi)
+        ct, st = cos(theta), sin(theta)
+        cp, sp = cos(psi), sin(psi)
+        tt = st / ct
+        # [2]: R e3 = [R13, R23, R33]
+        ax = thrust_per_mass * (cp * st * cf + sp * sf)
+        ay = thrust_per_mass * (sp * st * cf - cp * sf)
+        az = thrust_per_mass * ct * cf - self.g
+        # [3]: eta' = W(eta) omega
+        sfwy_cfwz = sf * wy + cf * wz
+        phi_dot = wx + tt * sfwy_cfwz
+        theta_dot = cf * wy - sf * wz
+        psi_dot = sfwy_cfwz / ct
+        # [4]: I omega' = -omega x (I omega) + tau_a
+        wx_dot = (tau_x - (Izz - Iyy) * wy * wz) / Ixx
+        wy_dot = (tau_y - (Ixx - Izz) * wz * wx) / Iyy
+        wz_dot = (tau_z - (Iyy - Ixx) * wx * wy) / Izz
+        return [vx, vy, vz, ax, ay, az, phi_dot, theta_dot, psi_dot, wx_dot, wy_dot, wz_dot]

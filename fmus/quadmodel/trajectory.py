@@ -1,0 +1,135 @@
+"""Desired trajectories, paper-model.md §9: Rabinovich-Fabrikant (65)-(66), helix (72), yaw (67).
+
+All derivatives are analytic. The Rabinovich-Fabrikant (RF) system is handled through its
+Taylor coefficients (the exact recursion of §9), which give the derivatives up to the 4th
+and, summed to a higher order, an integrator whose truncation error is far below
+round-off for steps of a few milliseconds.
+"""
+from math import cos, pi, sin
+
+RF_OUTPUT_ORDER = 4           # p_d and its derivatives up to the 4th
+RF_PROPAGATION_ORDER = 7      # Taylor order used to advance the RF state
+RF_MAX_SUBSTEP = 0.01         # [s]; the first neglected term |X_8| h^8 is < 1e-20 m here
+_FACTORIALS = (1.0, 1.0, 2.0, 6.0, 24.0)
+
+
+def rf_taylor_coefficients(xr: float, yr: float, zr: float, sigma: float, gamma: float,
+                           alpha: float, order: int = RF_PROPAGATION_ORDER) -> tuple[list, list, list]:
+    """Taylor coefficients X_k, Y_k, Z_k (k = 0..order) of the RF solution through (xr, yr, zr).
+
+    The recursion of §9: with Cauchy products (a*b)_k,
+    (k+1) X_{k+1} = sigma [(Y*A)_k + gamma X_k],  A = Z + X*X - 1,
+    (k+1) Y_{k+1} = sigma [(X*B)_k + gamma Y_k],  B = 3 Z - X*X + 1,
+    (k+1) Z_{k+1} = sigma [-2 alpha Z_k - 2 (X*Y*Z)_k]
+    (the constants -1 and +1 enter the k = 0 coefficients only). The k-th derivative of r at
+    the expansion point is k! [X_k, Y_k, Z_k].
+    """
+    X, Y, Z = [xr], [yr], [zr]
+    xx = xr * xr
+    A, B, XY = [zr + xx - 1.0], [3.0 * zr - xx + 1.0], [xr * yr]
+    for k in range(order):
+        ya = xb = xyz = 0.0
+        for j in range(k + 1):
+            i = k - j
+            ya += Y[j] * A[i]
+            xb += X[j] * B[i]
+            xyz += XY[j] * Z[i]
+        scale = sigma / (k + 1)
+        X.append(scale * (ya + gamma * X[k]))
+        Y.append(scale * (xb + gamma * Y[k]))
+        Z.append(scale * (-2.0 * alpha * Z[k] - 2.0 * xyz))
+        n = k + 1
+        xx = xy = 0.0
+        for j in range(n + 1):
+            xx += X[j] * X[n - j]
+            xy += X[j] * Y[n - j]
+        A.append(Z[n] + xx)
+        B.append(3.0 * Z[n] - xx)
+        XY.append(xy)
+    return X, Y, Z
+
+
+def rf_rhs(r, sigma: float, gamma: float, alpha: float) -> list:
+    """Right-hand side of the RF system, eq. (66)."""
+    x, y, z = r
+    return [
+        sigma * (y * (z - 1.0 + x * x) + gamma * x),
+        sigma * (x * (3.0 * z + 1.0 - x * x) + gamma * y),
+        sigma * (-2.0 * z * (alpha + x * y)),
+    ]
+
+
+def rf_desired_from_coefficients(X: list, Y: list, Z: list, a_o: float = 1.0) -> list:
+    """Desired position and its derivatives up to the 4th, eq. (65), from Taylor coefficients.
+
+    Returns 15 values ``[p_d (3), p_d' (3), p_d'' (3), p_d''' (3), p_d'''' (3)]``.
+    """
+    out = [a_o * X[0], a_o * Y[0], a_o * (Z[0] + 1.0)]
+    for k in range(1, RF_OUTPUT_ORDER + 1):
+        scale = a_o * _FACTORIALS[k]
+        out += [scale * X[k], scale * Y[k], scale * Z[k]]
+    return out
+
+
+def rf_desired(xr: float, yr: float, zr: float, sigma: float, gamma: float, alpha: float,
+               a_o: float = 1.0) -> list:
+    """Desired position and its derivatives up to the 4th at the RF state (xr, yr, zr), eq. (65)."""
+    return rf_desired_from_coefficients(
+        *rf_taylor_coefficients(xr, yr, zr, sigma, gamma, alpha, RF_OUTPUT_ORDER), a_o)
+
+
+def rf_taylor_sum(X: list, Y: list, Z: list, dt: float) -> list:
+    """Evaluate the Taylor polynomials at dt (Horner): the RF state dt after the expansion point."""
+    x, y, z = X[-1], Y[-1], Z[-1]
+    for k in range(len(X) - 2, -1, -1):
+        x = x * dt + X[k]
+        y = y * dt + Y[k]
+        z = z * dt + Z[k]
+    return [x, y, z]
+
+
+def rf_advance(r, h: float, sigma: float, gamma: float, alpha: float, coefficients=None):
+    """Advance the RF state r = [xr, yr, zr] by h [s] with Taylor steps of at most RF_MAX_SUBSTEP.
+
+    ``coefficients`` may pass the Taylor coefficients (order RF_PROPAGATION_ORDER) already known
+    at r. Returns ``(new_state, coefficients_at_new_state)``, so that a caller stepping
+    repeatedly computes one set of coefficients per step.
+    """
+    n = max(1, int(-(-h // RF_MAX_SUBSTEP)))
+    dt = h / n
+    if coefficients is None:
+        coefficients = rf_taylor_coefficients(*r, sigma, gamma, alpha)
+    for _ in range(n):
+        r = rf_taylor_sum(*coefficients, dt)
+        coefficients = rf_taylor_coefficients(*r, sigma, gamma, alpha)
+    return r, coefficients
+
+
+def helix_desired(t: float, radius: float = 1.7, rate: float = 1.0 / 12.0, climb: float = 1.0 / 320.0,
+                  z0: float = 1.0) -> list:
+    """Helix of eq. (72) and its derivatives up to the 4th: 15 values (see ``rf_desired``)."""
+    c, s = cos(rate * t), sin(rate * t)
+    out = [radius * c, radius * s, climb * t + z0]
+    w = 1.0
+    for k in range(1, 5):
+        w *= rate
+        # d^k/dt^k of (cos, sin)(rate t) cycles with period 4
+        dc, ds = ((-s, c), (-c, -s), (s, -c), (c, s))[(k - 1) % 4]
+        out += [radius * w * dc, radius * w * ds, climb if k == 1 else 0.0]
+    return out
+
+
+def hover_desired(x: float, y: float, z: float) -> list:
+    """A constant desired position: 15 values (see ``rf_desired``)."""
+    return [x, y, z] + [0.0] * 12
+
+
+def yaw_desired(t: float, a1: float = 0.5, a2: float = 0.1, tau1: float = 30.0, tau2: float = 4.0) -> list:
+    """Desired yaw of eq. (67) and its first two derivatives: [psi_d, psi_d', psi_d'']."""
+    w1, w2 = 2.0 * pi / tau1, 2.0 * pi / tau2
+    s1, c1, s2, c2 = sin(w1 * t), cos(w1 * t), sin(w2 * t), cos(w2 * t)
+    return [
+        a1 * s1 + a2 * s2,
+        a1 * w1 * c1 + a2 * w2 * c2,
+        -a1 * w1 * w1 * s1 - a2 * w2 * w2 * s2,
+    ]
