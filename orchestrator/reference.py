@@ -1,0 +1,130 @@
+"""Monolithic reference: the ideal loop (paper Section 5) as one ODE, integrated by scipy.
+
+The same plant, controller and trajectory mathematics as the FMUs (package ``quadmodel``),
+but coupled exactly inside one right-hand side: no communication step, no input hold.
+Integrated with ``solve_ivp`` (DOP853, rtol 1e-10, atol 1e-12 by default, the settings of
+paper-model.md §13), so the difference between a co-simulation and this reference is the
+co-simulation error.
+
+The state is ``[plant (12), controller (9), RF trajectory (3)]``. Integration proceeds in
+segments of ``segment`` seconds so that a singularity of the control law (quadmodel.ModelError)
+stops the run with everything computed up to the last completed segment, and a progress
+callback can follow it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from quadmodel import ModelError
+from quadmodel.controller import DIAGNOSTIC_NAMES, Controller
+from quadmodel.parameters import (CONTROLLER, DESIRED_NAMES, FORCE_NAMES, PLANT, STATE_NAMES, TRAJECTORY,
+                                  defaults)
+from quadmodel.plant import Plant
+from quadmodel import trajectory as traj
+
+
+@dataclass
+class ReferenceResult:
+    """Outputs of a monolithic run, with the co-simulation's column names (``plant.x``, ...)."""
+
+    time: np.ndarray
+    columns: list[str]
+    data: np.ndarray                 # shape (len(time), len(columns))
+    nfev: int = 0
+    status: str = "ok"
+    message: str = ""
+    failure_time: float | None = None
+    extra: dict = field(default_factory=dict)
+
+    def __getitem__(self, column: str) -> np.ndarray:
+        return self.data[:, self.columns.index(column)]
+
+
+class IdealLoop:
+    """Right-hand side of the closed ideal loop: Trajectory -> Controller -> Quadrotor -> Controller."""
+
+    def __init__(self, plant: dict | None = None, controller: dict | None = None,
+                 trajectory: dict | None = None, instance_names=("plant", "controller", "trajectory")):
+        self.plant_params = defaults(PLANT) | {k: v for k, v in (plant or {}).items() if k in PLANT}
+        self.controller_params = defaults(CONTROLLER) | dict(controller or {})
+        self.trajectory_params = defaults(TRAJECTORY) | {"kind": 1} | dict(trajectory or {})
+        self.plant = Plant(**self.plant_params)
+        self.law = Controller(**self.controller_params)
+        self.names = instance_names
+        tp = self.trajectory_params
+        self.kind = int(tp["kind"])
+        if self.kind not in (1, 2, 3):
+            raise ValueError(f"trajectory kind {self.kind} is not 1, 2 or 3")
+        self.rf = (tp["sigma_o"], tp["gamma"], tp["alpha"])
+        self.initial_state = ([float((plant or {}).get(name + "0", 0.0)) for name in STATE_NAMES]
+                              + [0.0] * 9 + [tp["xr0"], tp["yr0"], tp["zr0"]])
+
+    def desired(self, t: float, r) -> list:
+        tp = self.trajectory_params
+        if self.kind == 1:
+            position = traj.rf_desired(r[0], r[1], r[2], *self.rf, tp["a_o"])
+        elif self.kind == 2:
+            position = traj.helix_desired(t, tp["helix_radius"], tp["helix_rate"], tp["helix_climb"], tp["helix_z0"])
+        else:
+            position = traj.hover_desired(tp["x_hover"], tp["y_hover"], tp["z_hover"])
+        return position + traj.yaw_desired(t, tp["yaw_a1"], tp["yaw_a2"], tp["yaw_tau1"], tp["yaw_tau2"])
+
+    def rhs(self, t: float, y) -> list:
+        y = y.tolist()
+        s, c, r = y[:12], y[12:21], y[21:24]
+        forces, dc, _ = self.law.evaluate(c, s, self.desired(t, r), True, t)
+        dr = traj.rf_rhs(r, *self.rf) if self.kind == 1 else [0.0, 0.0, 0.0]
+        return self.plant.derivatives(s, *forces) + dc + dr
+
+    def columns(self) -> list[str]:
+        plant, controller, trajectory = self.names
+        return ([f"{plant}.{n}" for n in STATE_NAMES]
+                + [f"{controller}.{n}" for n in FORCE_NAMES + DIAGNOSTIC_NAMES]
+                + [f"{trajectory}.{n}" for n in DESIRED_NAMES])
+
+    def outputs(self, t: float, y) -> list:
+        y = list(y)
+        s, c, r = y[:12], y[12:21], y[21:24]
+        d = self.desired(t, r)
+        forces, _, diagnostics = self.law.evaluate(c, s, d, True, t)
+        return s + forces + diagnostics + d
+
+
+def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, rtol: float = 1e-10,
+             atol: float = 1e-12, segment: float = 1.0, progress=None) -> ReferenceResult:
+    """Integrate the ideal loop from t = 0 to ``stop_time`` and sample it every ``output_interval``.
+
+    ``progress(t)`` is called after each segment. A ModelError (singular control law) ends the
+    run early: the result keeps every sample up to the last completed segment and reports
+    ``status = "error"`` with the message and the failure time.
+    """
+    n_out = int(round(stop_time / output_interval))
+    times = np.arange(n_out + 1) * output_interval
+    rows, kept_times = [], []
+    y = np.array(loop.initial_state, float)
+    t0, nfev, index = 0.0, 0, 0
+    status, message, failure_time = "ok", "", None
+    n_segments = max(1, int(np.ceil(stop_time / segment - 1e-12)))
+    for k in range(n_segments):
+        t1 = min(stop_time, (k + 1) * segment)
+        try:
+            sol = solve_ivp(loop.rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=atol, dense_output=True)
+        except ModelError as error:
+            status, message, failure_time = "error", str(error), error.time
+            break
+        nfev += sol.nfev
+        if not sol.success:
+            status, message, failure_time = "error", sol.message, float(sol.t[-1])
+            break
+        while index <= n_out and times[index] <= t1 + 1e-12:
+            rows.append(loop.outputs(times[index], sol.sol(times[index])))
+            kept_times.append(times[index])
+            index += 1
+        y, t0 = sol.y[:, -1], t1
+        if progress is not None:
+            progress(t1)
+    return ReferenceResult(np.array(kept_times), loop.columns(), np.array(rows).reshape(len(rows), -1),
+                           nfev, status, message, failure_time)
