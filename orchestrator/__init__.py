@@ -1,0 +1,27 @@
+"""Co-simulation orchestrator: scenario -> system description -> master -> recorder -> results.
+
+Public API (imported lazily, so ``import orchestrator.metrics`` stays light)::
+
+    from orchestrator import load_system, run, Results
+    system = load_system("paper-ideal", parameters={"controller.eps1": 0.4}, stop_time=60)
+    results = run(system, out_dir="runs/paper-ideal")
+    results["plant.x"]
+"""
+from __future__ import annotations
+
+_EXPORTS = {
+    "load_system": "system", "System": "system", "ConfigurationError": "system",
+    "shipped_scenarios": "system",
+    "run": "master", "Master": "master", "SimulationError": "master", "plan_schedule": "master",
+    "Results": "recorder",
+    "run_sweep": "sweep",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        import importlib
+        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module 'orchestrator' has no attribute {name!r}")

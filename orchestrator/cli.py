@@ -1,0 +1,279 @@
+"""Command line: ``python -m orchestrator {run,sweep,plot,list} ...`` (``--help`` on each).
+
+A thin shell over the library: ``system.load_system``, ``master.run``, ``sweep.run_sweep``
+and ``plots.plot_run``. User mistakes (a bad scenario, a bad ``--set``, an FMU failing
+mid-run) print one clear message and exit non-zero, without a traceback; the results
+recorded up to a failure are still written.
+
+Exit status: 0 done, 1 the simulation failed (or nothing to plot), 2 bad configuration or
+usage, 130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import logging
+import sys
+from pathlib import Path
+
+from .system import REPO_ROOT, ConfigurationError, default_fmu_dirs, load_system, shipped_scenarios
+
+EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
+RUNS_DIR = Path("runs")
+FORMATS = ("png", "svg", "pdf")
+
+
+def _error(message: str) -> None:
+    print(f"error: {message}", file=sys.stderr)
+
+
+# --------------------------------------------------------------------------- parser
+
+def _add_experiment_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", metavar="SCENARIO",
+                   help="shipped scenario name (see 'list') or path of a scenario TOML file")
+    p.add_argument("--stop-time", type=float, metavar="T", help="stop time, s (default: the scenario's)")
+    p.add_argument("--step", type=float, metavar="H", help="master step, s (default: the scenario's, else 1e-3)")
+    p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), help="master algorithm (default: the scenario's)")
+    p.add_argument("--output-interval", type=float, metavar="DT",
+                   help="recording interval, s, a multiple of the step (default: the scenario's)")
+    p.add_argument("--set", action="append", default=[], metavar="INSTANCE.PARAM=VALUE", dest="overrides",
+                   help="override a parameter, e.g. --set controller.eps1=0.4 (repeatable)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: runs/<scenario name>/)")
+    p.add_argument("--fmu-dir", action="append", type=Path, default=[], metavar="DIR",
+                   help="also look for FMUs here (before the build folder; repeatable)")
+    p.add_argument("--no-build", action="store_true",
+                   help="do not call build_fmus.ensure_built() before running")
+    p.add_argument("--no-plot", action="store_true", help="do not draw figures after the run")
+    p.add_argument("--format", choices=FORMATS, default="png", help="figure format (default: png)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m orchestrator",
+        description="Co-simulation of the quadrotor FMUs: run scenarios, sweep parameters, plot results.")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv: FMU debug messages)")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress bars, errors only")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("run", help="run one scenario",
+                       description="Run one scenario and write results.csv, metrics.json and figures/ "
+                                   "into the output folder.")
+    _add_experiment_options(p)
+    p.set_defaults(handler=cmd_run)
+
+    p = sub.add_parser("sweep", help="run a scenario over a parameter grid",
+                       description="Run a scenario once per point of a parameter grid (the scenario's "
+                                   "[sweep] grid and/or --grid options), in parallel worker processes; "
+                                   "one subfolder per point plus summary.csv and summary.json.")
+    _add_experiment_options(p)
+    p.add_argument("--grid", action="append", default=[], metavar="INSTANCE.PARAM=V1,V2,...",
+                   help="values of one parameter (repeatable; replaces the scenario's values for that key)")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: number of CPUs)")
+    p.set_defaults(handler=cmd_sweep)
+
+    p = sub.add_parser("plot", help="draw the figures of a run or sweep folder",
+                       description="Draw the figures of a results folder (a run's, or a sweep's with "
+                                   "summary.json) into its figures/ subfolder.")
+    p.add_argument("results_dir", type=Path, metavar="RESULTS_DIR", help="folder written by 'run' or 'sweep'")
+    p.add_argument("--format", choices=FORMATS, default="png", help="figure format (default: png)")
+    p.set_defaults(handler=cmd_plot)
+
+    p = sub.add_parser("list", help="list the shipped scenarios",
+                       description="List the scenarios shipped with the package, with their descriptions.")
+    p.set_defaults(handler=cmd_list)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    level = logging.ERROR if args.quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
+    logging.basicConfig(level=level, format="%(levelname)s: %(message)s")
+    try:
+        return args.handler(args)
+    except ConfigurationError as exc:
+        _error(str(exc))
+        return EXIT_CONFIG
+    except KeyboardInterrupt:
+        _error("interrupted")
+        return EXIT_INTERRUPTED
+
+
+# --------------------------------------------------------------------------- helpers
+
+def _fmu_dirs(args) -> list[Path]:
+    """--fmu-dir folders, then the folder build_fmus.ensure_built() fills, then the defaults."""
+    dirs = list(args.fmu_dir)
+    if not args.no_build:
+        dirs += _ensure_built()
+    for d in default_fmu_dirs():
+        if d not in dirs:
+            dirs.append(d)
+    return dirs
+
+
+def _ensure_built() -> list[Path]:
+    try:
+        build_fmus = importlib.import_module("build_fmus")
+    except ImportError:
+        if str(REPO_ROOT) not in sys.path and (REPO_ROOT / "build_fmus.py").is_file():
+            sys.path.insert(0, str(REPO_ROOT))
+        try:
+            build_fmus = importlib.import_module("build_fmus")
+        except ImportError:
+            print("note: build_fmus is not importable (run from the repository checkout to build the FMUs);"
+                  " using the FMUs as found", file=sys.stderr)
+            return []
+    try:
+        built = build_fmus.ensure_built()
+    except Exception as exc:
+        print(f"warning: building the FMUs failed ({exc}); using the FMUs as found", file=sys.stderr)
+        return []
+    return sorted({Path(p).parent for p in (built or {}).values()})
+
+
+def _progress_bar(total: float, quiet: bool, **kwargs):
+    from tqdm import tqdm
+    return tqdm(total=total, disable=True if quiet else None, dynamic_ncols=True, **kwargs)
+
+
+def _plot(out: Path, fmt: str, sweep: bool = False) -> None:
+    """Draw figures with orchestrator.plots if it exists; failures are warnings here."""
+    if importlib.util.find_spec("orchestrator.plots") is None:
+        return
+    plots = importlib.import_module("orchestrator.plots")
+    function = getattr(plots, "plot_sweep" if sweep else "plot_run", None)
+    if function is None:
+        return
+    try:
+        function(out, fmt)
+    except Exception as exc:
+        print(f"warning: drawing the figures failed: {exc}", file=sys.stderr)
+
+
+def _experiment(args) -> dict:
+    return dict(stop_time=args.stop_time, step=args.step, algorithm=args.algorithm,
+                output_interval=args.output_interval)
+
+
+# --------------------------------------------------------------------------- commands
+
+def cmd_run(args) -> int:
+    from tqdm.contrib.logging import logging_redirect_tqdm
+
+    from .master import SimulationError, run
+
+    fmu_dirs = _fmu_dirs(args)
+    system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_dirs, **_experiment(args))
+    out = args.out or RUNS_DIR / system.name
+    exp = system.experiment
+    bar = _progress_bar(exp.stop_time - exp.start_time, args.quiet, unit="s", desc=system.name,
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s "
+                                   "[{elapsed}<{remaining}]")
+
+    def progress(t: float) -> None:
+        bar.update(t - exp.start_time - bar.n)
+
+    try:
+        with logging_redirect_tqdm():
+            results = run(system, out_dir=out, progress=progress)
+    except SimulationError as exc:
+        bar.close()
+        done = exc.results.time[-1] if exc.results is not None and len(exc.results.time) else None
+        kept = f"; results up to t = {done:g} s written to {out}/" if done is not None else ""
+        _error(f"simulation stopped: {exc}{kept}")
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        bar.close()
+        _error(f"interrupted; results so far written to {out}/")
+        return EXIT_INTERRUPTED
+    except OSError as exc:
+        bar.close()
+        _error(f"cannot write the results to {out}: {exc.strerror or exc}")
+        return EXIT_FAILED
+    bar.close()
+    if not args.no_plot:
+        _plot(out, args.format)
+    m = results.metrics
+    speed = m.get("sim_seconds_per_wall_second")
+    line = (f"{system.name}: {m['simulated_time_s']:g} s simulated in {m['wall_time_s']:.3g} s"
+            + (f" ({speed:.3g} simulated s per wall s)" if speed else ""))
+    extras = [f"{key} = {m[key]:.4g}" for key in ("rms_position_error", "final_position_error")
+              if isinstance(m.get(key), (int, float))]
+    if not args.quiet:
+        print(line + (", " + ", ".join(extras) if extras else "") + f"; results in {out}/")
+    return EXIT_OK
+
+
+def cmd_sweep(args) -> int:
+    from .sweep import parse_grid, run_sweep
+
+    fmu_dirs = _fmu_dirs(args)
+    grid = parse_grid(args.grid)
+    if args.workers is not None and args.workers < 1:
+        raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
+    name = Path(args.scenario).stem
+    out = args.out or RUNS_DIR / name
+    bar = _progress_bar(None, args.quiet, unit="run", desc=name)
+    failures = []
+
+    def start(n_points: int) -> None:
+        bar.reset(total=n_points)
+
+    def progress(row: dict) -> None:
+        bar.update(1)
+        if row["status"] != "completed":
+            failures.append(row)
+            bar.write(f"{row['folder']}: {row['status']}: {row['error']}")
+
+    try:
+        rows = run_sweep(args.scenario, grid, out_dir=out, workers=args.workers, parameters=args.overrides,
+                         fmu_dirs=fmu_dirs, on_start=start, progress=progress, **_experiment(args))
+    except KeyboardInterrupt:
+        bar.close()
+        _error(f"interrupted; finished points and the summary so far written to {out}/")
+        return EXIT_INTERRUPTED
+    finally:
+        bar.close()
+    if not args.no_plot:
+        _plot(out, args.format, sweep=True)
+    if not args.quiet:
+        print(f"{name}: {len(rows) - len(failures)} of {len(rows)} runs completed;"
+              f" summary in {out}/summary.csv")
+    return EXIT_OK if not failures else EXIT_FAILED
+
+
+def cmd_plot(args) -> int:
+    folder = args.results_dir
+    is_sweep = (folder / "summary.json").is_file()
+    if not is_sweep and not (folder / "results.csv").is_file():
+        _error(f"{folder} holds neither results.csv nor summary.json; give a folder written by 'run' or 'sweep'")
+        return EXIT_FAILED
+    if importlib.util.find_spec("orchestrator.plots") is None:
+        _error("plotting is not available (module orchestrator.plots is missing)")
+        return EXIT_FAILED
+    plots = importlib.import_module("orchestrator.plots")
+    function = getattr(plots, "plot_sweep" if is_sweep else "plot_run", None)
+    if function is None:
+        _error(f"orchestrator.plots has no {'plot_sweep' if is_sweep else 'plot_run'}()")
+        return EXIT_FAILED
+    written = function(folder, args.format)
+    if written:
+        print(f"figures written: {', '.join(str(p) for p in written)}")
+    return EXIT_OK
+
+
+def cmd_list(args) -> int:
+    from .system import scenario_summary
+
+    scenarios = shipped_scenarios()
+    if not scenarios:
+        print("no shipped scenarios")
+        return EXIT_OK
+    width = max(len(n) for n in scenarios)
+    for name, path in scenarios.items():
+        description, points = scenario_summary(path)
+        kind = f" [sweep, {points} points]" if points else ""
+        print(f"{name:<{width}}  {description}{kind}")
+    return EXIT_OK

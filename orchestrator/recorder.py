@@ -1,0 +1,179 @@
+"""Recording of outputs into preallocated numpy arrays; Results; results.csv and metrics.json.
+
+``results.csv``: a ``time`` column (s), then one ``<instance>.<variable>`` column per
+recorded output, full double precision. ``metrics.json``: the generic run metrics of the
+master (status, error, wall time, master steps, simulated seconds per wall second, ...)
+plus whatever the ``metrics_hooks`` add (domain metrics such as position errors).
+"""
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import inspect
+import json
+import logging
+import math
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+class Results:
+    """Recorded time series of one run.
+
+    time     (n,) s
+    columns  ``<instance>.<variable>`` names, in order
+    data     (n, len(columns)); ``results["plant.x"]`` is one column (a view)
+    metrics  dict written to metrics.json
+    """
+
+    def __init__(self, time: np.ndarray, columns: list[str], data: np.ndarray,
+                 metrics: dict[str, Any] | None = None):
+        self.time = np.asarray(time, dtype=float)
+        self.columns = list(columns)
+        self.data = np.asarray(data, dtype=float).reshape(len(self.time), len(self.columns))
+        self.metrics = dict(metrics or {})
+        self._index = {c: j for j, c in enumerate(self.columns)}
+
+    def __getitem__(self, column: str) -> np.ndarray:
+        if column == "time":
+            return self.time
+        try:
+            return self.data[:, self._index[column]]
+        except KeyError:
+            raise KeyError(f"no column '{column}' in the results") from None
+
+    def __contains__(self, column: str) -> bool:
+        return column == "time" or column in self._index
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    @property
+    def status(self) -> str:
+        return self.metrics.get("status", "completed")
+
+    @property
+    def error(self) -> str | None:
+        return self.metrics.get("error")
+
+    def __repr__(self) -> str:
+        end = f"{self.time[-1]:g}" if len(self.time) else "-"
+        return f"Results({len(self.time)} points to t = {end} s, {len(self.columns)} columns, {self.status})"
+
+    # ------------------------------------------------------------------ files
+
+    def write(self, out_dir: str | Path) -> Path:
+        """Write results.csv and metrics.json into ``out_dir`` (created); returns the folder."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        self.write_csv(out / "results.csv")
+        with open(out / "metrics.json", "w") as f:
+            json.dump(_jsonable(self.metrics), f, indent=2)
+            f.write("\n")
+        return out
+
+    def write_csv(self, path: str | Path) -> None:
+        table = np.column_stack([self.time, self.data]) if len(self.time) else np.zeros((0, 1 + len(self.columns)))
+        np.savetxt(path, table, delimiter=",", fmt="%.17g", header=",".join(["time"] + self.columns), comments="")
+
+    @classmethod
+    def read(cls, run_dir: str | Path) -> "Results":
+        """Results from a run folder (results.csv, and metrics.json if present)."""
+        run = Path(run_dir)
+        with open(run / "results.csv") as f:
+            header = f.readline().strip().split(",")
+        if header[0] != "time":
+            raise ValueError(f"{run / 'results.csv'}: first column must be 'time'")
+        table = np.loadtxt(run / "results.csv", delimiter=",", skiprows=1, ndmin=2)
+        table = table.reshape(-1, len(header))
+        metrics = {}
+        if (run / "metrics.json").is_file():
+            metrics = json.loads((run / "metrics.json").read_text())
+        return cls(table[:, 0], header[1:], table[:, 1:], metrics)
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+class Recorder:
+    """Copies selected entries of the master's output buffer into a preallocated table.
+
+    columns   names of the recorded outputs
+    source    the master's output buffer (numpy view), read at every record
+    indices   position of each column in ``source``
+    capacity  number of rows to preallocate (communication points to record)
+    """
+
+    def __init__(self, columns: list[str], source: np.ndarray, indices: list[int], capacity: int):
+        self.columns = list(columns)
+        self.source = source
+        self.indices = np.asarray(indices, dtype=np.intp)
+        self.time = np.empty(capacity)
+        self.data = np.empty((capacity, len(self.columns)))
+        self.n = 0
+
+    def record(self, t: float) -> None:
+        n = self.n
+        self.time[n] = t
+        np.take(self.source, self.indices, out=self.data[n], mode="clip")
+        self.n = n + 1
+
+    def results(self, metrics: dict[str, Any] | None = None) -> Results:
+        """The rows recorded so far (copies), as Results."""
+        n = self.n
+        return Results(self.time[:n].copy(), self.columns, self.data[:n].copy(), metrics)
+
+
+# --------------------------------------------------------------------------- metrics hooks
+
+def _orchestrator_metrics(results: Results, system) -> dict:
+    """Domain metrics from ``orchestrator.metrics.compute(results, system)``, if that module exists."""
+    if importlib.util.find_spec("orchestrator.metrics") is None:
+        return {}
+    compute = importlib.import_module("orchestrator.metrics").compute
+    # compute(results, system) is the contract; a compute that takes the intended stop
+    # time instead (to tell an early-stopped run from a completed one) gets that
+    parameters = inspect.signature(compute).parameters
+    if "system" in parameters:
+        return compute(results, system=system)
+    if "stop_time" in parameters:
+        return compute(results, stop_time=system.experiment.stop_time)
+    return compute(results)
+
+
+# Each hook takes (results, system) and returns a dict merged into results.metrics.
+metrics_hooks: list[Callable[[Results, Any], dict]] = [_orchestrator_metrics]
+
+
+def add_domain_metrics(results: Results, system) -> None:
+    """Run every hook of ``metrics_hooks``; a failing hook is logged and noted, never fatal."""
+    for hook in metrics_hooks:
+        try:
+            extra = hook(results, system)
+        except Exception as exc:
+            name = getattr(hook, "__qualname__", repr(hook))
+            log.warning("metrics hook %s failed: %s", name, exc)
+            results.metrics.setdefault("metrics_errors", []).append(f"{name}: {exc}")
+            continue
+        for key, value in (extra or {}).items():
+            results.metrics.setdefault(key, value)    # a hook never overrides the master's own metrics
