@@ -90,6 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     level = logging.ERROR if args.quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s: %(message)s")
+    _model_package_importable()
     try:
         return args.handler(args)
     except ConfigurationError as exc:
@@ -138,18 +139,34 @@ def _progress_bar(total: float, quiet: bool, **kwargs):
     return tqdm(total=total, disable=True if quiet else None, dynamic_ncols=True, **kwargs)
 
 
+def _model_package_importable() -> None:
+    """In a source checkout without ``pip install``, make ``quadmodel`` (fmus/quadmodel) importable
+    for the modules that use the model mathematics (plots, reference)."""
+    if "quadmodel" not in sys.modules and importlib.util.find_spec("quadmodel") is None \
+            and (REPO_ROOT / "fmus" / "quadmodel").is_dir():
+        sys.path.append(str(REPO_ROOT / "fmus"))
+
+
+def _optional_module(name: str):
+    """The module, or None if it does not exist (an import error inside it propagates)."""
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        if exc.name == name:
+            return None
+        raise
+
+
 def _plot(out: Path, fmt: str, sweep: bool = False) -> None:
     """Draw figures with orchestrator.plots if it exists; failures are warnings here."""
-    if importlib.util.find_spec("orchestrator.plots") is None:
-        return
-    plots = importlib.import_module("orchestrator.plots")
-    function = getattr(plots, "plot_sweep" if sweep else "plot_run", None)
-    if function is None:
-        return
+    name = "plot_sweep" if sweep else "plot_run"
     try:
-        function(out, fmt)
+        plots = _optional_module("orchestrator.plots")
+        function = getattr(plots, name, None) if plots is not None else None
+        if function is not None:
+            function(out, fmt)
     except Exception as exc:
-        print(f"warning: drawing the figures failed: {exc}", file=sys.stderr)
+        print(f"warning: drawing the figures failed ({name}: {exc})", file=sys.stderr)
 
 
 def _experiment(args) -> dict:
@@ -250,15 +267,24 @@ def cmd_plot(args) -> int:
     if not is_sweep and not (folder / "results.csv").is_file():
         _error(f"{folder} holds neither results.csv nor summary.json; give a folder written by 'run' or 'sweep'")
         return EXIT_FAILED
-    if importlib.util.find_spec("orchestrator.plots") is None:
+    name = "plot_sweep" if is_sweep else "plot_run"
+    try:
+        plots = _optional_module("orchestrator.plots")
+    except Exception as exc:
+        _error(f"cannot load orchestrator.plots: {exc}")
+        return EXIT_FAILED
+    if plots is None:
         _error("plotting is not available (module orchestrator.plots is missing)")
         return EXIT_FAILED
-    plots = importlib.import_module("orchestrator.plots")
-    function = getattr(plots, "plot_sweep" if is_sweep else "plot_run", None)
+    function = getattr(plots, name, None)
     if function is None:
-        _error(f"orchestrator.plots has no {'plot_sweep' if is_sweep else 'plot_run'}()")
+        _error(f"orchestrator.plots has no {name}()")
         return EXIT_FAILED
-    written = function(folder, args.format)
+    try:
+        written = function(folder, args.format)
+    except Exception as exc:
+        _error(f"{name}({folder}) failed: {exc}")
+        return EXIT_FAILED
     if written:
         print(f"figures written: {', '.join(str(p) for p in written)}")
     return EXIT_OK

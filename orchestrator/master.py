@@ -37,9 +37,13 @@ Gauss-Seidel (default), one master step:
     forces at t_k, and the controller then steps with the plant state at t_k+1, which
     leaves its forces consistent at t_k+1. When every output is consistent after the sweep
     (as there), the propagation is done once at the start time only; otherwise before each
-    record as well.
+    record as well. The plant thus integrates exactly the forces that are recorded.
+    Cutting the loop at the controller's output instead (feedthrough blocks first) is also
+    first order, and which cut has the smaller error constant depends on the blocks (on the
+    ideal loop the other cut is smaller, with an actuator lag in the loop this one is), so
+    the order follows the consistency argument.
 
-Both are first order in the step for smooth systems. Every FMI status is checked: a
+Both algorithms are first order in the step for smooth systems. Every FMI status is checked: a
 warning is logged (with instance and time), discard/error/fatal stop the run with a
 SimulationError naming instance, call, simulation time and the FMU's log message; the
 results recorded up to then are kept (``SimulationError.results``) and written.
@@ -213,7 +217,8 @@ class _Slave:
         self.in_values = (c_double * 1)()
         self.in_np = np.zeros(1)
         self.in_src = np.zeros(0, dtype=np.intp)
-        self.messages: deque[str] = deque(maxlen=5)    # recent warning/error messages of the FMU
+        self.messages: deque[str] = deque(maxlen=5)    # recent warning messages of the FMU
+        self.errors: list[str] = []                    # error messages not yet reported
         self.logged = 0
 
     def connect_inputs(self, inputs: list[str], sources: list[int]) -> None:
@@ -351,21 +356,32 @@ class Master:
             name = instance_name.decode("utf-8", "replace") if instance_name else "?"
             text = message.decode("utf-8", "replace") if message else ""
             slave = self.slaves.get(name)
-            if status >= 1 and slave is not None:
-                slave.messages.append(text)
             label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
-            level = logging.DEBUG if status == 0 else logging.WARNING if status == 1 else logging.ERROR
+            if status >= 2 and slave is not None:
+                # reported once, by the SimulationError of the failing call (or at the end of the run)
+                slave.errors.append(f"{text}")
+                log.debug("%s at t = %.6g s [%s]: %s", name, self.time, label, text)
+                return
             if status == 1:
                 self.warning_count += 1
-            if slave is not None and status >= 1:
-                slave.logged += 1
-                if slave.logged > _MAX_WARNINGS_LOGGED and status == 1:
-                    if slave.logged == _MAX_WARNINGS_LOGGED + 1:
-                        log.warning("%s: further FMU warnings are counted, not shown", name)
-                    return
+                if slave is not None:
+                    slave.messages.append(text)
+                    slave.logged += 1
+                    if slave.logged > _MAX_WARNINGS_LOGGED:
+                        if slave.logged == _MAX_WARNINGS_LOGGED + 1:
+                            log.warning("%s: further FMU warnings are counted, not shown", name)
+                        return
+            level = logging.DEBUG if status == 0 else logging.WARNING if status == 1 else logging.ERROR
             log.log(level, "%s at t = %.6g s [%s]: %s", name, self.time, label, text)
         except Exception:   # pragma: no cover - defensive
             pass
+
+    def _report_logged_errors(self) -> None:
+        """Error messages of FMUs whose calls still returned OK (none of them failed)."""
+        for slave in self.slaves.values():
+            for text in slave.errors:
+                log.error("%s logged an error: %s", slave.name, text)
+            slave.errors.clear()
 
     def _check(self, status: int, slave: _Slave, call: str) -> None:
         """Handle a non-OK status: log a warning, raise SimulationError for anything worse."""
@@ -377,7 +393,9 @@ class Master:
             return
         label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else f"status {status}"
         slave.state = {2: "discarded", 4: "fatal"}.get(status, "error")
-        raise SimulationError(slave.name, call, self.time, label, " | ".join(slave.messages))
+        said = " | ".join(slave.errors or slave.messages)
+        slave.errors.clear()
+        raise SimulationError(slave.name, call, self.time, label, said)
 
     def _call(self, slave: _Slave, call: str, function, *args):
         """An initialization-time FMI call through fmpy (which raises on error)."""
@@ -418,7 +436,8 @@ class Master:
                 # drops pythonfmu's fatal messages (which come without a category)
                 slave.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
             except Exception:
-                raise SimulationError(name, "fmi2Instantiate", None, "NULL", " | ".join(slave.messages)) from None
+                raise SimulationError(name, "fmi2Instantiate", None, "NULL",
+                                      " | ".join(slave.errors or slave.messages)) from None
             slave.state = "instantiated"
 
     def initialize(self) -> None:
@@ -493,9 +512,9 @@ class Master:
         step_ops = self._ops(sched.step_order)
         jacobi = sched.algorithm == "jacobi"
         if jacobi:
-            feedthrough = set(sched.propagation_order)
-            set_before = [op for op in step_ops if op[0].name not in feedthrough and op[5]]
-            read_after = [op for op in step_ops if op[0].name in set(sched.read_after_step)]
+            # feedthrough instances get their inputs in the propagation
+            set_before = [op for op in step_ops if op[0].name not in sched.propagation_order and op[5]]
+            read_after = [op for op in step_ops if op[0].name in sched.read_after_step]
         propagate_each = sched.propagate_each_step
         progress = self.progress
         progress_every = max(1, n_steps // 500)
@@ -528,7 +547,7 @@ class Master:
                         status = set_real(c, in_vr, n_in, in_val)
                         if status:
                             check(status, s, "fmi2SetReal")
-                    for s, _, _, do_step, c, *_ in step_ops:
+                    for s, _, _, do_step, c, _, _, _, _, _, _, _, _ in step_ops:
                         status = do_step(c, t, h, 1)
                         if status:
                             check(status, s, "fmi2DoStep")
@@ -561,6 +580,7 @@ class Master:
             fmu = slave.fmu
             self._call(slave, "fmi2Terminate", fmu.fmi2Terminate, fmu.component)
             slave.state = "terminated"
+        self._report_logged_errors()
         return self.results("completed")
 
     def results(self, status: str, error: str | None = None) -> Results:

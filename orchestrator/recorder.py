@@ -8,7 +8,6 @@ plus whatever the ``metrics_hooks`` add (domain metrics such as position errors)
 from __future__ import annotations
 
 import importlib
-import importlib.util
 import inspect
 import json
 import logging
@@ -148,9 +147,13 @@ class Recorder:
 
 def _orchestrator_metrics(results: Results, system) -> dict:
     """Domain metrics from ``orchestrator.metrics.compute(results, system)``, if that module exists."""
-    if importlib.util.find_spec("orchestrator.metrics") is None:
-        return {}
-    compute = importlib.import_module("orchestrator.metrics").compute
+    try:
+        module = importlib.import_module("orchestrator.metrics")
+    except ModuleNotFoundError as exc:
+        if exc.name == "orchestrator.metrics":
+            return {}
+        raise
+    compute = module.compute
     # compute(results, system) is the contract; a compute that takes the intended stop
     # time instead (to tell an early-stopped run from a completed one) gets that
     parameters = inspect.signature(compute).parameters

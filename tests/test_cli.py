@@ -149,3 +149,33 @@ def test_failing_build_is_a_warning(decay, tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "build_fmus", fake)
     assert main("run", decay, "--no-plot", "--out", tmp_path / "o") == 0
     assert "building the FMUs failed (compiler on fire)" in capsys.readouterr().err
+
+
+@pytest.fixture
+def fake_plots(monkeypatch):
+    """A stand-in orchestrator.plots recording what the CLI asks it to draw."""
+    calls = []
+    fake = types.ModuleType("orchestrator.plots")
+    fake.plot_run = lambda folder, fmt: calls.append(("run", Path(folder), fmt)) or []
+    fake.plot_sweep = lambda folder, fmt: calls.append(("sweep", Path(folder), fmt)) or []
+    monkeypatch.setitem(sys.modules, "orchestrator.plots", fake)
+    return calls
+
+
+def test_run_and_plot_call_the_plots_module(decay, tmp_path, fake_plots):
+    out = tmp_path / "out"
+    assert main("run", decay, "--no-build", "--out", out, "--format", "svg") == 0
+    assert main("plot", out, "--format", "pdf") == 0
+    assert fake_plots == [("run", out, "svg"), ("run", out, "pdf")]
+
+
+def test_failing_plot_is_reported_without_traceback(decay, tmp_path, fake_plots, capsys):
+    def broken(folder, fmt):
+        raise ValueError("no plant columns")
+
+    sys.modules["orchestrator.plots"].plot_run = broken
+    out = tmp_path / "out"
+    assert main("run", decay, "--no-build", "--out", out) == 0      # the run itself succeeded
+    assert "drawing the figures failed (plot_run: no plant columns)" in capsys.readouterr().err
+    assert main("plot", out) == 1
+    assert "no plant columns" in capsys.readouterr().err
