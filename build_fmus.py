@@ -1,8 +1,9 @@
-"""Build the project's FMUs (FMI 2.0 co-simulation, pythonfmu 0.7) into ``build/fmus/``.
+"""Build the project's FMUs into ``build/fmus/`` (FMI 2.0 co-simulation, pythonfmu 0.7) or,
+with ``--fmi 3``, into ``build/fmus3/`` (FMI 3.0 co-simulation, pythonfmu3 0.3).
 
 Usage::
 
-    python build_fmus.py [--only NAME ...] [--out DIR] [--fmi 2] [--validate] [--list]
+    python build_fmus.py [--only NAME ...] [--out DIR] [--fmi 2|3] [--validate] [--list]
 
 Each FMU of :data:`FMU_NAMES` whose script exists is built; the others are reported as
 skipped. From Python: :func:`build` builds unconditionally, :func:`ensure_built` rebuilds
@@ -27,6 +28,18 @@ The packaging is done here rather than by ``pythonfmu build``, for these reasons
 The FMU layout follows pythonfmu's own builder: ``binaries/<platform>/<modelIdentifier>``
 (pythonfmu's linux64 and win64 wrappers), ``resources/pythonfmu/`` (pythonfmu's Python
 files), ``resources/slavemodule.txt`` (the script's module name), and the shipped sources.
+
+FMI 3.0 (``fmi=3``): the same scripts, unchanged. ``fmus/fmu_support3.py`` (the FMI 3.0
+twin of ``fmu_support.py``, on pythonfmu3) is shipped as ``<prefix>fmu_support3`` and the
+scripts' ``from fmu_support import`` is rewritten to it. pythonfmu3's wrapper finds the
+model class by a ``class X(... Fmi3Slave ...):`` line in the module named by
+``slavemodule.txt``, which a block script does not have (its class derives from
+QuadFmuSlave); so a generated entry module ``<prefix>fmi3_entry.py`` defines
+``class <Name>(<the script's class>, Fmi3Slave)`` and slavemodule.txt names it. The layout
+is pythonfmu3's: ``binaries/x86_64-linux``, ``binaries/x86_64-windows``,
+``resources/pythonfmu3/``. modelDescription.xml is completed as for FMI 2.0 (the
+independent variable ``time``, UnitDefinitions, Output dependencies, InitialUnknown,
+capability flags, exact start values, reproducible instantiationToken).
 """
 from __future__ import annotations
 
@@ -50,13 +63,16 @@ import uuid
 import xml.etree.ElementTree as ET
 import zipfile
 from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parent
 FMUS_DIR = REPO_ROOT / "fmus"
 QUADMODEL_DIR = FMUS_DIR / "quadmodel"
 SUPPORT_FILE = FMUS_DIR / "fmu_support.py"
+SUPPORT_FILE3 = FMUS_DIR / "fmu_support3.py"
 DEFAULT_OUT = REPO_ROOT / "build" / "fmus"
+DEFAULT_OUT3 = REPO_ROOT / "build" / "fmus3"
 
 #: FMU name (= model class name and modelIdentifier) -> the script that defines it.
 FMU_NAMES: dict[str, Path] = {
@@ -69,8 +85,9 @@ FMU_NAMES: dict[str, Path] = {
     "Sensor": FMUS_DIR / "sensor.py",
 }
 
-SUPPORTED_FMI_VERSIONS = (2,)
+SUPPORTED_FMI_VERSIONS = (2, 3)
 PYTHONFMU_SERIES = "0.7."
+PYTHONFMU3_SERIES = "0.3."
 MANIFEST_NAME = "manifest.json"
 README_NAME = "README.txt"
 LOCK_NAME = ".build.lock"
@@ -101,16 +118,40 @@ class BuildError(Exception):
     """An FMU cannot be built; the message names the FMU and what is wrong."""
 
 
+@dataclass(frozen=True)
+class _Flavour:
+    """What differs between the FMI 2.0 and the FMI 3.0 builds."""
+
+    fmi: int
+    package: str              # the FMU-export package, shipped in resources/
+    series: str               # its supported version series
+    support: Path             # the support module of fmus/
+    support_module: str       # its shipped name (before the prefix)
+    default_out: Path
+
+
+_FLAVOURS = {
+    2: _Flavour(2, "pythonfmu", PYTHONFMU_SERIES, SUPPORT_FILE, "fmu_support", DEFAULT_OUT),
+    3: _Flavour(3, "pythonfmu3", PYTHONFMU3_SERIES, SUPPORT_FILE3, "fmu_support3", DEFAULT_OUT3),
+}
+
+
+def default_out(fmi: int = 2) -> Path:
+    """The default output folder of FMI version ``fmi``: build/fmus (2) or build/fmus3 (3)."""
+    _check_fmi(fmi)
+    return _FLAVOURS[fmi].default_out
+
+
 # ---------------------------------------------------------------------------- public API
 def build(names: Iterable[str] | None = None, out: str | Path | None = None, fmi: int = 2) -> list[Path]:
-    """Build FMUs into ``out`` (default :data:`DEFAULT_OUT`) and return their paths.
+    """Build FMUs into ``out`` (default :func:`default_out` of ``fmi``) and return their paths.
 
     Args:
         names: FMU names of :data:`FMU_NAMES` (case-insensitive). None builds every FMU whose
             script exists and skips the others; a name given explicitly whose script does not
             exist is an error.
         out: output folder, created if needed.
-        fmi: FMI major version; only 2 is supported.
+        fmi: FMI major version: 2 (pythonfmu) or 3 (pythonfmu3).
 
     Raises:
         BuildError: unknown name, missing script, unsupported FMI version, missing pythonfmu,
@@ -119,24 +160,26 @@ def build(names: Iterable[str] | None = None, out: str | Path | None = None, fmi
     return list(_build_many(names, out, fmi, reuse=False).values())
 
 
-def ensure_built(out: str | Path | None = None, names: Iterable[str] | None = None) -> dict[str, Path]:
+def ensure_built(out: str | Path | None = None, names: Iterable[str] | None = None,
+                 fmi: int = 2) -> dict[str, Path]:
     """Build what is missing or out of date in ``out`` and return ``{name: FMU path}``.
 
     An FMU is up to date when the manifest records the same hash of its inputs (its script,
-    ``fmu_support.py``, the ``quadmodel`` package, this file, the project and pythonfmu
-    versions) and the FMU file still has the recorded content. FMUs whose script does not
-    exist yet are left out of the result. Cheap when nothing changed (hashing only). A new
-    commit alone does not make an FMU out of date (its generationDateAndTime stays that of
-    the commit it was built at).
+    ``fmu_support.py`` or ``fmu_support3.py``, the ``quadmodel`` package, this file, the
+    project and pythonfmu/pythonfmu3 versions) and the FMU file still has the recorded
+    content. FMUs whose script does not exist yet are left out of the result. Cheap when
+    nothing changed (hashing only). A new commit alone does not make an FMU out of date (its
+    generationDateAndTime stays that of the commit it was built at). ``out`` defaults to
+    :func:`default_out` of ``fmi``.
     """
-    return _build_many(names, out, 2, reuse=True)
+    return _build_many(names, out, fmi, reuse=True)
 
 
-def is_up_to_date(out: str | Path | None = None, names: Iterable[str] | None = None) -> bool:
+def is_up_to_date(out: str | Path | None = None, names: Iterable[str] | None = None, fmi: int = 2) -> bool:
     """True when every FMU whose script exists is built in ``out`` from its current inputs."""
-    out = Path(out) if out is not None else DEFAULT_OUT
+    out = Path(out) if out is not None else default_out(fmi)
     manifest = _read_manifest(out)
-    return all(_is_current(manifest, out, name, _inputs_hash(name, FMU_NAMES[name], 2))
+    return all(_is_current(manifest, out, name, _inputs_hash(name, FMU_NAMES[name], fmi))
                for name in _select(names, require_sources=False)[0])
 
 
@@ -146,7 +189,7 @@ def available() -> dict[str, bool]:
 
 
 def build_fmu(script: str | Path, out: str | Path, *, model_name: str | None = None,
-              quadmodel: str | Path | None = QUADMODEL_DIR, support: str | Path = SUPPORT_FILE,
+              quadmodel: str | Path | None = QUADMODEL_DIR, support: str | Path | None = None,
               fmi: int = 2) -> Path:
     """Package one FMU script into ``out/<model_name>.fmu`` and return its path.
 
@@ -157,32 +200,45 @@ def build_fmu(script: str | Path, out: str | Path, *, model_name: str | None = N
         model_name: the model class name (= modelIdentifier and file name); by default the
             class of the script that derives from QuadFmuSlave.
         quadmodel: the ``quadmodel`` package folder to ship (None ships none).
-        support: the ``fmu_support.py`` to ship.
-        fmi: FMI major version; only 2 is supported.
+        support: the support module to ship (default ``fmus/fmu_support.py`` for FMI 2,
+            ``fmus/fmu_support3.py`` for FMI 3).
+        fmi: FMI major version: 2 (pythonfmu) or 3 (pythonfmu3).
     """
     _check_fmi(fmi)
-    pythonfmu = _require_pythonfmu()
+    flavour = _FLAVOURS[fmi]
+    package = _require_package(flavour)
     script = Path(script).resolve()
     out = Path(out)
     model_name = model_name or _model_class_name(script)
-    sources = _collect_sources(script, Path(support), Path(quadmodel) if quadmodel is not None else None)
+    support = Path(support) if support is not None else flavour.support
+    sources = _collect_sources(script, support, Path(quadmodel) if quadmodel is not None else None, flavour)
     prefix = f"qfmi_{model_name}_{_sources_hash(sources)[:8]}_"
-    resources = {prefix + arcname: _rewrite_imports(data, arcname, prefix) if arcname.endswith(".py") else data
-                 for arcname, data in sources}
+    renames = {"fmu_support": flavour.support_module}
+    resources = {prefix + arcname: _rewrite_imports(data, arcname, prefix, renames) if arcname.endswith(".py")
+                 else data for arcname, data in sources}
     script_module = prefix + script.stem
+    if fmi == 3:
+        entry_module = prefix + "fmi3_entry"
+        resources[entry_module + ".py"] = _fmi3_entry(script_module, _model_class_name(script), model_name)
+        script_module = entry_module
     resources["slavemodule.txt"] = script_module.encode()
-    pythonfmu_dir = Path(pythonfmu.__file__).parent
-    for path in sorted(pythonfmu_dir.glob("*.py")):
-        resources[f"pythonfmu/{path.name}"] = path.read_bytes()
+    package_dir = Path(package.__file__).parent
+    for path in sorted(package_dir.glob("*.py")):
+        resources[f"{flavour.package}/{path.name}"] = path.read_bytes()
 
-    instance = _instantiate(resources, prefix, script_module, model_name, script)
+    instance = _instantiate(resources, prefix, script_module, model_name, script, flavour)
     entries = {f"resources/{name}": data for name, data in resources.items()}
-    for path in sorted((pythonfmu_dir / "resources" / "binaries").rglob("*")):
+    for path in sorted((package_dir / "resources" / "binaries").rglob("*")):
         if path.suffix in (".so", ".dll", ".dylib"):
             entries[f"binaries/{path.parent.name}/{model_name}{path.suffix}"] = path.read_bytes()
-    root = _model_description(instance, model_name, script)
+    if fmi == 3:
+        root = _model_description3(instance, model_name, script)
+        token = "instantiationToken"
+    else:
+        root = _model_description(instance, model_name, script)
+        token = "guid"
     entries["modelDescription.xml"] = _xml_bytes(root)
-    root.set("guid", "{%s}" % uuid.uuid5(GUID_NAMESPACE, _entries_hash(entries)))
+    root.set(token, "{%s}" % uuid.uuid5(GUID_NAMESPACE, _entries_hash(entries)))
     entries["modelDescription.xml"] = _xml_bytes(root)
 
     out.mkdir(parents=True, exist_ok=True)
@@ -194,7 +250,7 @@ def build_fmu(script: str | Path, out: str | Path, *, model_name: str | None = N
 # ---------------------------------------------------------------------------- many FMUs
 def _build_many(names: Iterable[str] | None, out: str | Path | None, fmi: int, reuse: bool) -> dict[str, Path]:
     _check_fmi(fmi)
-    out = Path(out) if out is not None else DEFAULT_OUT
+    out = Path(out) if out is not None else _FLAVOURS[fmi].default_out
     present, _ = _select(names, require_sources=names is not None)
     built: dict[str, Path] = {}
     out.mkdir(parents=True, exist_ok=True)
@@ -213,7 +269,7 @@ def _build_many(names: Iterable[str] | None, out: str | Path | None, fmi: int, r
                 "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
             }
             built[name] = path
-        _write_manifest(out, manifest)
+        _write_manifest(out, manifest, fmi)
     return built
 
 
@@ -237,11 +293,12 @@ def _select(names: Iterable[str] | None, require_sources: bool) -> tuple[list[st
 
 
 def _inputs_hash(name: str, script: Path, fmi: int) -> str:
+    flavour = _FLAVOURS[fmi]
     digest = hashlib.sha256()
-    for part in (name, str(fmi), _project_version(), _pythonfmu_version()):
+    for part in (name, str(fmi), _project_version(), _package_version(flavour.package)):
         digest.update(part.encode() + b"\0")
     digest.update(Path(__file__).read_bytes())
-    digest.update(_sources_hash(_collect_sources(script, SUPPORT_FILE, QUADMODEL_DIR)).encode())
+    digest.update(_sources_hash(_collect_sources(script, flavour.support, QUADMODEL_DIR, flavour)).encode())
     return digest.hexdigest()
 
 
@@ -261,20 +318,24 @@ def _read_manifest(out: Path) -> dict:
     return data.get("fmus", {}) if isinstance(data, dict) else {}
 
 
-def _write_manifest(out: Path, fmus: dict) -> None:
-    manifest = {"generator": "build_fmus.py (quadrotor-fmi)", "fmus": fmus}
+def _write_manifest(out: Path, fmus: dict, fmi: int = 2) -> None:
+    manifest = {"generator": "build_fmus.py (quadrotor-fmi)", "fmi": fmi, "fmus": fmus}
     _write_atomically(out / MANIFEST_NAME, (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode())
-    _write_atomically(out / README_NAME, _readme(fmus).encode())
+    _write_atomically(out / README_NAME, _readme(fmus, fmi).encode())
 
 
-def _readme(fmus: dict) -> str:
+def _readme(fmus: dict, fmi: int = 2) -> str:
+    flavour = _FLAVOURS[fmi]
     lines = [
         "This folder holds the FMUs of quadrotor-fmi, built by build_fmus.py from the sources in fmus/.",
-        "It is generated: do not edit; `python build_fmus.py` rebuilds it (see --help).",
+        f"It is generated: do not edit; `python build_fmus.py --fmi {fmi}` rebuilds it (see --help).",
         "",
-        "Each <Name>.fmu is an FMI 2.0 co-simulation FMU made with pythonfmu 0.7. It runs in the",
-        "Python that loads it (fmpy, libcosimpy, ecospy in-process), which needs the project's",
-        "dependencies. Its Python sources are shipped under module names unique to the FMU and",
+        f"Each <Name>.fmu is an FMI {fmi}.0 co-simulation FMU made with {flavour.package} "
+        f"{flavour.series}x. It runs in the",
+        f"Python that loads it ({'fmpy, libcosimpy, ecospy' if fmi == 2 else 'fmpy'} in-process), or, in a "
+        "non-Python tool, in a",
+        "preloaded libpython 3.10+ (docs/non-python-hosts.md); it needs only the Python standard",
+        "library. Its Python sources are shipped under module names unique to the FMU and",
         "its sources (qfmi_<Name>_<hash8>_*), so FMUs built from different versions of the",
         "model package can run in one process.",
         "",
@@ -305,9 +366,11 @@ def _locked(out: Path) -> Iterator[None]:
 
 
 # ---------------------------------------------------------------------------- sources
-def _collect_sources(script: Path, support: Path, quadmodel: Path | None) -> list[tuple[str, bytes]]:
+def _collect_sources(script: Path, support: Path, quadmodel: Path | None,
+                     flavour: _Flavour | None = None) -> list[tuple[str, bytes]]:
     """The shipped sources as sorted ``(name relative to resources/, bytes)`` before renaming."""
-    sources = [(script.name, script.read_bytes()), ("fmu_support.py", support.read_bytes())]
+    support_name = (flavour or _FLAVOURS[2]).support_module + ".py"
+    sources = [(script.name, script.read_bytes()), (support_name, support.read_bytes())]
     if quadmodel is not None and quadmodel.is_dir():
         for path in sorted(quadmodel.rglob("*")):
             relative = path.relative_to(quadmodel)
@@ -328,13 +391,16 @@ def _sources_hash(sources: Sequence[tuple[str, bytes]]) -> str:
     return digest.hexdigest()
 
 
-def _rewrite_imports(source: bytes, filename: str, prefix: str) -> bytes:
+def _rewrite_imports(source: bytes, filename: str, prefix: str, renames: dict[str, str] | None = None) -> bytes:
     """Rewrite ``quadmodel`` / ``fmu_support`` imports of one file to the prefixed names.
 
     ``from quadmodel[.sub] import ...`` becomes ``from <prefix>quadmodel[.sub] import ...``;
     ``import quadmodel [as q]`` becomes ``import <prefix>quadmodel as quadmodel|q``. Only
     real import statements are touched (found with ast), never strings or comments.
+    ``renames`` maps a shipped module's root name to the name it is shipped under
+    (``{"fmu_support": "fmu_support3"}`` for FMI 3: ``from <prefix>fmu_support3 import``).
     """
+    renames = renames or {}
     text = source.decode("utf-8")
     try:
         tree = ast.parse(text, filename=filename)
@@ -348,7 +414,8 @@ def _rewrite_imports(source: bytes, filename: str, prefix: str) -> bytes:
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom) and node.level == 0 and _shipped_root(node.module):
             line = lines[node.lineno - 1]
-            lines[node.lineno - 1] = _replace_from(line, column(line, node.col_offset), node.module, prefix)
+            lines[node.lineno - 1] = _replace_from(line, column(line, node.col_offset), node.module, prefix,
+                                                   _renamed(node.module, renames))
         elif isinstance(node, ast.Import) and any(_shipped_root(alias.name) for alias in node.names):
             if len(node.names) != 1 or node.end_lineno != node.lineno:
                 raise BuildError(f"{filename}:{node.lineno}: import {_shipped_list()} in a statement of its own")
@@ -358,7 +425,7 @@ def _rewrite_imports(source: bytes, filename: str, prefix: str) -> bytes:
                                  f"{alias.name.rsplit('.', 1)[1]}` or `import {alias.name} as NAME`")
             line = lines[node.lineno - 1]
             start, end = column(line, node.col_offset), column(line, node.end_col_offset)
-            statement = f"import {prefix}{alias.name} as {alias.asname or alias.name}"
+            statement = f"import {prefix}{_renamed(alias.name, renames)} as {alias.asname or alias.name}"
             lines[node.lineno - 1] = line[:start] + statement + line[end:]
     return "".join(lines).encode("utf-8")
 
@@ -367,14 +434,19 @@ def _shipped_root(module: str | None) -> bool:
     return module is not None and module.split(".")[0] in SHIPPED_MODULES
 
 
+def _renamed(module: str, renames: dict[str, str]) -> str:
+    root, dot, rest = module.partition(".")
+    return renames.get(root, root) + dot + rest
+
+
 def _shipped_list() -> str:
     return " / ".join(SHIPPED_MODULES)
 
 
-def _replace_from(line: str, col: int, module: str, prefix: str) -> str:
+def _replace_from(line: str, col: int, module: str, prefix: str, shipped_as: str | None = None) -> str:
     pattern = re.compile(r"from\s+" + re.escape(module) + r"\b")
     head, tail = line[:col], line[col:]
-    new_tail, count = pattern.subn(f"from {prefix}{module}", tail, count=1)
+    new_tail, count = pattern.subn(f"from {prefix}{shipped_as or module}", tail, count=1)
     if count != 1:
         raise BuildError(f"cannot rewrite the import of {module!r} in: {line.strip()}")
     return head + new_tail
@@ -391,7 +463,8 @@ def _model_class_name(script: Path) -> str:
 
 
 # ---------------------------------------------------------------------------- instantiation
-def _instantiate(resources: dict[str, bytes], prefix: str, module_name: str, model_name: str, script: Path):
+def _instantiate(resources: dict[str, bytes], prefix: str, module_name: str, model_name: str, script: Path,
+                 flavour: _Flavour | None = None):
     """Import the staged script under its shipped name and instantiate the model class.
 
     Like pythonfmu's builder (the XML start values are the attribute values of a fresh
@@ -400,9 +473,10 @@ def _instantiate(resources: dict[str, bytes], prefix: str, module_name: str, mod
     """
     with tempfile.TemporaryDirectory(prefix="qfmi_build_") as staging:
         staging_dir = Path(staging)
+        flavour = flavour or _FLAVOURS[2]
         for name, data in resources.items():
-            if name.startswith("pythonfmu/"):
-                continue  # the building interpreter's own pythonfmu is used
+            if name.startswith(flavour.package + "/"):
+                continue  # the building interpreter's own pythonfmu(3) is used
             path = staging_dir / name
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_bytes(data)
@@ -410,7 +484,8 @@ def _instantiate(resources: dict[str, bytes], prefix: str, module_name: str, mod
         try:
             try:
                 module = importlib.import_module(module_name)
-                cls = _model_class(module, model_name, script)
+                cls = _model_class(module, model_name, script) if flavour.fmi == 2 else \
+                    _model_class3(module, model_name, script)
                 instance = cls(instance_name="build", resources=staging)
             except BuildError:
                 raise
@@ -454,6 +529,39 @@ def _model_class(module, model_name: str, script: Path) -> type:
         raise BuildError(f"{_show(script)}: {model_name} declares DIRECT_FEEDTHROUGH but does not "
                          "implement compute_outputs()")
     return cls
+
+
+def _model_class3(module, model_name: str, script: Path) -> type:
+    """The FMI 3.0 entry class (see the module docstring), checked like :func:`_model_class`."""
+    from pythonfmu3 import Fmi3Slave
+
+    cls = getattr(module, model_name, None)
+    if not (inspect.isclass(cls) and issubclass(cls, Fmi3Slave)):
+        raise BuildError(f"{_show(script)}: the FMI 3 entry module defines no class {model_name} derived from "
+                         "Fmi3Slave")
+    if inspect.isabstract(cls):
+        missing = ", ".join(sorted(cls.__abstractmethods__))
+        raise BuildError(f"{_show(script)}: {model_name} does not implement {missing}")
+    support = next((base for base in inspect.getmro(cls) if base.__name__ == "QuadFmuSlave"), None)
+    if support is None or not support.__module__.endswith("fmu_support3"):
+        raise BuildError(f"{_show(script)}: {model_name} must derive from fmu_support.QuadFmuSlave")
+    if cls.DIRECT_FEEDTHROUGH and cls.compute_outputs is support.compute_outputs:
+        raise BuildError(f"{_show(script)}: {model_name} declares DIRECT_FEEDTHROUGH but does not "
+                         "implement compute_outputs()")
+    return cls
+
+
+def _fmi3_entry(script_module: str, class_name: str, model_name: str) -> bytes:
+    """The entry module of an FMI 3.0 FMU: the class pythonfmu3's wrapper instantiates."""
+    return (f'"""FMI 3.0 entry point of the {model_name} FMU (generated by build_fmus.py).\n\n'
+            "pythonfmu3's wrapper imports the module named in slavemodule.txt and instantiates the class\n"
+            "of the first `class X(... Fmi3Slave ...):` line in its file; the block's own class derives\n"
+            'from QuadFmuSlave only, so it is subclassed here, unchanged.\n"""\n'
+            "from pythonfmu3 import Fmi3Slave\n\n"
+            f"from {script_module} import {class_name} as _Block\n\n\n"
+            f"class {model_name}(_Block, Fmi3Slave):\n"
+            f'    """{model_name} as an FMI 3.0 co-simulation slave (the class of the block script)."""\n'
+            ).encode()
 
 
 # ---------------------------------------------------------------------------- modelDescription.xml
@@ -531,6 +639,90 @@ def _model_description(instance, model_name: str, script: Path) -> ET.Element:
             # No dependencies attribute: an initial unknown may depend on every known.
             ET.SubElement(initial_element, "Unknown", {"index": str(index)})
         structure.append(initial_element)
+    return root
+
+
+def _model_description3(instance, model_name: str, script: Path) -> ET.Element:
+    """pythonfmu3's XML of ``instance``, completed as :func:`_model_description` does for FMI 2.0."""
+    root = instance.to_xml()
+    cls = type(instance)
+    attributes = dict(root.attrib)
+    for key in ("description", "author", "version", "copyright", "license"):
+        value = getattr(cls, key, None)
+        if isinstance(value, str):
+            attributes[key] = value
+    attributes.update(
+        instantiationToken="",
+        generationTool=f"quadrotor-fmi {_project_version()} (pythonfmu3 {_package_version('pythonfmu3')})",
+        generationDateAndTime=_generation_time(),
+        variableNamingConvention="structured",
+    )
+    order = ("fmiVersion", "modelName", "instantiationToken", "description", "author", "version", "copyright",
+             "license", "generationTool", "generationDateAndTime", "variableNamingConvention")
+    root.attrib = {key: attributes[key] for key in order if key in attributes}
+
+    cosimulation = root.find("CoSimulation")
+    cosimulation.attrib = {
+        "modelIdentifier": model_name,
+        "needsExecutionTool": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canGetAndSetFMUState": "true",
+        "canSerializeFMUState": "true",
+        "providesDirectionalDerivatives": "false",
+        "providesAdjointDerivatives": "false",
+        "canHandleVariableCommunicationStepSize": "true",
+        "hasEventMode": "false",
+    }
+
+    units = dict(instance.variable_units)
+    variables = root.find("ModelVariables")
+    inputs: list[str] = []
+    outputs: list[str] = []
+    declared = set()
+    for variable in variables:
+        name, vr = variable.get("name"), variable.get("valueReference")
+        declared.add(name)
+        causality = variable.get("causality")
+        if causality == "input":
+            inputs.append(vr)
+        elif causality == "output":
+            outputs.append(vr)
+        attrib = {key: variable.get(key) for key in ("name", "valueReference", "description", "causality",
+                                                     "variability", "initial") if variable.get(key) is not None}
+        if variable.tag == "Float64":
+            if name in units:
+                attrib["unit"] = units[name]
+            if variable.get("start") is not None:
+                attrib["start"] = repr(float(getattr(instance, name)))
+        elif variable.get("start") is not None:
+            attrib["start"] = str(int(getattr(instance, name)))
+        variable.attrib = attrib
+    unknown_units = set(units) - declared
+    if unknown_units:
+        raise BuildError(f"{_show(script)}: units recorded for undeclared variables {sorted(unknown_units)}")
+    old_definitions = root.find("UnitDefinitions")
+    if old_definitions is not None:
+        root.remove(old_definitions)
+    if units:
+        definitions = ET.Element("UnitDefinitions")
+        for unit in sorted(set(units.values())):
+            try:
+                exponents = _base_unit_exponents(unit)
+            except ValueError as error:
+                users = sorted(name for name, u in units.items() if u == unit)
+                raise BuildError(f"{_show(script)}: variable(s) {', '.join(users)}: {error}") from None
+            element = ET.SubElement(definitions, "Unit", {"name": unit})
+            ET.SubElement(element, "BaseUnit", {key: str(exponents[key]) for key in _BASE_UNITS if key in exponents})
+        root.insert(list(root).index(cosimulation) + 1, definitions)
+
+    root.remove(root.find("ModelStructure"))
+    structure = ET.SubElement(root, "ModelStructure")
+    dependencies = " ".join(inputs) if instance.DIRECT_FEEDTHROUGH else ""
+    for vr in outputs:
+        ET.SubElement(structure, "Output", {"valueReference": vr, "dependencies": dependencies})
+    for vr in outputs:
+        # No dependencies attribute: an initial unknown may depend on every known.
+        ET.SubElement(structure, "InitialUnknown", {"valueReference": vr})
     return root
 
 
@@ -618,7 +810,23 @@ def _write_atomically(target: Path, data: bytes) -> None:
 # ---------------------------------------------------------------------------- environment
 def _check_fmi(fmi: int) -> None:
     if fmi not in SUPPORTED_FMI_VERSIONS:
-        raise BuildError(f"FMI {fmi} is not supported: only FMI 2.0 co-simulation FMUs are built (--fmi 2)")
+        raise BuildError(f"FMI {fmi} is not supported: FMI 2.0 (--fmi 2, pythonfmu) and FMI 3.0 "
+                         "(--fmi 3, pythonfmu3) co-simulation FMUs are built")
+
+
+def _require_package(flavour: _Flavour):
+    """The FMU-export package of ``flavour`` (pythonfmu or pythonfmu3), checked."""
+    if flavour.fmi == 2:
+        return _require_pythonfmu()
+    try:
+        import pythonfmu3
+    except ImportError:
+        raise BuildError("pythonfmu3 is not installed; the FMI 3.0 FMUs are built with it: "
+                         "pip install 'pythonfmu3==0.3.*' (or pip install -e . in the repository)") from None
+    if not pythonfmu3.__version__.startswith(PYTHONFMU3_SERIES):
+        raise BuildError(f"pythonfmu3 {pythonfmu3.__version__} is installed, but the FMI 3.0 FMUs need pythonfmu3 "
+                         f"{PYTHONFMU3_SERIES}x (its wrapper's status handling is what fmu_support3 relies on)")
+    return pythonfmu3
 
 
 def _require_pythonfmu():
@@ -634,9 +842,13 @@ def _require_pythonfmu():
 
 
 def _pythonfmu_version() -> str:
+    return _package_version("pythonfmu")
+
+
+def _package_version(package: str) -> str:
     try:
         from importlib.metadata import PackageNotFoundError, version
-        return version("pythonfmu")
+        return version(package)
     except (ImportError, PackageNotFoundError):
         return "missing"
 
@@ -661,17 +873,19 @@ def _show(path: Path) -> str:
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="build_fmus.py",
-        description="Build the quadrotor-fmi FMUs (FMI 2.0 co-simulation, made with pythonfmu 0.7) from the "
-                    "scripts in fmus/. FMUs whose script does not exist yet are skipped.",
+        description="Build the quadrotor-fmi FMUs from the scripts in fmus/: FMI 2.0 co-simulation, made with "
+                    "pythonfmu 0.7 (--fmi 2, the default), or FMI 3.0 co-simulation, made with pythonfmu3 0.3 "
+                    "(--fmi 3). FMUs whose script does not exist yet are skipped.",
         epilog="FMUs: " + ", ".join(f"{name} ({_show(path)})" for name, path in FMU_NAMES.items())
                + ". Set SOURCE_DATE_EPOCH to fix generationDateAndTime (default: commit time of git HEAD).",
     )
     parser.add_argument("--only", nargs="+", action="extend", metavar="NAME",
                         help="build only these FMUs (names as listed below, case-insensitive)")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
-                        help=f"output folder (default: {_show(DEFAULT_OUT)})")
+    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
+                        help=f"output folder (default: {_show(DEFAULT_OUT)} for FMI 2, {_show(DEFAULT_OUT3)} "
+                             "for FMI 3)")
     parser.add_argument("--fmi", type=int, default=2, metavar="VERSION",
-                        help="FMI major version of the FMUs (default and only choice for now: 2)")
+                        help="FMI major version of the FMUs: 2 (default) or 3")
     parser.add_argument("--validate", action="store_true",
                         help="check every built FMU with fmpy.validation.validate_fmu (needs fmpy)")
     parser.add_argument("--list", action="store_true", help="list the FMU names and whether their script exists")

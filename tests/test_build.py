@@ -378,8 +378,8 @@ def test_ensure_built_rebuilds_only_what_changed(registry, tmp_path):
 def test_build_api_errors(tmp_path):
     with pytest.raises(build_fmus.BuildError, match="unknown FMU name.*NoSuch.*known names: Quadrotor"):
         build_fmus.build(["NoSuch"], tmp_path)
-    with pytest.raises(build_fmus.BuildError, match="FMI 3 is not supported"):
-        build_fmus.build(None, tmp_path, fmi=3)
+    with pytest.raises(build_fmus.BuildError, match="FMI 4 is not supported"):
+        build_fmus.build(None, tmp_path, fmi=4)
     missing = [name for name in build_fmus.FMU_NAMES if name not in REAL]
     if missing:
         with pytest.raises(build_fmus.BuildError, match="does not exist yet"):
@@ -399,9 +399,9 @@ def test_cli_unknown_name_exits_2_naming_it():
     assert "Traceback" not in result.stderr
 
 
-def test_cli_refuses_fmi_3():
-    result = cli("--fmi", "3")
-    assert result.returncode == 2 and "FMI 3 is not supported" in result.stderr
+def test_cli_refuses_unknown_fmi_version():
+    result = cli("--fmi", "4")
+    assert result.returncode == 2 and "FMI 4 is not supported" in result.stderr
 
 
 def test_cli_without_pythonfmu_says_so(tmp_path):
