@@ -1,4 +1,4 @@
-"""Default parameters of the paper (Table 1, eqs. (65)-(72)), with units and descriptions.
+"""Default parameters of the paper (Table 1, eqs. (65)-(72), Section 6), with units and descriptions.
 
 Each table maps a parameter name (the FMU parameter name of fmu-interfaces.md) to
 ``(default, unit, description)``. The unit string ``""`` means dimensionless.
@@ -85,6 +85,37 @@ TRAJECTORY = {
     "yaw_tau2": (4.0, "s", "yaw period tau2, eq. (67)"),
 }
 
+
+# The Figure 8 disturbance blocks (paper-model.md §11, §12.9-§12.11; fmu-interfaces.md).
+SATURATION = {
+    "f_min": (0.0, "N", "lower limit of every rotor force"),
+    "f_max": (1.0, "N", "upper limit of every rotor force (must be >= f_min)"),
+}
+ACTUATOR_LAG = {
+    "a": (20.0, "1/s", "bandwidth of the first-order actuator a/(s+a), per rotor (must be > 0)"),
+    "f_start": (MASS * GRAVITY / 4.0, "N", "initial output of every rotor (default m g / 4, hover)"),
+}
+WIND = {
+    "amplitude": (MASS * GRAVITY / 80.0, "N",
+                  "amplitude of the wind force added to every rotor force along the thrust (default m g / 80)"),
+    "period": (5.0, "s", "period of the sinusoidal wind force (must be > 0)"),
+}
+# seed is an FMI Integer (its default is an int); the other entries are Reals.
+SENSOR = {
+    "noise_p": (0.01, "m", "amplitude A of the uniform noise U(-A, A) on the position x, y, z"),
+    "noise_v": (1.0, "m/s", "amplitude A of the uniform noise U(-A, A) on the velocity vx, vy, vz"),
+    "noise_eta": (0.05, "rad", "amplitude A of the uniform noise U(-A, A) on the angles phi, theta, psi"),
+    "noise_w": (5.0, "rad/s", "amplitude A of the uniform noise U(-A, A) on the body rates wx, wy, wz"),
+    "sample_rate": (100.0, "Hz", "sampling rate 1/Ts of the sensor; the sample is held for 1/sample_rate"),
+    "seed": (12345, "", "seed of the noise generator (applied at initialization)"),
+}
+# Which noise amplitude of SENSOR applies to which state component (STATE_NAMES order).
+SENSOR_NOISE_GROUPS = {
+    "noise_p": ("x", "y", "z"),
+    "noise_v": ("vx", "vy", "vz"),
+    "noise_eta": ("phi", "theta", "psi"),
+    "noise_w": ("wx", "wy", "wz"),
+}
 
 def defaults(table: dict) -> dict:
     """Return ``{name: default}`` of a parameter table."""
