@@ -1,0 +1,45 @@
+"""Wind FMU: the paper's per-propeller wind force along the thrust (paper-model.md §11, Fig. 8).
+
+Inputs: rotor forces f1_in..f4_in [N]. Outputs: f_i = f_i_in + w(t), with
+w(t) = amplitude sin(2 pi t / period) the same on all four rotors, t the current
+communication time. Direct feedthrough, no states: the outputs are recomputed after every
+step (at the new time) even when the inputs did not change.
+"""
+from fmu_support import QuadFmuSlave
+from quadmodel.disturbances import check_wind, wind_force
+from quadmodel.parameters import FORCE_NAMES, WIND
+
+_INPUT_NAMES = tuple(name + "_in" for name in FORCE_NAMES)
+
+
+class Wind(QuadFmuSlave):
+    """f_i = f_i_in + amplitude sin(2 pi t / period)."""
+
+    author = "quadrotor-fmi"
+    description = ("Wind disturbance of Gonzalez-Vazquez & Moreno-Valenzuela (2013), Section 6, Fig. 8: "
+                   "a sinusoidal force added to every rotor force along the thrust")
+    DIRECT_FEEDTHROUGH = True
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for name, (default, unit, text) in WIND.items():
+            self.real(name, "parameter", unit, text, default)
+        for i, name in enumerate(_INPUT_NAMES, start=1):
+            self.real(name, "input", "N", f"lift force of rotor {i} before the wind", 0.0)
+        for i, name in enumerate(FORCE_NAMES, start=1):
+            self.real(name, "output", "N", f"lift force of rotor {i} with the wind force added")
+
+    def apply_parameters(self):
+        try:
+            check_wind(self.amplitude, self.period)
+        except ValueError as error:
+            raise self.parameter_error(str(error)) from None
+
+    def compute_outputs(self):
+        w = wind_force(self.time, self.amplitude, self.period)
+        d = self.__dict__
+        for name, source in zip(FORCE_NAMES, _INPUT_NAMES):
+            d[name] = d[source] + w
+
+    def step(self, t, h):
+        pass
