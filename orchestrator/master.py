@@ -55,18 +55,17 @@ import logging
 import shutil
 import time as _time
 from collections import deque
-from ctypes import byref, c_char_p, c_double, c_int, c_uint
+from ctypes import c_char_p, c_double, c_int, c_uint
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 import fmpy
 import numpy as np
-from fmpy import calloc, free
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import FMU2Slave
 
+from . import fmi_logging
 from .recorder import Recorder, Results, add_domain_metrics
 from .system import System, strongly_connected_components
 
@@ -328,17 +327,6 @@ class Master:
         self.recorder = Recorder(columns, self.y_np, [index[tuple(c.split(".", 1))] for c in columns],
                                  self._n_records())
 
-        # one callbacks struct per master; fmpy's native proxy formats printf-style messages
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._fmu_log)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-            addLoggerProxy(byref(self._callbacks))
-        except Exception as exc:     # messages then arrive unformatted, which is still readable
-            log.debug("fmpy logger proxy unavailable: %s", exc)
-
     def _n_records(self) -> int:
         n, m = self.experiment.n_steps, self.experiment.steps_per_output
         return n // m + 1 + (1 if n % m else 0)
@@ -350,11 +338,9 @@ class Master:
 
     # ------------------------------------------------------------------ FMU log and status
 
-    def _fmu_log(self, env, instance_name, status, category, message) -> None:
-        # called from C: must never raise
+    def _fmu_log(self, name: str, status: int, category: str, text: str) -> None:
+        # called (through fmi_logging) from C: must never raise
         try:
-            name = instance_name.decode("utf-8", "replace") if instance_name else "?"
-            text = message.decode("utf-8", "replace") if message else ""
             slave = self.slaves.get(name)
             label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
             if status >= 2 and slave is not None:
@@ -434,7 +420,8 @@ class Master:
             try:
                 # logging on for every category: restricting it to the logStatus* categories
                 # drops pythonfmu's fatal messages (which come without a category)
-                slave.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+                fmi_logging.add_handler(name, self._fmu_log)
+                slave.fmu.instantiate(callbacks=fmi_logging.callbacks(), loggingOn=True)
             except Exception:
                 raise SimulationError(name, "fmi2Instantiate", None, "NULL",
                                       " | ".join(slave.errors or slave.messages)) from None
@@ -484,8 +471,9 @@ class Master:
 
     def close(self) -> None:
         """terminate + freeInstance + remove the extracted folder of every instance."""
-        for slave in self.slaves.values():
+        for name, slave in self.slaves.items():
             slave.close()
+            fmi_logging.remove_handler(name, self._fmu_log)
 
     # ------------------------------------------------------------------ stepping
 

@@ -14,14 +14,12 @@ import sys
 import uuid
 import zipfile
 from contextlib import contextmanager
-from ctypes import byref
 from pathlib import Path
 
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 import build_fmus
@@ -71,19 +69,12 @@ def loaded(path, instance_name="inst"):
     unzipped = extract(str(path))
     logs = []
 
-    def logger(environment, instance, status, category, message):
-        logs.append((status, message.decode()))
-
-    from fmpy import calloc, free
-    from fmpy.logging import addLoggerProxy
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(callbacks))
+    from orchestrator import fmi_logging
+    handler = lambda name, status, category, text: logs.append((status, text))  # noqa: E731
+    fmi_logging.add_handler(instance_name, handler)
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName=instance_name)
-    fmu.instantiate(callbacks=callbacks, loggingOn=True)
+    fmu.instantiate(callbacks=fmi_logging.callbacks(), loggingOn=True)
     fmu.vr = {v.name: v.valueReference for v in md.modelVariables}
     fmu.md = md
     try:
@@ -91,6 +82,7 @@ def loaded(path, instance_name="inst"):
     finally:
         fmu.terminate()
         fmu.freeInstance()
+        fmi_logging.remove_handler(instance_name, handler)
         shutil.rmtree(unzipped, ignore_errors=True)
 
 

@@ -3,17 +3,15 @@ quadmodel.disturbances, and each built FMU run through fmpy against its analytic
 import itertools
 import math
 import shutil
-from ctypes import byref
 
 import numpy as np
 import pytest
-from fmpy import calloc, extract, free, read_model_description
+from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-from fmpy.logging import addLoggerProxy
+from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
+from orchestrator import fmi_logging
 from quadmodel import disturbances as dist
 from quadmodel.parameters import (ACTUATOR_LAG, FORCE_NAMES, GRAVITY, MASS, SATURATION, SENSOR, STATE_NAMES,
                                   STATE_UNITS, WIND)
@@ -26,22 +24,15 @@ A12 = np.repeat([0.01, 1.0, 0.05, 5.0], 3)      # per component, STATE_NAMES ord
 TS = 0.01                                        # 1 / sample_rate [s]
 
 
-# fmpy's native logger proxy (fmpy.logging.addLoggerProxy) keeps ONE process-wide pointer to
-# the Python logger registered last, and every FMU of the process logs through it, whatever
-# callbacks it was instantiated with. A logger that is garbage-collected while still
-# registered crashes the next FMU that logs. So this module has one logger, alive for the whole
-# process, that routes messages to the Block of the same instance name.
+# Log messages are collected per instance through the process-wide logger of
+# orchestrator.fmi_logging (fmpy's native proxy keeps only one logger pointer per process).
 _LOGS: dict[str, list] = {}
 
 
-def _route_log(environment, instance_name, status, category, message):
-    _LOGS.setdefault(instance_name.decode(), []).append((status, message.decode()))
+def _route_log(instance_name, status, category, message):
+    _LOGS.setdefault(instance_name, []).append((status, message))
 
 
-_CALLBACKS = fmi2CallbackFunctions()
-_CALLBACKS.logger = fmi2CallbackLoggerTYPE(_route_log)
-_CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-_CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
 _INSTANCES = itertools.count()
 
 
@@ -55,10 +46,10 @@ class Block:
         self.integers = {v.name for v in self.md.modelVariables if v.type == "Integer"}
         instance = f"{self.md.modelName}{next(_INSTANCES)}"
         self.logs = _LOGS.setdefault(instance, [])
-        addLoggerProxy(byref(_CALLBACKS))    # again: another module may have registered its own since
+        fmi_logging.add_handler(instance, _route_log)
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance)
-        self.fmu.instantiate(callbacks=_CALLBACKS, loggingOn=True)
+        self.fmu.instantiate(callbacks=fmi_logging.callbacks(), loggingOn=True)
         self.fmu.setupExperiment(startTime=start_time)
         self.fmu.enterInitializationMode()
         self.set(**parameters)

@@ -1,0 +1,69 @@
+"""One process-wide FMI 2 logger callback.
+
+fmpy's native logger proxy (``fmpy.logging.addLoggerProxy``, which formats the printf-style
+messages that ctypes cannot) keeps ONE process-wide pointer to the Python logger registered
+last, and every FMU of the process logs through it, whatever callbacks it was instantiated
+with. A logger that is garbage-collected while still registered crashes the next FMU that
+logs (a segmentation fault). So the process has exactly one callbacks struct, created here,
+alive until exit, and registered again before each use (another library may have registered
+its own since). Messages are routed to handlers by instance name.
+"""
+from __future__ import annotations
+
+import logging
+from ctypes import byref
+from typing import Callable
+
+from fmpy import calloc, free
+from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                       fmi2CallbackLoggerTYPE)
+
+log = logging.getLogger(__name__)
+
+Handler = Callable[[str, int, str, str], None]   # (instance name, status, category, message)
+_handlers: dict[str, list[Handler]] = {}
+
+
+def _dispatch(environment, instance_name, status, category, message) -> None:
+    # called from C: must never raise
+    try:
+        name = instance_name.decode("utf-8", "replace") if instance_name else "?"
+        text = message.decode("utf-8", "replace") if message else ""
+        cat = category.decode("utf-8", "replace") if category else ""
+        stack = _handlers.get(name)
+        if stack:
+            stack[-1](name, status, cat, text)
+        else:
+            log.log(logging.DEBUG if status == 0 else logging.WARNING, "%s [%d]: %s", name, status, text)
+    except Exception:  # noqa: BLE001 - an exception here would unwind through C
+        pass
+
+
+CALLBACKS = fmi2CallbackFunctions()
+CALLBACKS.logger = fmi2CallbackLoggerTYPE(_dispatch)
+CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+
+
+def callbacks():
+    """The process-wide callbacks struct, (re)registered with fmpy's proxy; pass it to instantiate()."""
+    try:
+        from fmpy.logging import addLoggerProxy
+        addLoggerProxy(byref(CALLBACKS))
+    except Exception as exc:  # noqa: BLE001 - messages then arrive unformatted, still readable
+        log.debug("fmpy logger proxy unavailable: %s", exc)
+    return CALLBACKS
+
+
+def add_handler(instance_name: str, handler: Handler) -> None:
+    """Route the log messages of ``instance_name`` to ``handler`` (the latest added wins)."""
+    _handlers.setdefault(instance_name, []).append(handler)
+
+
+def remove_handler(instance_name: str, handler: Handler) -> None:
+    """Undo ``add_handler``."""
+    stack = _handlers.get(instance_name, [])
+    if handler in stack:
+        stack.remove(handler)
+    if not stack:
+        _handlers.pop(instance_name, None)
