@@ -604,7 +604,8 @@ def run(system: System, *, out_dir: str | Path | None = None,
     progress    called with the simulation time (s) now and then, and at the end
 
     On an FMU failure raises SimulationError (``.results``: what was recorded up to then,
-    already written); on Ctrl-C writes the results so far and re-raises KeyboardInterrupt.
+    already written, with ``metrics["failure"]`` = instance, call, time_s, status and
+    fmu_message of the error); on Ctrl-C writes the results so far and re-raises KeyboardInterrupt.
     """
     wall0 = _time.perf_counter()
     master = Master(system, progress=progress)
@@ -615,6 +616,9 @@ def run(system: System, *, out_dir: str | Path | None = None,
     except SimulationError as exc:
         error = exc
         results = master.results("failed", str(exc))
+        # the same facts as the exception, structured, for sweeps and reports read from metrics.json
+        results.metrics["failure"] = {"instance": exc.instance, "call": exc.call, "time_s": exc.time,
+                                      "status": exc.status, "fmu_message": exc.fmu_message}
     except KeyboardInterrupt as exc:
         error = exc
         results = master.results("interrupted", "interrupted by the user")
