@@ -73,6 +73,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: number of CPUs)")
     p.set_defaults(handler=cmd_sweep)
 
+    p = sub.add_parser("reference", help="monolithic reference of an ideal scenario (scipy solve_ivp)",
+                       description="Integrate the scenario's ideal loop (Quadrotor, Controller, Trajectory) "
+                                   "as ONE ODE with scipy's solve_ivp (DOP853) at tight tolerance, with the "
+                                   "same mathematics as the FMUs, and write it in the run format "
+                                   "(results.csv, metrics.json, figures/), so that the co-simulation error "
+                                   "can be measured. Default output folder: runs/<scenario>-reference/.")
+    _add_experiment_options(p)
+    p.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance (default: 1e-10)")
+    p.add_argument("--atol", type=float, default=1e-12, help="absolute tolerance (default: 1e-12)")
+    p.set_defaults(handler=cmd_reference)
+
     p = sub.add_parser("plot", help="draw the figures of a run or sweep folder",
                        description="Draw the figures of a results folder (a run's, or a sweep's with "
                                    "summary.json) into its figures/ subfolder.")
@@ -220,6 +231,34 @@ def cmd_run(args) -> int:
               if isinstance(m.get(key), (int, float))]
     if not args.quiet:
         print(line + (", " + ", ".join(extras) if extras else "") + f"; results in {out}/")
+    return EXIT_OK
+
+
+def cmd_reference(args) -> int:
+    from .reference import run_reference
+
+    system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=_fmu_dirs(args), **_experiment(args))
+    out = args.out or RUNS_DIR / f"{system.name}-reference"
+    exp = system.experiment
+    bar = _progress_bar(exp.stop_time - exp.start_time, args.quiet, unit="s", desc=f"{system.name} (reference)",
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]")
+    try:
+        results = run_reference(system, out, rtol=args.rtol, atol=args.atol,
+                                progress=lambda t: bar.update(t - exp.start_time - bar.n))
+    except OSError as exc:
+        bar.close()
+        _error(f"cannot write the results to {out}: {exc.strerror or exc}")
+        return EXIT_FAILED
+    bar.close()
+    m = results.metrics
+    if m["status"] != "completed":
+        _error(f"reference stopped at t = {m['failure_time']} s: {m['error']}; results so far written to {out}/")
+        return EXIT_FAILED
+    if not args.no_plot:
+        _plot(out, args.format)
+    if not args.quiet:
+        print(f"{system.name} (reference): {m['simulated_time_s']:g} s in {m['wall_time_s']:.3g} s, "
+              f"{m['rhs_evaluations']} right-hand-side evaluations; results in {out}/")
     return EXIT_OK
 
 

@@ -128,3 +128,77 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
             progress(t1)
     return ReferenceResult(np.array(kept_times), loop.columns(), np.array(rows).reshape(len(rows), -1),
                            nfev, status, message, failure_time)
+
+
+IDEAL_BLOCKS = {"Quadrotor": "plant", "Controller": "controller", "Trajectory": "trajectory"}
+
+
+def loop_from_system(system) -> IdealLoop:
+    """The ideal loop of a system description: one Quadrotor, Controller and Trajectory each,
+    with the parameters the scenario sets (and its overrides).
+
+    Raises:
+        orchestrator.system.ConfigurationError: the system is not the ideal loop (a missing
+            block, or a disturbance block the monolithic reference does not model).
+    """
+    from .system import ConfigurationError, Problem
+
+    roles, problems = {}, []
+    for inst in system.instances.values():
+        model = inst.model_description.modelName
+        role = IDEAL_BLOCKS.get(model)
+        if role is None:
+            problems.append(Problem(f"instance '{inst.name}' ({model}): the monolithic reference models "
+                                    "the ideal loop only (Quadrotor, Controller, Trajectory)", system.file,
+                                    inst.name))
+        elif role in roles:
+            problems.append(Problem(f"a second {model}; the reference needs exactly one", system.file, inst.name))
+        else:
+            roles[role] = inst
+    problems += [Problem(f"no {model} instance in the system", system.file)
+                 for model, role in IDEAL_BLOCKS.items() if role not in roles]
+    if problems:
+        raise ConfigurationError(problems, file=system.file)
+    plant, controller, trajectory = (roles[r] for r in ("plant", "controller", "trajectory"))
+    controller_params = dict(controller.parameters)
+    try:
+        return IdealLoop(plant=dict(plant.parameters), controller=controller_params,
+                         trajectory=dict(trajectory.parameters),
+                         instance_names=(plant.name, controller.name, trajectory.name))
+    except (KeyError, ValueError) as exc:
+        raise ConfigurationError(f"the reference cannot use the scenario's parameters: {exc}",
+                                 file=system.file) from None
+
+
+def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12, progress=None):
+    """Integrate the system's ideal loop monolithically and return (and write) orchestrator Results.
+
+    Sampled at the scenario's output interval (or master step), over its stop time, with the
+    same columns as the co-simulation records; metrics.json gets the same domain metrics plus
+    ``solver``, ``rhs_evaluations`` and ``wall_time_s``.
+    """
+    import time as _time
+
+    from .recorder import Results, add_domain_metrics
+
+    exp = system.experiment
+    loop = loop_from_system(system)
+    interval = exp.output_interval or exp.step
+    started = _time.perf_counter()
+    ref = simulate(loop, exp.stop_time, interval, rtol=rtol, atol=atol, progress=progress)
+    wall = _time.perf_counter() - started
+    wanted = system.recorded
+    # the co-simulation's columns, in its order (all the reference has if none match)
+    keep = [ref.columns.index(c) for c in wanted if c in ref.columns] or list(range(len(ref.columns)))
+    metrics = {
+        "scenario": system.name, "status": "completed" if ref.status == "ok" else "failed",
+        "error": ref.message or None, "failure_time": ref.failure_time,
+        "solver": f"scipy solve_ivp DOP853, rtol={rtol:g}, atol={atol:g}", "rhs_evaluations": ref.nfev,
+        "wall_time_s": wall, "simulated_time_s": float(ref.time[-1]) if len(ref.time) else 0.0,
+        "stop_time": exp.stop_time, "output_interval": interval,
+    }
+    results = Results(ref.time, [ref.columns[j] for j in keep], ref.data[:, keep], metrics)
+    add_domain_metrics(results, system)
+    if out_dir is not None:
+        results.write(out_dir)
+    return results
