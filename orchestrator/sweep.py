@@ -4,6 +4,16 @@ Each worker process loads its own FMUs (an FMU instance cannot be shared between
 processes, and pythonfmu FMUs hold the GIL, so threads would gain nothing). Every point
 writes its own folder ``<out>/<NNN>_<instance.parameter=value>_...``; the sweep writes
 ``summary.csv`` and ``summary.json`` with the parameters, status and metrics of every point.
+
+Cases: a scenario whose ``[sweep]`` names ``cases`` (named parameter sets, see
+``system``) runs the grid once per case, into ``<out>/<case>/`` (each with its own summary),
+and writes the summary of all of them into ``<out>/`` (folders ``<case>/<NNN>_...``).
+Precedence of the values of one point: scenario < case < ``parameters`` (``--set``) < grid point.
+
+Monte Carlo: ``seeds`` adds the axis ``sensor.seed`` (varying fastest). Points that differ
+only in the seed form a group; ``seed_statistics`` gives the mean, sample standard deviation,
+min and max of the main metrics of each group (and how many of its runs completed, and when
+the others broke down), written as ``statistics`` into summary.json and as statistics.csv.
 """
 from __future__ import annotations
 
@@ -11,18 +21,35 @@ import csv
 import itertools
 import json
 import logging
+import math
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
 
+import numpy as np
+
+from .failure import breakdown
 from .recorder import _jsonable
 from .system import ConfigurationError, Problem, load_system, parse_assignment
 
 log = logging.getLogger(__name__)
 
 _SUMMARY_SKIP = {"parameters", "step_order", "notes", "error", "status", "scenario", "metrics_errors"}
+SEED_PARAMETER = "sensor.seed"
+# metrics summarised over the seeds of a group: (key, label, unit)
+STATISTICS_METRICS = (
+    ("rms_position_error_window", "RMS ||p~|| over the window", "m"),
+    ("max_force", "max commanded force", "N"),
+    ("max_force_lag", "max actuator force", "N"),
+    ("min_force_lag", "min actuator force", "N"),
+    ("saturated_fraction_any", "fraction of time saturated (any rotor)", "-"),
+    ("saturated_fraction_per_rotor", "fraction of time saturated (per rotor)", "-"),
+    ("force_hf_fraction", "power fraction of f_cmd above 5 Hz", "-"),
+    ("min_mu1", "min mu1", "N"),
+    ("t_end", "time flown", "s"),
+)
 
 
 def parse_grid(specs: Iterable[str]) -> dict[str, list[str]]:
@@ -49,6 +76,20 @@ def point_folder(index: int, point: Mapping[str, Any]) -> str:
     return "_".join([f"{index:03d}"] + parts).replace(os.sep, "-")
 
 
+def seed_list(seeds: int | Iterable[int] | None, first: int = 1) -> list[int] | None:
+    """``N`` -> the seeds first, first + 1, ..., first + N - 1; a list is taken as given."""
+    if seeds is None:
+        return None
+    if isinstance(seeds, int) and not isinstance(seeds, bool):
+        if seeds < 1:
+            raise ConfigurationError(f"the number of seeds must be >= 1, got {seeds}")
+        return list(range(first, first + seeds))
+    values = [int(s) for s in seeds]
+    if not values:
+        raise ConfigurationError("the list of seeds is empty")
+    return values
+
+
 def _run_point(task: dict) -> dict:
     """Worker: load the scenario with this point's overrides, run it, return its summary row."""
     logging.basicConfig(level=task["log_level"], format="%(levelname)s: %(message)s")
@@ -56,14 +97,16 @@ def _run_point(task: dict) -> dict:
     from .master import SimulationError, run
 
     row = {"index": task["index"], "folder": task["folder"], "parameters": task["point"]}
+    if task.get("case") is not None:
+        row["case"] = task["case"]
     try:
-        system = load_system(task["scenario"], parameters={**task["parameters"], **task["point"]},
+        system = load_system(task["scenario"], parameters=task["overrides"],
                              fmu_dirs=task["fmu_dirs"], **task["experiment"])
         results = run(system, out_dir=task["out_dir"])
         row.update(status="completed", error=None, metrics=results.metrics)
     except SimulationError as exc:
         metrics = exc.results.metrics if exc.results is not None else {}
-        row.update(status="failed", error=str(exc), metrics=metrics)
+        row.update(status="failed", error=str(exc), metrics=metrics, breakdown=breakdown(metrics))
     except Exception as exc:        # a point that breaks must not take the sweep down
         row.update(status="error", error=f"{type(exc).__name__}: {exc}", metrics={})
     return row
@@ -73,17 +116,26 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
               out_dir: str | os.PathLike, workers: int | None = None,
               parameters: Mapping[str, Any] | Iterable[str] | None = None,
               stop_time: float | None = None, step: float | None = None, algorithm: str | None = None,
-              output_interval: float | None = None, fmu_dirs: Iterable[os.PathLike] | None = None,
+              output_interval: float | None = None, record: list[str] | None = None,
+              fmu_dirs: Iterable[os.PathLike] | None = None,
+              seeds: int | Iterable[int] | None = None, seed_start: int = 1,
+              points: list[Mapping[str, Any]] | None = None,
               on_start: Callable[[int], None] | None = None,
               progress: Callable[[dict], None] | None = None) -> list[dict]:
     """Run every point of ``grid`` (default: the scenario's ``[sweep] grid``; keys given here
-    replace or extend it) and return one summary row per point, in grid order.
+    replace or extend it), once per case of the scenario's ``[sweep] cases`` if it has any, and
+    return one summary row per run, in case and grid order.
 
     scenario     shipped name or path; out_dir: folder of the point folders and the summaries
     workers      worker processes (default: the number of CPUs; 1: run in this process)
     parameters   overrides applied to every point (``{"i.p": v}`` or ``["i.p=v", ...]``)
-    stop_time, step, algorithm, output_interval: experiment overrides for every point
-    on_start     called with the number of points once they are validated
+    stop_time, step, algorithm, output_interval, record: experiment overrides for every point
+    seeds        Monte Carlo: a number N (the seeds seed_start .. seed_start + N - 1) or a list
+                 of seeds; adds the grid axis ``sensor.seed`` (varying fastest) and the
+                 ``statistics`` of the summary (see ``seed_statistics``)
+    points       an explicit list of points ``[{"i.p": v, ...}, ...]`` instead of the grid product
+                 (for axes that move together); the scenario's grid is then not used
+    on_start     called with the number of runs once they are validated
     progress     called with each finished row (e.g. to advance a progress bar)
 
     Every point is validated before the first one runs (ConfigurationError lists all problems).
@@ -96,21 +148,43 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
         parameters = parsed
     parameters = dict(parameters or {})
     experiment = {k: v for k, v in dict(stop_time=stop_time, step=step, algorithm=algorithm,
-                                         output_interval=output_interval).items() if v is not None}
+                                         output_interval=output_interval, record=record).items()
+                  if v is not None}
     fmu_dirs = [str(d) for d in fmu_dirs] if fmu_dirs is not None else None
     base = load_system(scenario, parameters=parameters, fmu_dirs=fmu_dirs, **experiment)
-    full_grid = dict(base.sweep)
-    full_grid.update(grid or {})
-    if not full_grid:
-        raise ConfigurationError(Problem("nothing to sweep: give --grid instance.parameter=v1,v2,..."
-                                         " or a [sweep] grid in the scenario", base.file))
-    points = grid_points(full_grid)
+    seeds = seed_list(seeds, seed_start)
+    if points is not None:
+        full_grid = {}
+        for point in points:
+            for key, value in point.items():
+                full_grid.setdefault(key, [])
+                if value not in full_grid[key]:
+                    full_grid[key].append(value)
+        points = [dict(p) for p in points]
+        if seeds is not None:
+            full_grid[SEED_PARAMETER] = seeds
+            points = [{**p, SEED_PARAMETER: s} for p in points for s in seeds]
+    else:
+        full_grid = dict(base.sweep)
+        full_grid.update(grid or {})
+        if seeds is not None:
+            full_grid.pop(SEED_PARAMETER, None)
+            full_grid[SEED_PARAMETER] = seeds
+        points = grid_points(full_grid) if full_grid else []
+    cases = base.sweep_cases or {None: {}}
+    if not points:
+        if not base.sweep_cases:
+            raise ConfigurationError(Problem("nothing to sweep: give --grid instance.parameter=v1,v2,...,"
+                                             " --seeds N or a [sweep] grid in the scenario", base.file))
+        points = [{}]
     problems = []
-    for point in points:
-        try:
-            load_system(base.file, parameters={**parameters, **point}, fmu_dirs=fmu_dirs, **experiment)
-        except ConfigurationError as exc:
-            problems += [p for p in exc.problems if p not in problems]
+    for case_parameters in cases.values():
+        for point in points:
+            try:
+                load_system(base.file, parameters={**case_parameters, **parameters, **point},
+                            fmu_dirs=fmu_dirs, **experiment)
+            except ConfigurationError as exc:
+                problems += [p for p in exc.problems if p not in problems]
     if problems:
         raise ConfigurationError(problems, base.file)
 
@@ -118,11 +192,14 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
     out.mkdir(parents=True, exist_ok=True)
     level = logging.getLogger().getEffectiveLevel()
     tasks = []
-    for index, point in enumerate(points):
-        folder = point_folder(index, point)
-        tasks.append(dict(index=index, folder=folder, point=point, scenario=str(base.file),
-                          parameters=parameters, experiment=experiment, fmu_dirs=fmu_dirs,
-                          out_dir=str(out / folder), log_level=level))
+    for case, case_parameters in cases.items():
+        for index, point in enumerate(points):
+            folder = point_folder(index, point)
+            if case is not None:
+                folder = f"{case}/{folder}"
+            tasks.append(dict(index=len(tasks), folder=folder, point=point, case=case, scenario=str(base.file),
+                              overrides={**case_parameters, **parameters, **point}, experiment=experiment,
+                              fmu_dirs=fmu_dirs, out_dir=str(out / folder), log_level=level))
 
     if on_start:
         on_start(len(tasks))
@@ -150,14 +227,140 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
                     raise
     finally:
         rows.sort(key=lambda r: r["index"])
-        write_summary(out, base.name, full_grid, rows)
+        if base.sweep_cases:
+            for case, case_parameters in base.sweep_cases.items():
+                case_rows = [dict(r, folder=r["folder"].split("/", 1)[1]) for r in rows if r.get("case") == case]
+                write_summary(out / case, base.name, full_grid, case_rows, case=case,
+                              case_parameters=case_parameters)
+        write_summary(out, base.name, full_grid, rows, cases=base.sweep_cases or None)
     return rows
 
 
-def write_summary(out: Path, scenario: str, grid: Mapping[str, list], rows: list[dict]) -> None:
-    """summary.json (everything) and summary.csv (one line per point, scalar metrics)."""
+def _group_key(row: dict) -> tuple:
+    return (row.get("case"),) + tuple(sorted((k, repr(v)) for k, v in row["parameters"].items()
+                                             if k != SEED_PARAMETER))
+
+
+def _number(value) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return None
+    return float(value)
+
+
+def describe_values(values: list[float]) -> dict:
+    """``{"n", "mean", "std", "min", "max"}`` of finite values; std is the sample standard
+    deviation (ddof = 1; None for fewer than two values)."""
+    v = np.array(values, float)
+    if v.size == 0:
+        return {"n": 0, "mean": None, "std": None, "min": None, "max": None}
+    return {"n": int(v.size), "mean": float(v.mean()), "std": float(v.std(ddof=1)) if v.size > 1 else None,
+            "min": float(v.min()), "max": float(v.max())}
+
+
+def seed_statistics(rows: list[dict], metrics: Iterable[str] | None = None) -> list[dict]:
+    """Monte Carlo summary: rows that differ only in ``sensor.seed`` form a group; per group
+    its case, parameters (without the seed), seeds, ``runs``, ``completed`` (how many reached
+    the stop time), ``breakdown_times`` (s, of the others, in seed order; a run that stopped on
+    an FMU failure) and ``breakdown_conditions``, and for every metric of ``metrics`` (default
+    STATISTICS_METRICS) ``describe_values`` over the runs that have a finite value of it.
+
+    Groups are in the order of their first row.
+    """
+    keys = [k for k, _, _ in STATISTICS_METRICS] if metrics is None else list(metrics)
+    groups: dict[tuple, list[dict]] = {}
+    for row in rows:
+        groups.setdefault(_group_key(row), []).append(row)
+    result = []
+    for members in groups.values():
+        first = members[0]
+        parameters = {k: v for k, v in first["parameters"].items() if k != SEED_PARAMETER}
+        failed = [r for r in members if r["status"] != "completed"]
+        times, conditions = [], {}
+        for r in failed:
+            info = r.get("breakdown") or breakdown(r.get("metrics") or {})
+            if info is not None:
+                times.append(info["time_s"])
+                conditions[info["condition"]] = conditions.get(info["condition"], 0) + 1
+        entry = {"case": first.get("case"), "parameters": parameters,
+                 "seeds": [r["parameters"].get(SEED_PARAMETER) for r in members],
+                 "runs": len(members), "completed": len(members) - len(failed),
+                 "breakdown_times": times, "breakdown_conditions": conditions, "metrics": {}}
+        for key in keys:
+            values = [_number((r.get("metrics") or {}).get(key)) for r in members]
+            entry["metrics"][key] = describe_values([v for v in values if v is not None])
+        result.append(entry)
+    return result
+
+
+def _fmt(value, digits: int = 4) -> str:
+    return "–" if value is None else f"{value:.{digits}g}"
+
+
+def statistics_table(statistics: list[dict], metrics: Iterable[str] = ("rms_position_error_window", "max_force",
+                                                                      "saturated_fraction_any")) -> str:
+    """Plain-text table of ``seed_statistics``: one line per group, ``mean ± std [min, max]`` per metric."""
+    metrics = list(metrics)
+    labels = {k: f"{label} [{unit}]" for k, label, unit in STATISTICS_METRICS}
+    names = sorted({k for s in statistics for k in s["parameters"]})
+    has_case = any(s["case"] is not None for s in statistics)
+    header = (["case"] if has_case else []) + names + ["completed", "breakdown t [s] median"] + \
+        [labels.get(k, k) + " mean ± std [min, max]" for k in metrics]
+    lines = []
+    for s in statistics:
+        cells = ([s["case"] or ""] if has_case else []) + [str(s["parameters"].get(n, "")) for n in names]
+        cells.append(f"{s['completed']}/{s['runs']}")
+        times = [t for t in s["breakdown_times"] if t is not None]
+        cells.append(_fmt(float(np.median(times)), 3) if times else "–")
+        for key in metrics:
+            d = s["metrics"].get(key) or {"n": 0}
+            if not d["n"]:
+                cells.append("–")
+            else:
+                cells.append(f"{_fmt(d['mean'])} ± {_fmt(d['std'], 2)} [{_fmt(d['min'])}, {_fmt(d['max'])}]"
+                             + (f" (n={d['n']})" if d["n"] != s["runs"] else ""))
+        lines.append(cells)
+    widths = [max(len(header[j]), *(len(line[j]) for line in lines)) for j in range(len(header))]
+    text = ["  ".join(h.ljust(w) for h, w in zip(header, widths))]
+    text += ["  ".join(c.ljust(w) for c, w in zip(line, widths)) for line in lines]
+    return "\n".join(text) + "\n"
+
+
+def _write_statistics_csv(path: Path, statistics: list[dict]) -> None:
+    names = sorted({k for s in statistics for k in s["parameters"]})
+    metric_keys = sorted({k for s in statistics for k in s["metrics"]},
+                         key=lambda k: [m for m, _, _ in STATISTICS_METRICS].index(k)
+                         if k in [m for m, _, _ in STATISTICS_METRICS] else 99)
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["case", *names, "runs", "completed", "breakdown_time_median",
+                         *[f"{k}_{s}" for k in metric_keys for s in ("n", "mean", "std", "min", "max")]])
+        for s in statistics:
+            times = [t for t in s["breakdown_times"] if t is not None]
+            row = [s["case"] or "", *[s["parameters"].get(n, "") for n in names], s["runs"], s["completed"],
+                   float(np.median(times)) if times else ""]
+            for key in metric_keys:
+                d = s["metrics"][key]
+                row += ["" if d[x] is None else d[x] for x in ("n", "mean", "std", "min", "max")]
+            writer.writerow(row)
+
+
+def write_summary(out: Path, scenario: str, grid: Mapping[str, list], rows: list[dict], *,
+                  case: str | None = None, case_parameters: Mapping[str, Any] | None = None,
+                  cases: Mapping[str, Mapping[str, Any]] | None = None) -> None:
+    """summary.json (everything) and summary.csv (one line per point, scalar metrics); with a
+    seed axis also the ``statistics`` (summary.json) and statistics.csv."""
+    out.mkdir(parents=True, exist_ok=True)
+    summary: dict[str, Any] = {"scenario": scenario, "grid": dict(grid)}
+    if case is not None:
+        summary.update(case=case, case_parameters=dict(case_parameters or {}))
+    if cases:
+        summary["cases"] = {k: dict(v) for k, v in cases.items()}
+    summary["points"] = rows
+    if SEED_PARAMETER in grid:
+        summary["statistics"] = seed_statistics(rows)
+        _write_statistics_csv(out / "statistics.csv", summary["statistics"])
     with open(out / "summary.json", "w") as f:
-        json.dump(_jsonable({"scenario": scenario, "grid": dict(grid), "points": rows}), f, indent=2)
+        json.dump(_jsonable(summary), f, indent=2)
         f.write("\n")
     metric_keys: list[str] = []
     for row in rows:
@@ -167,9 +370,12 @@ def write_summary(out: Path, scenario: str, grid: Mapping[str, list], rows: list
                 metric_keys.append(key)
     with open(out / "summary.csv", "w", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow(["index", "folder", *grid, "status", "error", *metric_keys])
+        with_case = any(row.get("case") is not None for row in rows) and case is None
+        writer.writerow(["index", "folder", *(["case"] if with_case else []), *grid, "status", "error",
+                         *metric_keys])
         for row in rows:
             values = [row["parameters"].get(k) for k in grid]
             metrics = _jsonable(row["metrics"])
-            writer.writerow([row["index"], row["folder"], *values, row["status"], row["error"] or "",
+            writer.writerow([row["index"], row["folder"], *([row.get("case")] if with_case else []), *values,
+                             row["status"], row["error"] or "",
                              *["" if metrics.get(k) is None else metrics.get(k) for k in metric_keys]])

@@ -25,6 +25,21 @@ A scenario may name a ``base`` scenario (by name or path) and override parts of 
 instances are merged by name (parameters and start values key by key), ``connections``
 replace the base's list, ``[experiment]`` is merged key by key, ``[sweep]`` is its own.
 
+A ``[sweep]`` may also name ``cases``: named sets of parameter values, each applied on top of
+the scenario; the grid is then run once per case (``sweep.run_sweep`` puts each case in its
+own subfolder). E.g. both trajectories of one grid::
+
+    [sweep]
+    grid = {"controller.eps1" = [0.1, 1.0]}
+    [sweep.cases.rf]
+    "trajectory.kind" = 1
+    [sweep.cases.helix]
+    "trajectory.kind" = 2
+    "plant.x0" = 1.7
+
+Validation reads every FMU's modelDescription.xml (fmpy, cached per file) before anything
+runs and reports every problem at once in one ``ConfigurationError``.
+
 Validation reads every FMU's modelDescription.xml (fmpy, cached per file) before anything
 runs and reports every problem at once in one ``ConfigurationError``.
 """
@@ -52,7 +67,7 @@ DEFAULT_STEP = 1e-3
 _TOP_KEYS = {"description", "base", "connections", "experiment", "instance", "sweep"}
 _INSTANCE_KEYS = {"name", "fmu", "parameters", "start", "description"}
 _EXPERIMENT_KEYS = {"start_time", "stop_time", "step", "algorithm", "output_interval", "record"}
-_SWEEP_KEYS = {"grid"}
+_SWEEP_KEYS = {"grid", "cases"}
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _CONNECTION_RE = re.compile(r"^\s*([^.\s]+)\.(\S+)\s*->\s*([^.\s]+)\.(\S+)\s*$")
 
@@ -196,6 +211,7 @@ class System:
     experiment: Experiment
     sweep: dict[str, list] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    sweep_cases: dict[str, dict[str, Any]] = field(default_factory=dict)   # case name -> {"i.p": value}
 
     def source_of(self, instance: str, input_name: str) -> Connection | None:
         for c in self.connections:
@@ -259,6 +275,9 @@ def scenario_summary(scenario: str | os.PathLike) -> tuple[str, int]:
         points = 1
         for values in grid.values():
             points *= len(values) if isinstance(values, list) else 1
+    cases = raw.sweep.get("cases")
+    if isinstance(cases, dict) and cases:
+        points = max(points, 1) * len(cases)
     return (lines[0] if lines else ""), points
 
 
@@ -379,9 +398,9 @@ def _load_raw(path: Path, chain: tuple[Path, ...] = ()) -> _RawScenario:
     if isinstance(sweep, dict):
         for key in sweep:
             if key not in _SWEEP_KEYS:
-                problem(f"unknown key '{key}' in [sweep] (allowed: grid)")
-        if "grid" in sweep:
-            result.sweep = {"grid": sweep["grid"]}
+                problem(f"unknown key '{key}' in [sweep] (allowed: grid, cases)")
+        if "grid" in sweep or "cases" in sweep:
+            result.sweep = {key: sweep[key] for key in _SWEEP_KEYS if key in sweep}
     else:
         problem("[sweep] must be a table")
     result.problems.extend(problems)
@@ -630,6 +649,7 @@ def load_system(scenario: str | os.PathLike, *,
                             inst_name, var_name)
 
     sweep = _check_sweep(raw.sweep.get("grid"), instances, known_names, problem)
+    sweep_cases = _check_sweep_cases(raw.sweep.get("cases"), instances, known_names, problem)
 
     warnings = []
     if not problems:
@@ -645,7 +665,8 @@ def load_system(scenario: str | os.PathLike, *,
         raise ConfigurationError(problems, path)
     for w in warnings:
         log.warning(w)
-    return System(path.stem, raw.description, path, instances, connections, experiment, sweep, warnings)
+    return System(path.stem, raw.description, path, instances, connections, experiment, sweep, warnings,
+                  sweep_cases)
 
 
 def _suggest(name: str, candidates: Iterable[str]) -> str:
@@ -801,6 +822,39 @@ def _check_sweep(grid, instances, known_names, problem) -> dict[str, list]:
                     problem(f"sweep grid: {message}", inst_name, var_name)
                     break
         result[key] = list(values)
+    return result
+
+
+def _check_sweep_cases(cases, instances, known_names, problem) -> dict[str, dict[str, Any]]:
+    """``[sweep.cases.<name>]`` tables -> {name: {"instance.parameter": converted value}}."""
+    if cases is None:
+        return {}
+    if not isinstance(cases, dict):
+        problem("[sweep] cases must be a table of named tables {\"instance.parameter\" = value}")
+        return {}
+    result = {}
+    for name, values in cases.items():
+        if not _NAME_RE.match(str(name)):
+            problem(f"sweep case '{name}': the name must be an identifier (it names the case's folder)")
+            continue
+        if not isinstance(values, dict):
+            problem(f"sweep case '{name}' must be a table {{\"instance.parameter\" = value}}")
+            continue
+        converted = {}
+        for key, value in values.items():
+            inst_name, dot, var_name = str(key).partition(".")
+            if not dot or inst_name not in known_names:
+                problem(f"sweep case '{name}': '{key}': unknown instance{_suggest(inst_name, known_names)}",
+                        inst_name, var_name or None)
+                continue
+            if inst_name not in instances:      # its FMU is already reported
+                continue
+            converted_value, message = _parameter_value(instances[inst_name], var_name, value)
+            if message is not None:
+                problem(f"sweep case '{name}': {message}", inst_name, var_name)
+                continue
+            converted[key] = converted_value
+        result[str(name)] = converted
     return result
 
 
