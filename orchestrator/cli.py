@@ -1,4 +1,4 @@
-"""Command line: ``python -m orchestrator {run,sweep,plot,list} ...`` (``--help`` on each).
+"""Command line: ``python -m orchestrator {run,sweep,robustness,reference,plot,list} ...`` (``--help`` on each).
 
 A thin shell over the library: ``system.load_system``, ``master.run``, ``sweep.run_sweep``
 and ``plots.plot_run``. User mistakes (a bad scenario, a bad ``--set``, an FMU failing
@@ -49,6 +49,21 @@ def _add_experiment_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", choices=FORMATS, default="png", help="figure format (default: png)")
 
 
+def _float_list(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got '{text}'") from None
+
+
+def _add_seed_options(p: argparse.ArgumentParser, required: bool) -> None:
+    p.add_argument("--seeds", type=int, metavar="N", required=required,
+                   help="Monte Carlo: run every point under N noise seeds (sensor.seed) and report the mean "
+                        "and spread of the metrics" if not required else "noise seeds (sensor.seed) per cell")
+    p.add_argument("--seed-start", type=int, default=1, metavar="S",
+                   help="first seed; the seeds are S, S+1, ..., S+N-1 (default: 1)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m orchestrator",
@@ -71,7 +86,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grid", action="append", default=[], metavar="INSTANCE.PARAM=V1,V2,...",
                    help="values of one parameter (repeatable; replaces the scenario's values for that key)")
     p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: number of CPUs)")
+    _add_seed_options(p, required=False)
     p.set_defaults(handler=cmd_sweep)
+
+    p = sub.add_parser("robustness", help="map survival and RMS error against velocity/rate noise and eps1",
+                       description="Fly the scenario under N noise seeds for every noise scale s and eps1, with "
+                                   "noise_v = s * 1.0 m/s and noise_w = s * 5.0 rad/s (the paper's amplitudes at "
+                                   "s = 1; p and eta noise as in the scenario). Reports per cell the fraction of "
+                                   "seeds that reach the stop time without breakdown and their RMS position "
+                                   "error; writes robustness.json, robustness.md and heat maps into the output "
+                                   "folder (default: runs/robustness-<scenario>/). Each run records a few "
+                                   "columns every 0.05 s unless --output-interval says otherwise.")
+    _add_experiment_options(p)
+    p.add_argument("--scales", required=True, metavar="S1,S2,...", type=_float_list,
+                   help="noise scales s, e.g. 0,0.01,0.03,0.1,0.3,1")
+    p.add_argument("--eps1", metavar="E1,E2,...", type=_float_list,
+                   help="values of controller.eps1 (default: the scenario's)")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: number of CPUs)")
+    _add_seed_options(p, required=True)
+    p.set_defaults(handler=cmd_robustness)
 
     p = sub.add_parser("reference", help="monolithic reference of an ideal scenario (scipy solve_ivp)",
                        description="Integrate the scenario's ideal loop (Quadrotor, Controller, Trajectory) "
@@ -175,9 +208,10 @@ def _plot(out: Path, fmt: str, sweep: bool = False) -> None:
         plots = _optional_module("orchestrator.plots")
         function = getattr(plots, name, None) if plots is not None else None
         if function is not None:
-            function(out, fmt)
+            return function(out, fmt)
     except Exception as exc:
         print(f"warning: drawing the figures failed ({name}: {exc})", file=sys.stderr)
+    return None
 
 
 def _experiment(args) -> dict:
@@ -208,9 +242,13 @@ def cmd_run(args) -> int:
             results = run(system, out_dir=out, progress=progress)
     except SimulationError as exc:
         bar.close()
-        done = exc.results.time[-1] if exc.results is not None and len(exc.results.time) else None
-        kept = f"; results up to t = {done:g} s written to {out}/" if done is not None else ""
-        _error(f"simulation stopped: {exc}{kept}")
+        if exc.results is None:
+            _error(f"simulation stopped: {exc}")
+            return EXIT_FAILED
+        from .failure import describe_failure
+
+        figures = _plot(out, args.format) if not args.no_plot and len(exc.results.time) > 1 else None
+        _error(describe_failure(exc.results, scenario=system.name, out_dir=out, figures=figures))
         return EXIT_FAILED
     except KeyboardInterrupt:
         bar.close()
@@ -281,11 +319,18 @@ def cmd_sweep(args) -> int:
         bar.update(1)
         if row["status"] != "completed":
             failures.append(row)
-            bar.write(f"{row['folder']}: {row['status']}: {row['error']}")
+            info = row.get("breakdown")
+            if info is not None:
+                bar.write(f"{row['folder']}: broke down at t = {info['time_s']:.6g} s ({info['condition']},"
+                          f" {info['instance']})")
+            else:
+                bar.write(f"{row['folder']}: {row['status']}: {row['error']}")
+
 
     try:
         rows = run_sweep(args.scenario, grid, out_dir=out, workers=args.workers, parameters=args.overrides,
-                         fmu_dirs=fmu_dirs, on_start=start, progress=progress, **_experiment(args))
+                         fmu_dirs=fmu_dirs, seeds=args.seeds, seed_start=args.seed_start,
+                         on_start=start, progress=progress, **_experiment(args))
     except KeyboardInterrupt:
         bar.close()
         _error(f"interrupted; finished points and the summary so far written to {out}/")
@@ -295,9 +340,45 @@ def cmd_sweep(args) -> int:
     if not args.no_plot:
         _plot(out, args.format, sweep=True)
     if not args.quiet:
+        if args.seeds is not None:
+            from .sweep import seed_statistics, statistics_table
+
+            print(f"Monte Carlo over {args.seeds} seeds ({args.seed_start}..{args.seed_start + args.seeds - 1});"
+                  " std = sample standard deviation:")
+            print(statistics_table(seed_statistics(rows)))
         print(f"{name}: {len(rows) - len(failures)} of {len(rows)} runs completed;"
-              f" summary in {out}/summary.csv")
+              f" summary in {out}/summary.csv" + (f", statistics in {out}/statistics.csv" if args.seeds else ""))
     return EXIT_OK if not failures else EXIT_FAILED
+
+
+def cmd_robustness(args) -> int:
+    from .robustness import run_robustness
+
+    fmu_dirs = _fmu_dirs(args)
+    if args.workers is not None and args.workers < 1:
+        raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
+    name = Path(args.scenario).stem
+    out = args.out or RUNS_DIR / f"robustness-{name}"
+    bar = _progress_bar(None, args.quiet, unit="run", desc=f"robustness {name}")
+    experiment = dict(stop_time=args.stop_time, step=args.step, algorithm=args.algorithm)
+    if args.output_interval is not None:
+        experiment["output_interval"] = args.output_interval
+    try:
+        result = run_robustness(args.scenario, scales=args.scales, seeds=args.seeds, seed_start=args.seed_start,
+                                eps1=args.eps1, out_dir=out, workers=args.workers, parameters=args.overrides,
+                                fmu_dirs=fmu_dirs, fmt=None if args.no_plot else args.format,
+                                on_start=lambda n: bar.reset(total=n), progress=lambda row: bar.update(1),
+                                **experiment)
+    except KeyboardInterrupt:
+        bar.close()
+        _error(f"interrupted; finished runs written to {out}/")
+        return EXIT_INTERRUPTED
+    finally:
+        bar.close()
+    if not args.quiet:
+        print(result["table"])
+        print(f"written: {', '.join(result['files'])}")
+    return EXIT_OK
 
 
 def cmd_plot(args) -> int:

@@ -71,8 +71,10 @@ def test_fmu_error_mid_run_exits_1_and_keeps_results(tmp_path, fx, capsys):
     out = tmp_path / "out"
     assert main("run", path, "--no-build", "--no-plot", "--out", out) == 1
     err = capsys.readouterr().err
-    assert "faulty: fmi2DoStep returned fmi2Discard at t = 0.3 s: clock stopped at t=0.3" in err
-    assert "results up to t = 0.3 s written" in err
+    # one paragraph: what stopped, where, when, why, and what was kept
+    assert "simulation stopped at t = 0.3 s of 1 s: instance 'faulty' returned fmi2Discard from fmi2DoStep" in err
+    assert "clock stopped at t=0.3" in err
+    assert "results up to t = 0.3 s" in err and "every recorded value is finite" in err
     assert Results.read(out).time[-1] == pytest.approx(0.3)
 
 
