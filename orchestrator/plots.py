@@ -14,7 +14,9 @@ Run folder (read by ``plot_run``), as the interface spec says::
     <run>/figures/         written here: fig3_path, fig4_errors, fig5_fast_states,
                            fig6_time_scales, fig7_thrust_torques, and for practical runs (a
                            saturation, lag, wind or sensor instance) fig9_path_speed,
-                           fig11_rotor_forces. A figure whose columns are absent is skipped.
+                           fig11_rotor_forces and (runs of 20 s or more) fig11_rotor_forces_zoom
+                           (5 s from the start of the RMS window). A figure whose columns are
+                           absent is skipped.
 
 Sweep folder (read by ``plot_sweep``)::
 
@@ -329,34 +331,70 @@ def figure_practical_path(res, title: str = "") -> Figure:
     return fig
 
 
+FORCE_VIEW_MARGIN = 0.5     # view of the force panels: [f_min, f_max] widened by this fraction each side
+ZOOM_SECONDS = 5.0          # length of the zoomed rotor-force figure [s]
+
+
 def figure_rotor_forces(res, title: str = "", f_min: float = 0.0, f_max: float = 1.0,
-                        hover: float = MASS * GRAVITY / 4.0) -> Figure:
-    """Fig. 11-like: the four rotor forces along the Fig. 8 chain, m g / 4 and the limits [f_min, f_max]."""
+                        hover: float = MASS * GRAVITY / 4.0, window: tuple[float, float] | None = None) -> Figure:
+    """Fig. 11-like: the four rotor forces along the Fig. 8 chain, m g / 4 and the limits [f_min, f_max].
+
+    ``window`` (t0, t1) [s] draws only that interval (a zoom). When the commanded forces go
+    far outside the limits (hundreds of N before a breakdown) the view is held at
+    [f_min, f_max] widened by FORCE_VIEW_MARGIN, so the saturated and applied forces stay
+    readable; the panel title then gives the commanded range, which the view cuts.
+    """
     t = res.time
+    sel = slice(None) if window is None else (t >= window[0]) & (t <= window[1])
+    t = t[sel]
     fig = Figure(figsize=(11, 7), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True).ravel()
     stages = [(i, label) for i, label in FORCE_STAGES if f"{i}.f1" in res]
+    band = f_max - f_min if math.isfinite(f_max - f_min) and f_max > f_min else 1.0
+    view = (f_min - FORCE_VIEW_MARGIN * band, f_max + FORCE_VIEW_MARGIN * band)
     for k, ax in enumerate(axes, start=1):
+        lowest, highest = math.inf, -math.inf
         for j, (instance, label) in enumerate(stages):
-            _line(ax, t, res[f"{instance}.f{k}"], lw=0.8 if instance != "controller" else 0.5,
+            y = res[f"{instance}.f{k}"][sel]
+            _line(ax, t, y, lw=0.8 if instance != "controller" else 0.5,
                   color=f"C{j}", alpha=0.5 if instance == "controller" else 1.0, label=label)
+            finite = y[np.isfinite(y)]
+            if finite.size:
+                lowest, highest = min(lowest, finite.min()), max(highest, finite.max())
         ax.axhline(hover, color="k", ls="--", lw=0.8, label=f"m g/4 = {hover:.4f} N")
         ax.axhline(f_min, color="tab:red", ls=":", lw=1.0, label=f"limits [{f_min:g}, {f_max:g}] N")
         ax.axhline(f_max, color="tab:red", ls=":", lw=1.0)
+        name = f"rotor {k}"
+        if lowest < view[0] or highest > view[1]:
+            ax.set_ylim(*view)
+            name += f" (commanded range [{lowest:.3g}, {highest:.3g}] N, cut by the view)"
         ax.set_ylabel(f"f{k} [N]")
-        ax.set_title(f"rotor {k}", fontsize=9)
+        ax.set_title(name, fontsize=9)
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=7)
     for ax in axes[2:]:
         ax.set_xlabel("time [s]")
-    fig.suptitle(f"{title}: rotor forces (Fig. 11)" if title else "rotor forces (Fig. 11)")
+    span = f", t in [{window[0]:g}, {window[1]:g}] s" if window is not None else ""
+    fig.suptitle(f"{title}: rotor forces (Fig. 11{span})" if title else f"rotor forces (Fig. 11{span})")
     return fig
+
+
+def figure_rotor_forces_zoom(res, title: str = "", seconds: float = ZOOM_SECONDS) -> Figure | None:
+    """The rotor forces of ``figure_rotor_forces`` over ``seconds`` from the start of the RMS window
+    (50 s, or a third of a shorter run), where the individual 10 ms sensor samples and the lag's
+    response are visible; None for runs shorter than 4 * seconds."""
+    t0, t1 = float(res.time[0]), float(res.time[-1])
+    if t1 - t0 < 4.0 * seconds:
+        return None
+    start = t0 + min(50.0, (t1 - t0) / 3.0)
+    return figure_rotor_forces(res, title, window=(start, start + seconds))
 
 
 RUN_FIGURES = (("fig3_path", figure_path, False), ("fig4_errors", figure_errors, False),
                ("fig5_fast_states", figure_fast_states, False), ("fig6_time_scales", figure_time_scales, False),
                ("fig7_thrust_torques", figure_thrust_torques, False),
-               ("fig9_path_speed", figure_practical_path, True), ("fig11_rotor_forces", figure_rotor_forces, True))
+               ("fig9_path_speed", figure_practical_path, True), ("fig11_rotor_forces", figure_rotor_forces, True),
+               ("fig11_rotor_forces_zoom", figure_rotor_forces_zoom, True))
 
 
 def _scenario_name(folder: Path) -> str:
@@ -392,6 +430,8 @@ def plot_run(results_dir, fmt: str = "png", *, title: str | None = None, results
             fig = builder(res, name)
         except KeyError:
             continue        # the run lacks that figure's columns (e.g. no trajectory recorded)
+        if fig is None:     # not meaningful for this run (e.g. a zoom of a short run)
+            continue
         written.append(_save(fig, folder / "figures" / f"{stem}.{fmt}"))
     return written
 
