@@ -7,6 +7,16 @@ with. A logger that is garbage-collected while still registered crashes the next
 logs (a segmentation fault). So the process has exactly one callbacks struct, created here,
 alive until exit, and registered again before each use (another library may have registered
 its own since). Messages are routed to handlers by instance name.
+
+FMI 3.0 (``fmi3LogMessageCallback``): the message is a plain string, so no proxy is needed,
+and pythonfmu3 keeps the callback per instance (in its ``Component``), not process-wide. But
+the callback gets the ``instanceEnvironment`` the importer passed to
+``fmi3InstantiateCoSimulation`` instead of the instance name, and it must stay alive as
+long as any instance that may call it (one left unfreed after fmi3Fatal too). So there is
+again one process-wide callback object (``LOG_MESSAGE_3``), never collected, and each
+instance gets an environment token (``environment``) that routes its messages to its
+instance name; fmpy's ``FMU3Slave.instantiate`` (which passes a NULL environment and keeps
+the callback only on the FMU object) is not used.
 """
 from __future__ import annotations
 
@@ -17,6 +27,7 @@ from typing import Callable
 from fmpy import calloc, free
 from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
                        fmi2CallbackLoggerTYPE)
+from fmpy.fmi3 import fmi3LogMessageCallback
 
 log = logging.getLogger(__name__)
 
@@ -24,17 +35,28 @@ Handler = Callable[[str, int, str, str], None]   # (instance name, status, categ
 _handlers: dict[str, list[Handler]] = {}
 
 
+def _route(name: str, status: int, category, message) -> None:
+    text = message.decode("utf-8", "replace") if message else ""
+    cat = category.decode("utf-8", "replace") if category else ""
+    stack = _handlers.get(name)
+    if stack:
+        stack[-1](name, status, cat, text)
+    else:
+        log.log(logging.DEBUG if status == 0 else logging.WARNING, "%s [%d]: %s", name, status, text)
+
+
 def _dispatch(environment, instance_name, status, category, message) -> None:
     # called from C: must never raise
     try:
-        name = instance_name.decode("utf-8", "replace") if instance_name else "?"
-        text = message.decode("utf-8", "replace") if message else ""
-        cat = category.decode("utf-8", "replace") if category else ""
-        stack = _handlers.get(name)
-        if stack:
-            stack[-1](name, status, cat, text)
-        else:
-            log.log(logging.DEBUG if status == 0 else logging.WARNING, "%s [%d]: %s", name, status, text)
+        _route(instance_name.decode("utf-8", "replace") if instance_name else "?", status, category, message)
+    except Exception:  # noqa: BLE001 - an exception here would unwind through C
+        pass
+
+
+def _dispatch3(environment, status, category, message) -> None:
+    # FMI 3.0 logMessage, called from C: must never raise
+    try:
+        _route(_environments.get(environment or 0, "?"), status, category, message)
     except Exception:  # noqa: BLE001 - an exception here would unwind through C
         pass
 
@@ -43,6 +65,27 @@ CALLBACKS = fmi2CallbackFunctions()
 CALLBACKS.logger = fmi2CallbackLoggerTYPE(_dispatch)
 CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
 CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+
+
+LOG_MESSAGE_3 = fmi3LogMessageCallback(_dispatch3)
+_environments: dict[int, str] = {}     # FMI 3.0 instanceEnvironment token -> instance name
+_next_token = 1
+
+
+def environment(instance_name: str) -> int:
+    """A new FMI 3.0 instanceEnvironment token for ``instance_name``: pass it with ``LOG_MESSAGE_3``
+    to fmi3InstantiateCoSimulation, and ``release_environment`` it once the instance is freed."""
+    global _next_token
+    token = _next_token
+    _next_token += 1
+    _environments[token] = instance_name
+    return token
+
+
+def release_environment(token: int | None) -> None:
+    """Forget an ``environment`` token (a late message of its instance is then logged as from '?')."""
+    if token is not None:
+        _environments.pop(token, None)
 
 
 def callbacks():

@@ -1,9 +1,23 @@
-"""Fixed-step co-simulation master on fmpy's FMU2Slave (FMI 2.0 Co-Simulation).
+"""Fixed-step co-simulation master on fmpy's FMU2Slave and FMU3Slave (FMI 2.0 and 3.0 Co-Simulation).
 
 Life cycle of every instance: extract, instantiate, setupExperiment, enterInitializationMode,
 set parameters and input start values, exitInitializationMode, read outputs; then the
 stepping loop; then terminate, freeInstance and removal of the extracted folder, on every
 exit path (normal end, FMU error, Python exception, Ctrl-C).
+
+FMI 2.0 and FMI 3.0 instances can be mixed; each instance's version comes from its
+modelDescription (``fmiVersion``) and fixes, at load time, which C functions and argument
+packs it is driven with (``_Api``, ``_Slave.bind``): fmi2GetReal/fmi2SetReal/fmi2DoStep, or
+fmi3GetFloat64/fmi3SetFloat64 (with their extra ``nValues``)/fmi3DoStep (with its output
+flags), so the stepping loop is the same for both. FMI 3.0 differences handled here: the
+start and stop time go to fmi3EnterInitializationMode (there is no setupExperiment);
+instances are created with eventModeUsed and earlyReturnAllowed false, so doStep's
+eventHandlingNeeded and earlyReturn stay unused; its terminateSimulation = true stops the
+run like an error status (a SimulationError, the instance then terminated and freed);
+Integer parameters are Int32 and Enumerations Int64; log messages are plain strings routed
+by the instanceEnvironment (``fmi_logging``). pythonfmu3 ignores the start time given to
+fmi3EnterInitializationMode and takes it from the first fmi3DoStep (``fmus/fmu_support3.py``):
+for a start time other than 0 the outputs recorded at the start time are those for t = 0.
 
 Time is counted in whole master steps: t_k = start_time + k * step, never accumulated.
 
@@ -52,10 +66,11 @@ from __future__ import annotations
 
 import ctypes
 import logging
+import os
 import shutil
 import time as _time
 from collections import deque
-from ctypes import c_char_p, c_double, c_int, c_uint
+from ctypes import byref, c_bool, c_char_p, c_double, c_int, c_int32, c_int64, c_uint
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -64,6 +79,7 @@ import fmpy
 import numpy as np
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback
 
 from . import fmi_logging
 from .recorder import Recorder, Results, add_domain_metrics
@@ -72,6 +88,7 @@ from .system import System, strongly_connected_components
 log = logging.getLogger(__name__)
 
 STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
+STATUS_NAMES_3 = tuple(name.replace("fmi2", "fmi3") for name in STATUS_NAMES)
 _MAX_WARNINGS_LOGGED = 5     # per instance and source; the rest are counted
 
 
@@ -192,14 +209,59 @@ def plan_schedule(system: System, algorithm: str | None = None) -> Schedule:
 
 # --------------------------------------------------------------------------- slaves
 
+@dataclass(frozen=True)
+class _Api:
+    """The FMI functions one instance is driven with, by FMI version (chosen at load time)."""
+
+    fmi: int
+    slave_class: type
+    instantiate: str
+    enter_initialization: str
+    exit_initialization: str
+    get_real: str                    # reads Real (FMI 2.0) / Float64 (FMI 3.0) values
+    set_real: str
+    do_step: str
+    terminate: str
+    free_instance: str
+    setters: dict                    # Variable.type -> (setter, ctypes element type)
+    with_counts: bool                # FMI 3.0: getters and setters take nValues after the values
+    status_names: tuple
+
+    def status_name(self, status: int) -> str:
+        return self.status_names[status] if 0 <= status < len(self.status_names) else f"status {status}"
+
+
+_FMI2 = _Api(2, FMU2Slave, "fmi2Instantiate", "fmi2EnterInitializationMode", "fmi2ExitInitializationMode",
+             "fmi2GetReal", "fmi2SetReal", "fmi2DoStep", "fmi2Terminate", "fmi2FreeInstance",
+             {"Real": ("fmi2SetReal", c_double), "Integer": ("fmi2SetInteger", c_int),
+              "Enumeration": ("fmi2SetInteger", c_int), "Boolean": ("fmi2SetBoolean", c_int),
+              "String": ("fmi2SetString", c_char_p)},
+             False, STATUS_NAMES)
+_FMI3 = _Api(3, FMU3Slave, "fmi3InstantiateCoSimulation", "fmi3EnterInitializationMode",
+             "fmi3ExitInitializationMode", "fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep", "fmi3Terminate",
+             "fmi3FreeInstance",
+             {"Real": ("fmi3SetFloat64", c_double), "Integer": ("fmi3SetInt32", c_int32),
+              "Enumeration": ("fmi3SetInt64", c_int64), "Boolean": ("fmi3SetBoolean", c_bool),
+              "String": ("fmi3SetString", c_char_p)},
+             True, STATUS_NAMES_3)
+_NO_INTERMEDIATE_UPDATE = fmi3IntermediateUpdateCallback()   # NULL: not used (earlyReturnAllowed false)
+
+
+def _api_of(model_description) -> _Api:
+    version = getattr(model_description, "fmiVersion", None) or "2.0"
+    return _FMI3 if version.startswith("3.") else _FMI2
+
+
 class _Slave:
     """One FMU instance at run time: fmpy object, value references, preallocated buffers."""
 
     def __init__(self, name: str, instance, y_buffer, offset: int):
         self.name = name
         self.instance = instance
+        self.api = _api_of(instance.model_description)
         self.unzipdir: str | None = None
-        self.fmu: FMU2Slave | None = None
+        self.fmu: FMU2Slave | FMU3Slave | None = None
+        self.environment: int | None = None            # FMI 3.0 instanceEnvironment token (fmi_logging)
         self.state = "new"   # new -> instantiated -> initialized -> terminated | discarded | error | fatal
         outputs = instance.real_outputs
         self.output_names = outputs
@@ -216,9 +278,15 @@ class _Slave:
         self.in_values = (c_double * 1)()
         self.in_np = np.zeros(1)
         self.in_src = np.zeros(0, dtype=np.intp)
+        # fmi3DoStep's output flags; terminate_requested is never set for FMI 2.0 (one loop for both)
+        self.event_needed, self.terminate_requested, self.early_return = c_bool(), c_bool(), c_bool()
+        self.last_successful_time = c_double()
         self.messages: deque[str] = deque(maxlen=5)    # recent warning messages of the FMU
         self.errors: list[str] = []                    # error messages not yet reported
         self.logged = 0
+        self.set_args: tuple = ()
+        self.get_args: tuple = ()
+        self.step_tail: tuple = ()
 
     def connect_inputs(self, inputs: list[str], sources: list[int]) -> None:
         self.n_in = len(inputs)
@@ -227,18 +295,61 @@ class _Slave:
         self.in_np = np.frombuffer(self.in_values, dtype=np.float64)
         self.in_src = np.array(sources, dtype=np.intp)
 
-    def _release_pythonfmu_state(self, fmu: FMU2Slave) -> None:
-        """Work around a use-after-free at process exit in pythonfmu 0.7's binaries.
+    def load(self) -> None:
+        """Extract the FMU and load its shared library (raises what fmpy raises)."""
+        md = self.instance.model_description
+        self.unzipdir = fmpy.extract(str(self.instance.fmu))
+        self.fmu = self.api.slave_class(guid=md.guid, unzipDirectory=self.unzipdir,
+                                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
+
+    def instantiate(self) -> None:
+        """Instantiate with logging on, through the process-wide callbacks of ``fmi_logging``;
+        raises if the FMU returns NULL. Logging is on for every category: restricting it to the
+        logStatus* categories drops pythonfmu's fatal messages (which come without a category)."""
+        fmu = self.fmu
+        if self.api.fmi == 2:
+            fmu.instantiate(callbacks=fmi_logging.callbacks(), loggingOn=True)
+            return
+        # not FMU3Slave.instantiate: it passes no instanceEnvironment and a callback owned by fmu
+        self.environment = fmi_logging.environment(self.name)
+        fmu.logMessage, fmu.intermediateUpdate = fmi_logging.LOG_MESSAGE_3, _NO_INTERMEDIATE_UPDATE
+        resources = os.path.join(self.unzipdir, "resources") + os.path.sep     # as fmpy passes it
+        fmu.component = fmu.fmi3InstantiateCoSimulation(
+            self.name.encode(), self.instance.model_description.guid.encode(), resources.encode(),
+            False, True, False, False, (c_uint * 0)(), 0,      # visible, loggingOn, eventModeUsed, earlyReturnAllowed
+            self.environment, fmi_logging.LOG_MESSAGE_3, _NO_INTERMEDIATE_UPDATE)
+        if not fmu.component:
+            fmu.component = None
+            raise RuntimeError("fmi3InstantiateCoSimulation returned NULL")
+
+    def bind(self) -> None:
+        """The argument packs of the stepping calls, fixed once the instance exists:
+        ``set_real(*set_args)``, ``get_real(*get_args)``, ``do_step(component, t, h, *step_tail)``."""
+        c = self.fmu.component
+        if self.api.with_counts:
+            self.set_args = (c, self.in_vr, self.n_in, self.in_values, self.n_in)
+            self.get_args = (c, self.out_vr, self.n_out, self.out_values, self.n_out)
+            self.step_tail = (True, byref(self.event_needed), byref(self.terminate_requested),
+                              byref(self.early_return), byref(self.last_successful_time))
+        else:
+            self.set_args = (c, self.in_vr, self.n_in, self.in_values)
+            self.get_args = (c, self.out_vr, self.n_out, self.out_values)
+            self.step_tail = (1,)      # noSetFMUStatePriorToCurrentPoint
+
+    def _release_pythonfmu_state(self, fmu) -> None:
+        """Work around a use-after-free at process exit in pythonfmu 0.7's (and pythonfmu3 0.3's) binaries.
 
         Their shared library is never unloaded by dlclose, so at exit its static
         ``shared_ptr<PyState>`` is destroyed first and the library destructor then assigns
         to it (``finalizePythonInterpreter``), which corrupts the heap and aborts the process
         now and then ("corrupted double-linked list"). Calling that exported function once
         the instance is freed releases the state while it is still valid; the destructor then
-        finds it empty. Only for FMUs generated by PythonFMU, and only if the symbol exists.
+        finds it empty. Only for FMUs generated by PythonFMU or pythonfmu3 (generationTool
+        "PythonFMU 0.7.0", or "quadrotor-fmi ... (pythonfmu 0.7.0)" / "(pythonfmu3 0.3.4)" as
+        build_fmus writes it), and only if the symbol exists.
         """
         tool = getattr(self.instance.model_description, "generationTool", None) or ""
-        if not tool.startswith("PythonFMU"):
+        if "pythonfmu" not in tool.lower():
             return
         finalize = getattr(fmu.dll, "finalizePythonInterpreter", None)
         if finalize is not None:
@@ -247,14 +358,14 @@ class _Slave:
             finalize()
 
     def close(self) -> None:
-        """End the instance as the FMI 2.0 state machine allows, remove the extracted folder; never raises.
+        """End the instance as the FMI state machine allows, remove the extracted folder; never raises.
 
-        Step mode or after fmi2Discard: fmi2Terminate, then fmi2FreeInstance. After fmi2Error:
-        fmi2FreeInstance only. After fmi2Fatal no function of the instance may be called at
-        all, so the instance is left as it is (for pythonfmu, freeing it then would release
-        its Python objects a second time and corrupt the interpreter).
+        Step mode or after Discard: terminate, then freeInstance. After Error: freeInstance
+        only. After Fatal no function of the instance may be called at all, so the instance is
+        left as it is (for pythonfmu and pythonfmu3, freeing it then would release its Python
+        objects a second time and corrupt the interpreter). The same for FMI 2.0 and 3.0.
         """
-        fmu = self.fmu
+        fmu, api = self.fmu, self.api
         try:
             if fmu is None:
                 pass
@@ -264,13 +375,13 @@ class _Slave:
                 if fmu.component is not None:
                     if self.state in ("initialized", "discarded"):
                         try:
-                            status = fmu.fmi2Terminate(fmu.component)
+                            status = getattr(fmu, api.terminate)(fmu.component)
                             if status == 1:
-                                log.warning("%s: fmi2Terminate returned fmi2Warning", self.name)
+                                log.warning("%s: %s returned %s", self.name, api.terminate, api.status_name(1))
                         except FMICallException as exc:
-                            log.warning("%s: fmi2Terminate failed: %s", self.name, exc)
+                            log.warning("%s: %s failed: %s", self.name, api.terminate, exc)
                         self.state = "terminated"
-                    fmu.fmi2FreeInstance(fmu.component)
+                    getattr(fmu, api.free_instance)(fmu.component)
                     fmu.component = None
                 self._release_pythonfmu_state(fmu)
                 fmu.freeLibrary()
@@ -278,6 +389,8 @@ class _Slave:
             log.warning("%s: freeing the instance failed: %s", self.name, exc)
         finally:
             self.fmu = None
+            fmi_logging.release_environment(self.environment)
+            self.environment = None
             if self.unzipdir is not None:
                 shutil.rmtree(self.unzipdir, ignore_errors=True)
                 self.unzipdir = None
@@ -342,7 +455,7 @@ class Master:
         # called (through fmi_logging) from C: must never raise
         try:
             slave = self.slaves.get(name)
-            label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
+            label = (slave.api if slave is not None else _FMI2).status_name(status)
             if status >= 2 and slave is not None:
                 # reported once, by the SimulationError of the failing call (or at the end of the run)
                 slave.errors.append(f"{text}")
@@ -371,17 +484,28 @@ class Master:
 
     def _check(self, status: int, slave: _Slave, call: str) -> None:
         """Handle a non-OK status: log a warning, raise SimulationError for anything worse."""
+        api = slave.api
         if status == 1:
             self.warning_count += 1
             slave.logged += 1
             if slave.logged <= _MAX_WARNINGS_LOGGED:
-                log.warning("%s: %s returned fmi2Warning at t = %.6g s", slave.name, call, self.time)
+                log.warning("%s: %s returned %s at t = %.6g s", slave.name, call, api.status_name(1), self.time)
             return
-        label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else f"status {status}"
         slave.state = {2: "discarded", 4: "fatal"}.get(status, "error")
         said = " | ".join(slave.errors or slave.messages)
         slave.errors.clear()
-        raise SimulationError(slave.name, call, self.time, label, said)
+        raise SimulationError(slave.name, call, self.time, api.status_name(status), said)
+
+    def _check_step(self, status: int, slave: _Slave) -> None:
+        """A doStep that returned non-OK, or (FMI 3.0) asked to end the simulation."""
+        if slave.terminate_requested.value:
+            label = f"{slave.api.status_name(status)} with terminateSimulation = true"
+            if status >= 2:
+                slave.state = {2: "discarded", 4: "fatal"}.get(status, "error")
+            said = " | ".join(slave.errors or slave.messages) or "the FMU asked to end the simulation"
+            slave.errors.clear()
+            raise SimulationError(slave.name, slave.api.do_step, self.time, label, said)
+        self._check(status, slave, slave.api.do_step)
 
     def _call(self, slave: _Slave, call: str, function, *args):
         """An initialization-time FMI call through fmpy (which raises on error)."""
@@ -409,65 +533,63 @@ class Master:
     def instantiate(self) -> None:
         """Extract every FMU and instantiate it."""
         for name, slave in self.slaves.items():
-            inst = slave.instance
-            md = inst.model_description
-            slave.unzipdir = fmpy.extract(str(inst.fmu))
             try:
-                slave.fmu = FMU2Slave(guid=md.guid, unzipDirectory=slave.unzipdir,
-                                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+                slave.load()
             except Exception as exc:
                 raise SimulationError(name, "loading the shared library", None, "failed", str(exc)) from None
             try:
-                # logging on for every category: restricting it to the logStatus* categories
-                # drops pythonfmu's fatal messages (which come without a category)
                 fmi_logging.add_handler(name, self._fmu_log)
-                slave.fmu.instantiate(callbacks=fmi_logging.callbacks(), loggingOn=True)
+                slave.instantiate()
             except Exception:
-                raise SimulationError(name, "fmi2Instantiate", None, "NULL",
+                raise SimulationError(name, slave.api.instantiate, None, "NULL",
                                       " | ".join(slave.errors or slave.messages)) from None
             slave.state = "instantiated"
+            slave.bind()
 
     def initialize(self) -> None:
         """setupExperiment, initialization mode with parameters and start values, exit; read outputs."""
         exp = self.experiment
         for slave in self.slaves.values():
-            fmu = slave.fmu
-            self._call(slave, "fmi2SetupExperiment", fmu.fmi2SetupExperiment,
-                       fmu.component, 0, 0.0, exp.start_time, 1, exp.stop_time)
-            self._call(slave, "fmi2EnterInitializationMode", fmu.fmi2EnterInitializationMode, fmu.component)
+            fmu, api = slave.fmu, slave.api
+            if api.fmi == 2:
+                self._call(slave, "fmi2SetupExperiment", fmu.fmi2SetupExperiment,
+                           fmu.component, 0, 0.0, exp.start_time, 1, exp.stop_time)
+                self._call(slave, api.enter_initialization, fmu.fmi2EnterInitializationMode, fmu.component)
+            else:   # (toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime)
+                self._call(slave, api.enter_initialization, fmu.fmi3EnterInitializationMode,
+                           fmu.component, False, 0.0, exp.start_time, True, exp.stop_time)
             values = dict(slave.instance.start_values)
             values.update(slave.instance.parameters)
             self._set_values(slave, values)
         for slave in self.slaves.values():
-            fmu = slave.fmu
-            self._call(slave, "fmi2ExitInitializationMode", fmu.fmi2ExitInitializationMode, fmu.component)
+            api = slave.api
+            self._call(slave, api.exit_initialization, getattr(slave.fmu, api.exit_initialization),
+                       slave.fmu.component)
             slave.state = "initialized"
         for slave in self.slaves.values():
             if slave.n_out:
-                fmu = slave.fmu
-                self._call(slave, "fmi2GetReal", fmu.fmi2GetReal, fmu.component, slave.out_vr,
-                           slave.n_out, slave.out_values)
+                self._call(slave, slave.api.get_real, getattr(slave.fmu, slave.api.get_real), *slave.get_args)
 
     def _set_values(self, slave: _Slave, values: dict) -> None:
-        fmu = slave.fmu
+        """Set parameters and start values (validated by load_system), one call per type."""
+        fmu, api = slave.fmu, slave.api
         by_type: dict[str, list] = {}
         for name, value in values.items():
             var = slave.instance.variables[name]
             by_type.setdefault(var.type, []).append((var.value_reference, value))
         for kind, pairs in by_type.items():
-            vr = (c_uint * len(pairs))(*[p[0] for p in pairs])
+            n = len(pairs)
+            setter, ctype = api.setters[kind]
             if kind == "Real":
-                self._call(slave, "fmi2SetReal", fmu.fmi2SetReal, fmu.component, vr, len(pairs),
-                           (c_double * len(pairs))(*[p[1] for p in pairs]))
-            elif kind in ("Integer", "Enumeration"):
-                self._call(slave, "fmi2SetInteger", fmu.fmi2SetInteger, fmu.component, vr, len(pairs),
-                           (c_int * len(pairs))(*[p[1] for p in pairs]))
+                items = [float(p[1]) for p in pairs]
             elif kind == "Boolean":
-                self._call(slave, "fmi2SetBoolean", fmu.fmi2SetBoolean, fmu.component, vr, len(pairs),
-                           (c_int * len(pairs))(*[1 if p[1] else 0 for p in pairs]))
+                items = [1 if p[1] else 0 for p in pairs]
+            elif kind == "String":
+                items = [str(p[1]).encode() for p in pairs]
             else:
-                self._call(slave, "fmi2SetString", fmu.fmi2SetString, fmu.component, vr, len(pairs),
-                           (c_char_p * len(pairs))(*[str(p[1]).encode() for p in pairs]))
+                items = [int(p[1]) for p in pairs]
+            args = (fmu.component, (c_uint * n)(*[p[0] for p in pairs]), n, (ctype * n)(*items))
+            self._call(slave, setter, getattr(fmu, setter), *(args + (n,) if api.with_counts else args))
 
     def close(self) -> None:
         """terminate + freeInstance + remove the extracted folder of every instance."""
@@ -478,14 +600,18 @@ class Master:
     # ------------------------------------------------------------------ stepping
 
     def _ops(self, names):
-        """(setReal, getReal, doStep, component, buffers...) per instance, resolved once."""
+        """Per instance, resolved once: (slave, setReal, its arguments, getReal, its arguments,
+        doStep, component, doStep's arguments after (component, t, h), n_in, input buffer,
+        input sources, n_out, terminateSimulation flag); the functions are the dll's own
+        (FMI 2.0 fmi2SetReal/fmi2GetReal/fmi2DoStep or FMI 3.0 fmi3SetFloat64/fmi3GetFloat64/
+        fmi3DoStep), on which fmpy has set argtypes and restype."""
         ops = []
         for n in names:
             s = self.slaves[n]
-            dll = s.fmu.dll     # fmpy has set argtypes/restype on these function pointers
-            ops.append((s, dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep, s.fmu.component,
-                        s.n_in, s.in_vr, s.in_values, s.in_np, s.in_src,
-                        s.n_out, s.out_vr, s.out_values))
+            dll, api = s.fmu.dll, s.api
+            ops.append((s, getattr(dll, api.set_real), s.set_args, getattr(dll, api.get_real), s.get_args,
+                        getattr(dll, api.do_step), s.fmu.component, s.step_tail,
+                        s.n_in, s.in_np, s.in_src, s.n_out, s.terminate_requested))
         return ops
 
     def run(self) -> Results:
@@ -494,14 +620,14 @@ class Master:
         exp = self.experiment
         sched = self.schedule
         t0, h, n_steps, every = exp.start_time, exp.step, exp.n_steps, exp.steps_per_output
-        y, take, check = self.y_np, np.take, self._check
+        y, take, check, check_step = self.y_np, np.take, self._check, self._check_step
         record = self.recorder.record
         propagation = self._ops(sched.propagation_order) * sched.propagation_passes
         step_ops = self._ops(sched.step_order)
         jacobi = sched.algorithm == "jacobi"
         if jacobi:
             # feedthrough instances get their inputs in the propagation
-            set_before = [op for op in step_ops if op[0].name not in sched.propagation_order and op[5]]
+            set_before = [op for op in step_ops if op[0].name not in sched.propagation_order and op[8]]
             read_after = [op for op in step_ops if op[0].name in sched.read_after_step]
         propagate_each = sched.propagate_each_step
         progress = self.progress
@@ -513,16 +639,16 @@ class Master:
                 self.k = k
                 t = t0 + k * h
                 if k == 0 or propagate_each:
-                    for s, set_real, get_real, _, c, n_in, in_vr, in_val, in_np, in_src, n_out, out_vr, out_val in propagation:
+                    for s, set_real, set_args, get_real, get_args, _, _, _, n_in, in_np, in_src, n_out, _ in propagation:
                         if n_in:
                             take(y, in_src, out=in_np, mode="clip")
-                            status = set_real(c, in_vr, n_in, in_val)
+                            status = set_real(*set_args)
                             if status:
-                                check(status, s, "fmi2SetReal")
+                                check(status, s, s.api.set_real)
                         if n_out:
-                            status = get_real(c, out_vr, n_out, out_val)
+                            status = get_real(*get_args)
                             if status:
-                                check(status, s, "fmi2GetReal")
+                                check(status, s, s.api.get_real)
                 if k % every == 0 or k == n_steps:
                     record(t)
                 if progress is not None and k % progress_every == 0:
@@ -530,34 +656,35 @@ class Master:
                 if k == n_steps:
                     break
                 if jacobi:
-                    for s, set_real, _, _, c, n_in, in_vr, in_val, in_np, in_src, _, _, _ in set_before:
+                    for s, set_real, set_args, _, _, _, _, _, _, in_np, in_src, _, _ in set_before:
                         take(y, in_src, out=in_np, mode="clip")
-                        status = set_real(c, in_vr, n_in, in_val)
+                        status = set_real(*set_args)
                         if status:
-                            check(status, s, "fmi2SetReal")
-                    for s, _, _, do_step, c, _, _, _, _, _, _, _, _ in step_ops:
-                        status = do_step(c, t, h, 1)
-                        if status:
-                            check(status, s, "fmi2DoStep")
-                    for s, _, get_real, _, c, _, _, _, _, _, n_out, out_vr, out_val in read_after:
+                            check(status, s, s.api.set_real)
+                    for s, _, _, _, _, do_step, c, tail, _, _, _, _, stop in step_ops:
+                        status = do_step(c, t, h, *tail)
+                        if status or stop.value:
+                            check_step(status, s)
+                    for s, _, _, get_real, get_args, _, _, _, _, _, _, n_out, _ in read_after:
                         if n_out:
-                            status = get_real(c, out_vr, n_out, out_val)
+                            status = get_real(*get_args)
                             if status:
-                                check(status, s, "fmi2GetReal")
+                                check(status, s, s.api.get_real)
                 else:
-                    for s, set_real, get_real, do_step, c, n_in, in_vr, in_val, in_np, in_src, n_out, out_vr, out_val in step_ops:
+                    for s, set_real, set_args, get_real, get_args, do_step, c, tail, n_in, in_np, in_src, n_out, stop \
+                            in step_ops:
                         if n_in:
                             take(y, in_src, out=in_np, mode="clip")
-                            status = set_real(c, in_vr, n_in, in_val)
+                            status = set_real(*set_args)
                             if status:
-                                check(status, s, "fmi2SetReal")
-                        status = do_step(c, t, h, 1)
-                        if status:
-                            check(status, s, "fmi2DoStep")
+                                check(status, s, s.api.set_real)
+                        status = do_step(c, t, h, *tail)
+                        if status or stop.value:
+                            check_step(status, s)
                         if n_out:
-                            status = get_real(c, out_vr, n_out, out_val)
+                            status = get_real(*get_args)
                             if status:
-                                check(status, s, "fmi2GetReal")
+                                check(status, s, s.api.get_real)
                 k += 1
                 self.steps_done = k
         finally:
@@ -565,8 +692,8 @@ class Master:
         if progress is not None:
             progress(t0 + n_steps * h)
         for slave in self.slaves.values():
-            fmu = slave.fmu
-            self._call(slave, "fmi2Terminate", fmu.fmi2Terminate, fmu.component)
+            fmu, api = slave.fmu, slave.api
+            self._call(slave, api.terminate, getattr(fmu, api.terminate), fmu.component)
             slave.state = "terminated"
         self._report_logged_errors()
         return self.results("completed")
@@ -590,6 +717,7 @@ class Master:
             "sim_seconds_per_wall_second": simulated / wall if wall > 0 else None,
             "fmu_warnings": self.warning_count,
             "step_order": self.schedule.step_order,
+            "fmi_versions": {name: f"{slave.api.fmi}.0" for name, slave in self.slaves.items()},
             "parameters": self.system.parameter_values,
         }
         return self.recorder.results(metrics)

@@ -126,6 +126,7 @@ class Variable:
     name: str
     value_reference: int
     type: str                       # "Real" | "Integer" | "Boolean" | "String" | "Enumeration"
+                                    # (FMI 3.0 Float64 -> "Real", Int32 -> "Integer"; see read_interface)
     causality: str                  # "input" | "output" | "parameter" | "local" | ...
     variability: str
     unit: str | None
@@ -411,13 +412,25 @@ def _load_raw(path: Path, chain: tuple[Path, ...] = ()) -> _RawScenario:
 
 _md_cache: dict[tuple[str, int, int], tuple[Any, dict[str, Variable], dict[str, tuple[str, ...]]]] = {}
 
+FMI_VERSIONS = ("2.0", "3.0")       # modelDescription fmiVersion values the master runs
+#: FMI 3.0 type -> the FMI 2.0 type of the same C type (fmi3Float64 = fmi2Real = double, fmi3Int32 =
+#: fmi2Integer = int); Boolean, String and Enumeration keep their names.
+FMI3_TYPES = {"Float64": "Real", "Int32": "Integer"}
+
 
 def read_interface(fmu: Path):
     """modelDescription of an FMU file -> (model_description, variables by name, output dependencies).
 
     Cached per file (path, size, modification time). An output without a ``dependencies``
-    attribute depends on every input (FMI 2.0, section 2.2.8), so an FMU that declares
-    nothing is treated as direct feedthrough.
+    attribute depends on every input (FMI 2.0, section 2.2.8; FMI 3.0, section 2.4.8), so an
+    FMU that declares nothing is treated as direct feedthrough.
+
+    FMI 3.0 types are given the FMI 2.0 names of the same C types (``FMI3_TYPES``: Float64 ->
+    Real, Int32 -> Integer), so that connections, units, parameter values and recording
+    validate as for FMI 2.0 and the master knows which getter and setter to call; the other
+    FMI 3.0 types (Float32, Int8 .. UInt64, Binary, Clock) keep their names and cannot be
+    connected, recorded or set. The independent variable ``time`` of an FMI 3.0 FMU has
+    causality "independent" and takes part in nothing.
     """
     stat = fmu.stat()
     key = (str(fmu.resolve()), stat.st_size, stat.st_mtime_ns)
@@ -429,7 +442,8 @@ def read_interface(fmu: Path):
         unit = v.unit
         if unit is None and v.declaredType is not None:
             unit = getattr(v.declaredType, "unit", None)
-        variables[v.name] = Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
+        kind = FMI3_TYPES.get(v.type, v.type) if md.fmiVersion.startswith("3.") else v.type
+        variables[v.name] = Variable(v.name, v.valueReference, kind, v.causality, v.variability,
                                      unit, v.start, v.description)
     inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
     dependencies = {}
@@ -446,16 +460,19 @@ def read_interface(fmu: Path):
     return _md_cache[key]
 
 
-def default_fmu_dirs() -> list[Path]:
+def default_fmu_dirs(fmi: int = 2) -> list[Path]:
     """Where FMUs named by a relative path are looked for after the scenario's folder.
 
-    ``$QUADROTOR_FMU_DIR`` (os.pathsep-separated) if set, else the build folder of
-    build_fmus.py (``<repository>/build/fmus``).
+    FMI 2.0 (``fmi=2``): ``$QUADROTOR_FMU_DIR`` (os.pathsep-separated) if set, else the build
+    folder of build_fmus.py (``<repository>/build/fmus``). FMI 3.0 (``fmi=3``):
+    ``$QUADROTOR_FMU3_DIR`` if set, else ``<repository>/build/fmus3`` (``build_fmus.py --fmi 3``).
     """
-    env = os.environ.get("QUADROTOR_FMU_DIR")
+    if fmi not in (2, 3):
+        raise ValueError(f"fmi must be 2 or 3, got {fmi!r}")
+    env = os.environ.get("QUADROTOR_FMU_DIR" if fmi == 2 else "QUADROTOR_FMU3_DIR")
     if env:
         return [Path(p) for p in env.split(os.pathsep) if p]
-    return [REPO_ROOT / "build" / "fmus"]
+    return [REPO_ROOT / "build" / ("fmus" if fmi == 2 else "fmus3")]
 
 
 def _resolve_fmu(text: str, folder: Path, fmu_dirs: list[Path]) -> tuple[Path | None, list[Path]]:
@@ -477,6 +494,8 @@ def convert_value(variable: Variable, value: Any) -> Any:
     Raises ValueError with a user-facing message.
     """
     kind = variable.type
+    if kind not in ("Real", "Integer", "Enumeration", "Boolean", "String"):
+        raise ValueError(f"has type {kind}, which cannot be set from a scenario")
     if isinstance(value, str):
         text = value.strip()
         if kind == "Real":
@@ -530,7 +549,7 @@ def load_system(scenario: str | os.PathLike, *,
                 stop_time: float | None = None, step: float | None = None,
                 algorithm: str | None = None, output_interval: float | None = None,
                 record: list[str] | None = None,
-                fmu_dirs: Iterable[os.PathLike] | None = None) -> System:
+                fmu_dirs: Iterable[os.PathLike] | None = None, fmi: int = 2) -> System:
     """Read, merge and validate a scenario; raise ConfigurationError listing every problem.
 
     scenario        shipped scenario name (``"paper-ideal"``) or path of a TOML file
@@ -539,12 +558,15 @@ def load_system(scenario: str | os.PathLike, *,
     stop_time, step, algorithm, output_interval, record
                     override the scenario's ``[experiment]`` (s, s, name, s, column names)
     fmu_dirs        folders searched for relative FMU paths after the scenario's folder
-                    (default: ``default_fmu_dirs()``)
+                    (default: ``default_fmu_dirs(fmi)``)
+    fmi             2 or 3: which build folder ``default_fmu_dirs`` gives (build/fmus or
+                    build/fmus3); an FMU found elsewhere runs as the FMI version it is (FMI 2.0
+                    and 3.0 co-simulation FMUs may be mixed in one system)
     """
     path = resolve_scenario(scenario)
     raw = _load_raw(path)
     problems = list(raw.problems)
-    dirs = [Path(d) for d in fmu_dirs] if fmu_dirs is not None else default_fmu_dirs()
+    dirs = [Path(d) for d in fmu_dirs] if fmu_dirs is not None else default_fmu_dirs(fmi)
 
     def problem(message, instance=None, variable=None, file=path):
         problems.append(Problem(message, file, instance, variable))
@@ -584,8 +606,9 @@ def load_system(scenario: str | os.PathLike, *,
         except Exception as exc:    # fmpy raises plain Exceptions for bad zips and invalid XML
             problem(f"cannot read modelDescription of '{fmu}': {exc}", ri.name, file=ri.file)
             continue
-        if md.fmiVersion != "2.0":
-            problem(f"'{fmu.name}' is an FMI {md.fmiVersion} FMU; this master runs FMI 2.0", ri.name, file=ri.file)
+        if md.fmiVersion not in FMI_VERSIONS:
+            problem(f"'{fmu.name}' is an FMI {md.fmiVersion} FMU; this master runs FMI 2.0 and 3.0",
+                    ri.name, file=ri.file)
             continue
         if md.coSimulation is None:
             problem(f"'{fmu.name}' has no Co-Simulation interface", ri.name, file=ri.file)
