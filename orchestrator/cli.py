@@ -45,6 +45,12 @@ def _add_experiment_options(p: argparse.ArgumentParser) -> None:
                    help="also look for FMUs here (before the build folder; repeatable)")
     p.add_argument("--no-build", action="store_true",
                    help="do not call build_fmus.ensure_built() before running")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="FMI version of the project's FMUs: 2 (default) looks up the scenario's FMUs in "
+                        "build/fmus, 3 in build/fmus3 (the FMI 3.0 variants, built by build_fmus.py --fmi 3, "
+                        "which ensure_built does first unless --no-build; $QUADROTOR_FMU3_DIR replaces that "
+                        "folder as $QUADROTOR_FMU_DIR does build/fmus). FMUs found in the scenario's folder or "
+                        "in --fmu-dir run as the version they are, so FMI 2.0 and 3.0 FMUs can be mixed")
     p.add_argument("--no-plot", action="store_true", help="do not draw figures after the run")
     p.add_argument("--format", choices=FORMATS, default="png", help="figure format (default: png)")
 
@@ -148,17 +154,19 @@ def main(argv: list[str] | None = None) -> int:
 # --------------------------------------------------------------------------- helpers
 
 def _fmu_dirs(args) -> list[Path]:
-    """--fmu-dir folders, then the folder build_fmus.ensure_built() fills, then the defaults."""
+    """--fmu-dir folders, then the folder build_fmus.ensure_built() fills, then the defaults
+    (of the FMI version ``--fmi``)."""
+    fmi = getattr(args, "fmi", 2)
     dirs = list(args.fmu_dir)
     if not args.no_build:
-        dirs += _ensure_built()
-    for d in default_fmu_dirs():
+        dirs += _ensure_built(fmi)
+    for d in default_fmu_dirs(fmi):
         if d not in dirs:
             dirs.append(d)
     return dirs
 
 
-def _ensure_built() -> list[Path]:
+def _ensure_built(fmi: int = 2) -> list[Path]:
     try:
         build_fmus = importlib.import_module("build_fmus")
     except ImportError:
@@ -171,7 +179,8 @@ def _ensure_built() -> list[Path]:
                   " using the FMUs as found", file=sys.stderr)
             return []
     try:
-        built = build_fmus.ensure_built()
+        # FMI 2.0: called as before fmi existed (an ensure_built without that argument still works)
+        built = build_fmus.ensure_built(fmi=fmi) if fmi != 2 else build_fmus.ensure_built()
     except Exception as exc:
         print(f"warning: building the FMUs failed ({exc}); using the FMUs as found", file=sys.stderr)
         return []
