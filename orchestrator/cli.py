@@ -32,7 +32,8 @@ def _error(message: str) -> None:
 
 def _add_experiment_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", metavar="SCENARIO",
-                   help="shipped scenario name (see 'list') or path of a scenario TOML file")
+                   help="shipped scenario name (see 'list') or path of a scenario TOML file, an SSP 1.0 "
+                        "archive (.ssp) or an .ssd file next to the FMUs it names")
     p.add_argument("--stop-time", type=float, metavar="T", help="stop time, s (default: the scenario's)")
     p.add_argument("--step", type=float, metavar="H", help="master step, s (default: the scenario's, else 1e-3)")
     p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), help="master algorithm (default: the scenario's)")
@@ -53,6 +54,25 @@ def _add_experiment_options(p: argparse.ArgumentParser) -> None:
                         "in --fmu-dir run as the version they are, so FMI 2.0 and 3.0 FMUs can be mixed")
     p.add_argument("--no-plot", action="store_true", help="do not draw figures after the run")
     p.add_argument("--format", choices=FORMATS, default="png", help="figure format (default: png)")
+
+
+def _add_system_options(p: argparse.ArgumentParser, algorithm: bool = True) -> None:
+    """The options that make a System (for export-ssp and cross-check)."""
+    p.add_argument("scenario", metavar="SCENARIO",
+                   help="shipped scenario name (see 'list') or path of a scenario TOML, .ssp or .ssd file")
+    p.add_argument("--stop-time", type=float, metavar="T", help="stop time, s (default: the scenario's)")
+    p.add_argument("--step", type=float, metavar="H", help="master step, s (default: the scenario's, else 1e-3)")
+    if algorithm:
+        p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"),
+                       help="master algorithm (default: the scenario's)")
+    p.add_argument("--output-interval", type=float, metavar="DT",
+                   help="recording interval, s, a multiple of the step (default: the scenario's)")
+    p.add_argument("--set", action="append", default=[], metavar="INSTANCE.PARAM=VALUE", dest="overrides",
+                   help="override a parameter, e.g. --set controller.eps1=0.4 (repeatable)")
+    p.add_argument("--fmu-dir", action="append", type=Path, default=[], metavar="DIR",
+                   help="also look for FMUs here (before the build folder; repeatable)")
+    p.add_argument("--no-build", action="store_true",
+                   help="do not call build_fmus.ensure_built() first")
 
 
 def _float_list(text: str) -> list[float]:
@@ -122,6 +142,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance (default: 1e-10)")
     p.add_argument("--atol", type=float, default=1e-12, help="absolute tolerance (default: 1e-12)")
     p.set_defaults(handler=cmd_reference)
+
+    p = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (.ssp)",
+                       description="Write the scenario (with --set overrides and experiment options applied) "
+                                   "as an SSP 1.0 archive: SystemStructure.ssd (components, connectors, "
+                                   "connections, units, parameter values, default experiment) and the FMUs "
+                                   "under resources/. 'run' accepts the archive (or an extracted .ssd) as "
+                                   "its SCENARIO.")
+    _add_system_options(p)
+    p.add_argument("out_path", type=Path, metavar="OUT.ssp", help="archive to write")
+    p.add_argument("--parameter-values", choices=("inline", "ssv"), default="inline",
+                   help="parameter sets inline in the SSD (default) or as resources/<instance>.ssv files")
+    p.set_defaults(handler=cmd_export_ssp)
+
+    p = sub.add_parser("cross-check", help="run a scenario in another FMI master and compare",
+                       description="Export the scenario to SSP, run it in another co-simulation master "
+                                   "(libcosim, ecos, fmpy.ssp) and in this orchestrator, both Jacobi at the "
+                                   "same step, and print the largest position difference; also against a "
+                                   "replica of the tool's calling order (see orchestrator.interop).")
+    _add_system_options(p, algorithm=False)
+    p.add_argument("--tool", choices=("libcosim", "ecos", "fmpy-ssp", "all"), default="all",
+                   help="the other master (default: all three)")
+    p.add_argument("--no-replica", action="store_true",
+                   help="skip the replica of the tool's calling order (plain Jacobi on fmpy)")
+    p.add_argument("--keep", type=Path, metavar="DIR", help="keep the exported .ssp in this folder")
+    p.set_defaults(handler=cmd_cross_check)
 
     p = sub.add_parser("plot", help="draw the figures of a run or sweep folder",
                        description="Draw the figures of a results folder (a run's, or a sweep's with "
@@ -432,3 +477,45 @@ def cmd_list(args) -> int:
         kind = f" [sweep, {points} points]" if points else ""
         print(f"{name:<{width}}  {description}{kind}")
     return EXIT_OK
+
+
+def cmd_export_ssp(args) -> int:
+    from .ssp import export_ssp
+
+    system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=_fmu_dirs(args),
+                         stop_time=args.stop_time, step=args.step, algorithm=args.algorithm,
+                         output_interval=args.output_interval)
+    try:
+        path = export_ssp(system, args.out_path, parameter_values=args.parameter_values)
+    except OSError as exc:
+        _error(f"cannot write {args.out_path}: {exc.strerror or exc}")
+        return EXIT_FAILED
+    if not args.quiet:
+        print(f"{system.name}: {len(system.instances)} components, {len(system.connections)} connections,"
+              f" {sum(len(i.parameters) + len(i.start_values) for i in system.instances.values())} parameter"
+              f" values -> {path} (validates against SSP 1.0)")
+    return EXIT_OK
+
+
+def cmd_cross_check(args) -> int:
+    from .interop import TOOLS, ToolError, ToolUnavailable, cross_check
+    from .master import SimulationError
+
+    system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=_fmu_dirs(args),
+                         stop_time=args.stop_time, step=args.step, algorithm="jacobi",
+                         output_interval=args.output_interval)
+    tools = TOOLS if args.tool == "all" else (args.tool,)
+    status = EXIT_OK
+    for tool in tools:
+        try:
+            result = cross_check(system, tool, replica=not args.no_replica, work_dir=args.keep)
+        except ToolUnavailable as exc:
+            _error(f"{tool}: not available: {exc}")
+            status = EXIT_FAILED
+            continue
+        except (ToolError, SimulationError) as exc:
+            _error(f"{tool}: {exc}")
+            status = EXIT_FAILED
+            continue
+        print(result.summary())
+    return status

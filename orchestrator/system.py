@@ -311,6 +311,7 @@ class _RawScenario:
     experiment: dict
     sweep: dict
     problems: list[Problem]
+    name: str | None = None     # the system's name if the file gives one (SSP), else the file's stem
 
 
 def _load_raw(path: Path, chain: tuple[Path, ...] = ()) -> _RawScenario:
@@ -552,7 +553,8 @@ def load_system(scenario: str | os.PathLike, *,
                 fmu_dirs: Iterable[os.PathLike] | None = None, fmi: int = 2) -> System:
     """Read, merge and validate a scenario; raise ConfigurationError listing every problem.
 
-    scenario        shipped scenario name (``"paper-ideal"``) or path of a TOML file
+    scenario        shipped scenario name (``"paper-ideal"``), path of a TOML file, or of an SSP 1.0
+                    ``.ssp`` archive / ``.ssd`` file (read by ``orchestrator.ssp.read_ssp``)
     parameters      overrides ``{"instance.parameter": value}`` or ``["instance.parameter=value", ...]``
                     (values may be text, as from ``--set``; converted by the variable's type)
     stop_time, step, algorithm, output_interval, record
@@ -564,7 +566,11 @@ def load_system(scenario: str | os.PathLike, *,
                     and 3.0 co-simulation FMUs may be mixed in one system)
     """
     path = resolve_scenario(scenario)
-    raw = _load_raw(path)
+    if path.suffix.lower() in (".ssp", ".ssd"):
+        from .ssp import read_ssp
+        raw = read_ssp(path)
+    else:
+        raw = _load_raw(path)
     problems = list(raw.problems)
     dirs = [Path(d) for d in fmu_dirs] if fmu_dirs is not None else default_fmu_dirs(fmi)
 
@@ -688,7 +694,7 @@ def load_system(scenario: str | os.PathLike, *,
         raise ConfigurationError(problems, path)
     for w in warnings:
         log.warning(w)
-    return System(path.stem, raw.description, path, instances, connections, experiment, sweep, warnings,
+    return System(raw.name or path.stem, raw.description, path, instances, connections, experiment, sweep, warnings,
                   sweep_cases)
 
 
