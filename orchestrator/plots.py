@@ -271,7 +271,8 @@ def figure_time_scales(res, title: str = "") -> Figure:
     ax.set_ylabel("state norm [-] (mixed units)")
     ax.legend(loc="upper right")
     ax.grid(alpha=0.3, which="both")
-    ax.set_title(f"{title}: time-scale state norms (Fig. 6)" if title else "time-scale state norms (Fig. 6)")
+    which = "Fig. 10" if _is_practical(res) else "Fig. 6"
+    ax.set_title(f"{title}: time-scale state norms ({which})" if title else f"time-scale state norms ({which})")
     return fig
 
 
