@@ -344,6 +344,23 @@ def _write_statistics_csv(path: Path, statistics: list[dict]) -> None:
             writer.writerow(row)
 
 
+EPSILONS = ("controller.eps1", "controller.eps2")
+
+
+def _write_decay_table(out: Path, grid: Mapping[str, list], rows: list[dict]) -> None:
+    """decay_table.md: the §13(b) time scales per (eps1, eps2) point, when the grid has both."""
+    if not all(key in grid for key in EPSILONS):
+        return
+    from .metrics import decay_table
+
+    table = [(row["parameters"][EPSILONS[0]], row["parameters"][EPSILONS[1]],
+              row["metrics"] if row["status"] == "completed" else {}) for row in rows]
+    failed = [f"- {row['folder']}: {row['error']}" for row in rows if row["status"] != "completed"]
+    text = decay_table(table) + ("\nRuns that did not complete (their cells are empty):\n\n"
+                                 + "\n".join(failed) + "\n" if failed else "")
+    (out / "decay_table.md").write_text(text)
+
+
 def write_summary(out: Path, scenario: str, grid: Mapping[str, list], rows: list[dict], *,
                   case: str | None = None, case_parameters: Mapping[str, Any] | None = None,
                   cases: Mapping[str, Mapping[str, Any]] | None = None) -> None:
@@ -368,6 +385,7 @@ def write_summary(out: Path, scenario: str, grid: Mapping[str, list], rows: list
             if key not in _SUMMARY_SKIP and key not in metric_keys and (
                     value is None or isinstance(value, (int, float, bool, str))):
                 metric_keys.append(key)
+    _write_decay_table(out, grid, rows)
     with open(out / "summary.csv", "w", newline="") as f:
         writer = csv.writer(f)
         with_case = any(row.get("case") is not None for row in rows) and case is None
