@@ -101,6 +101,15 @@ class CrossCheck:
     max_difference: dict[str, float]          # per column, tool vs orchestrator
     max_position_difference_plain: float | None = None   # tool vs plain_jacobi replica of its calling order, m
     wall_time_s: dict[str, float] = field(default_factory=dict)
+    tool_run: Trajectories | None = field(default=None, repr=False)
+    orchestrator_run: Trajectories | None = field(default=None, repr=False)
+
+    def max_position_difference_after(self, t: float) -> float:
+        """max |position difference| over the communication points at or after ``t`` (s), m."""
+        keep = self.tool_run.time >= t - 1e-9 * self.step
+        a = np.column_stack([self.tool_run[c][keep] for c in self.position_columns])
+        b = np.column_stack([self.orchestrator_run[c][keep] for c in self.position_columns])
+        return float(np.max(np.abs(a - b))) if a.size else 0.0
 
     def summary(self) -> str:
         lines = [f"{self.scenario}, {self.stop_time:g} s at a {self.step:g} s step, Jacobi:",
@@ -502,5 +511,6 @@ def cross_check(system, tool: str, *, columns: list[str] | None = None, replica:
         max_difference={c: max_difference(theirs, ours, [c]) for c in columns},
         max_position_difference_plain=max_difference(theirs, plain, positions) if plain is not None else None,
         wall_time_s={"orchestrator": ours.wall_time_s, tool: theirs.wall_time_s,
-                     **({"plain Jacobi": plain.wall_time_s} if plain is not None else {})})
+                     **({"plain Jacobi": plain.wall_time_s} if plain is not None else {})},
+        tool_run=theirs, orchestrator_run=ours)
     return result
