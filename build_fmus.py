@@ -18,7 +18,8 @@ The packaging is done here rather than by ``pythonfmu build``, for these reasons
   ``qfmi_<Name>_<hash8>_<module>``, where hash8 is a content hash of those sources, and the
   ``quadmodel`` / ``fmu_support`` imports in the shipped files are rewritten to match.
 - A complete modelDescription.xml: units with SI base-unit exponents, ModelStructure with
-  output dependencies (all inputs for a direct-feedthrough block, none otherwise) and
+  output dependencies (none without direct feedthrough; with it the block's
+  ``OUTPUT_DEPENDENCIES`` where it declares them, e.g. one channel each, else all inputs) and
   InitialUnknowns, the capability flags this project's FMUs honour
   (needsExecutionTool="false", FMU state get/set/serialize "true").
 - Reproducible bytes: the GUID is derived from the content, generationDateAndTime comes
@@ -631,10 +632,13 @@ def _model_description(instance, model_name: str, script: Path) -> ET.Element:
     root.remove(root.find("ModelStructure"))
     structure = ET.SubElement(root, "ModelStructure")
     if outputs:
-        dependencies = " ".join(map(str, inputs)) if instance.DIRECT_FEEDTHROUGH else ""
+        name_of = {index: name for name, index in index_of.items()}
+        depends = _output_dependencies(instance, [name_of[i] for i in outputs], [name_of[i] for i in inputs],
+                                       script)
         outputs_element = ET.SubElement(structure, "Outputs")
         initial_element = ET.Element("InitialUnknowns")
         for index in outputs:
+            dependencies = " ".join(str(index_of[name]) for name in depends[name_of[index]])
             ET.SubElement(outputs_element, "Unknown", {"index": str(index), "dependencies": dependencies})
             # No dependencies attribute: an initial unknown may depend on every known.
             ET.SubElement(initial_element, "Unknown", {"index": str(index)})
@@ -717,13 +721,36 @@ def _model_description3(instance, model_name: str, script: Path) -> ET.Element:
 
     root.remove(root.find("ModelStructure"))
     structure = ET.SubElement(root, "ModelStructure")
-    dependencies = " ".join(inputs) if instance.DIRECT_FEEDTHROUGH else ""
+    name_of = {variable.get("valueReference"): variable.get("name") for variable in variables}
+    vr_of = {name: vr for vr, name in name_of.items()}
+    depends = _output_dependencies(instance, [name_of[vr] for vr in outputs], [name_of[vr] for vr in inputs], script)
     for vr in outputs:
+        dependencies = " ".join(vr_of[name] for name in depends[name_of[vr]])
         ET.SubElement(structure, "Output", {"valueReference": vr, "dependencies": dependencies})
     for vr in outputs:
         # No dependencies attribute: an initial unknown may depend on every known.
         ET.SubElement(structure, "InitialUnknown", {"valueReference": vr})
     return root
+
+
+def _output_dependencies(instance, outputs: list[str], inputs: list[str], script: Path) -> dict[str, list[str]]:
+    """The inputs each output depends on directly (ModelStructure ``dependencies``).
+
+    Without direct feedthrough: none. With it: ``OUTPUT_DEPENDENCIES`` of the block
+    (``{output: (input, ...)}``, e.g. ``f1 -> (f1_in,)`` for a block that passes each signal
+    through on its own channel) where it declares one, else every input.
+    """
+    if not instance.DIRECT_FEEDTHROUGH:
+        return {name: [] for name in outputs}
+    declared = getattr(type(instance), "OUTPUT_DEPENDENCIES", None)
+    if declared is None:
+        return {name: list(inputs) for name in outputs}
+    unknown = sorted(set(declared) - set(outputs)) + sorted({i for deps in declared.values() for i in deps} - set(inputs))
+    missing = sorted(set(outputs) - set(declared))
+    if unknown or missing:
+        raise BuildError(f"{_show(script)}: OUTPUT_DEPENDENCIES names unknown variables {unknown}"
+                         f" or leaves outputs out {missing}")
+    return {name: [i for i in inputs if i in declared[name]] for name in outputs}
 
 
 def _base_unit_exponents(unit: str) -> dict[str, int]:

@@ -94,9 +94,11 @@ class QuadFmuSlave(Fmi2Slave):
     """Base class of the project's co-simulation FMUs (see the module docstring).
 
     Class attributes a block sets:
-        DIRECT_FEEDTHROUGH: True when every output depends on every input at the same time
-            instant (declared in ModelStructure); the output getters then call
-            ``compute_outputs`` whenever inputs or parameters changed since the last call.
+        DIRECT_FEEDTHROUGH: True when outputs depend on inputs at the same time instant
+            (declared in ModelStructure); the output getters then call ``compute_outputs``
+            whenever inputs or parameters changed since the last call.
+        OUTPUT_DEPENDENCIES: optional, with DIRECT_FEEDTHROUGH: ``{output: (input, ...)}``, the
+            inputs each output depends on (build_fmus declares them; default: every input).
         STATE_ATTRIBUTES: names of attributes that are not FMI variables but belong to the
             FMU state (lists of floats, ``random.Random``, ...). Get/set FMU state saves deep
             copies of them; a ``random.Random`` is saved with ``getstate`` and restored in

@@ -18,6 +18,8 @@ class Saturation(QuadFmuSlave):
     description = ("Rotor force saturation of Gonzalez-Vazquez & Moreno-Valenzuela (2013), Section 6, Fig. 8: "
                    "each force clipped to [f_min, f_max]")
     DIRECT_FEEDTHROUGH = True
+    # each output on its own channel: <name> depends on <name>_in only
+    OUTPUT_DEPENDENCIES = {name: (name + "_in",) for name in FORCE_NAMES}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

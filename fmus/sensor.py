@@ -54,6 +54,8 @@ class Sensor(QuadFmuSlave):
     description = ("Sensor of Gonzalez-Vazquez & Moreno-Valenzuela (2013), Section 6, Fig. 8: the true state "
                    "sampled at sample_rate, plus bounded uniform noise, held between samples")
     DIRECT_FEEDTHROUGH = True
+    # each output on its own channel: <name> depends on <name>_in only
+    OUTPUT_DEPENDENCIES = {name: (name + "_in",) for name in STATE_NAMES}
     STATE_ATTRIBUTES = ("_rng", "_index", "_taken_at", "_unit")
 
     def __init__(self, **kwargs):

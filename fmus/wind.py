@@ -19,6 +19,8 @@ class Wind(QuadFmuSlave):
     description = ("Wind disturbance of Gonzalez-Vazquez & Moreno-Valenzuela (2013), Section 6, Fig. 8: "
                    "a sinusoidal force added to every rotor force along the thrust")
     DIRECT_FEEDTHROUGH = True
+    # each output on its own channel: <name> depends on <name>_in only
+    OUTPUT_DEPENDENCIES = {name: (name + "_in",) for name in FORCE_NAMES}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

@@ -136,8 +136,15 @@ def test_model_description_matches_the_declarations(built, name):
     inputs = [v for v in md.modelVariables if v.causality == "input"]
     outputs = [v for v in md.modelVariables if v.causality == "output"]
     assert [u.variable for u in md.outputs] == outputs
-    expected = inputs if instance.DIRECT_FEEDTHROUGH else []
-    assert all(u.dependencies == expected for u in md.outputs)
+    declared_deps = getattr(type(instance), "OUTPUT_DEPENDENCIES", None)
+    for u in md.outputs:
+        if not instance.DIRECT_FEEDTHROUGH:
+            expected = []
+        elif declared_deps is None:
+            expected = inputs
+        else:
+            expected = [v for v in inputs if v.name in declared_deps[u.variable.name]]
+        assert u.dependencies == expected, u.variable.name
     assert [u.variable for u in md.initialUnknowns] == outputs
 
 

@@ -220,8 +220,9 @@ def test_blocks_are_built_validate_and_follow_the_interface(real_fmus):
             if variable.type == "Real":
                 assert variable.unit == (unit or None)
         for unknown in md.outputs:
+            # each signal on its own channel: <name> depends on <name>_in only
             deps = [v.name for v in unknown.dependencies or []]
-            assert deps == (list(inputs) if feedthrough else []), (name, unknown.variable.name)
+            assert deps == ([unknown.variable.name + "_in"] if feedthrough else []), (name, unknown.variable.name)
 
 
 def test_parameter_defaults_are_the_papers():
