@@ -74,6 +74,15 @@ _TYPE_ELEMENTS = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "S
                   "Enumeration": "Enumeration"}
 
 
+def _ssp_type(fmi_type: str) -> str:
+    """The SSP 1.0 type of an FMI 2.0 or 3.0 variable type (``Float64`` -> ``Real``, ``Int32`` -> ``Integer``)."""
+    if fmi_type.startswith("Float"):
+        return "Real"
+    if fmi_type.startswith(("Int", "UInt")):
+        return "Integer"
+    return fmi_type if fmi_type in _TYPE_ELEMENTS else "String"
+
+
 # --------------------------------------------------------------------------- schema
 
 def _schema_dir() -> Path:
@@ -191,17 +200,18 @@ def _parameter_set(name: str, values: dict[str, Any], variables: dict, units: di
     used = []
     for var_name, value in values.items():
         var = variables[var_name]
+        kind = _ssp_type(var.type)
         parameter = etree.SubElement(parameters, f"{_SSV}Parameter", name=var_name)
-        if var.type == "Real":
+        if kind == "Real":
             attrib = {"value": _xml_double(value)}
             if var.unit:
                 attrib["unit"] = var.unit
                 if var.unit not in used:
                     used.append(var.unit)
             etree.SubElement(parameter, f"{_SSV}Real", attrib)
-        elif var.type in ("Integer", "Enumeration"):
+        elif kind in ("Integer", "Enumeration"):
             etree.SubElement(parameter, f"{_SSV}Integer", value=str(int(value)))
-        elif var.type == "Boolean":
+        elif kind == "Boolean":
             etree.SubElement(parameter, f"{_SSV}Boolean", value="true" if value else "false")
         else:
             etree.SubElement(parameter, f"{_SSV}String", value=str(value))
@@ -265,19 +275,20 @@ def system_structure(system, *, parameter_values: str = "inline") -> tuple[etree
             connector = etree.SubElement(connectors, f"{_SSD}Connector", name=var.name, kind=kind)
             if var.description:
                 connector.set("description", var.description)
-            if var.type == "Real":
+            ssp_type = _ssp_type(var.type)
+            if ssp_type == "Real":
                 type_el = etree.SubElement(connector, f"{_SSC}Real")
                 if var.unit:
                     type_el.set("unit", var.unit)
                     if var.unit not in used_units:
                         used_units.append(var.unit)
-            elif var.type == "Enumeration":
+            elif ssp_type == "Enumeration":
                 declared = next((v.declaredType for v in inst.model_description.modelVariables
                                  if v.name == var.name), None)
                 etree.SubElement(connector, f"{_SSC}Enumeration",
                                  name=getattr(declared, "name", None) or var.name)
             else:
-                etree.SubElement(connector, f"{_SSC}{_TYPE_ELEMENTS.get(var.type, 'String')}")
+                etree.SubElement(connector, f"{_SSC}{ssp_type}")
         values = {**inst.start_values, **inst.parameters}
         if values:
             bindings = etree.SubElement(component, f"{_SSD}ParameterBindings")
@@ -609,7 +620,7 @@ def _check_connector(connector, inst_name, variables, fmu_name, problem) -> None
     if type_el is None:
         return
     kind_of = etree.QName(type_el).localname
-    if kind_of != var.type:
+    if kind_of != _ssp_type(var.type):
         problem(connector, f"type {kind_of}, but {fmu_name} declares '{name}' as {var.type}", inst_name, name)
     elif kind_of == "Real" and type_el.get("unit") and var.unit and type_el.get("unit") != var.unit:
         problem(connector, f"unit '{type_el.get('unit')}', but {fmu_name} declares '{name}' in '{var.unit}'"

@@ -234,3 +234,11 @@ def test_cli_export_and_run(fmu_dir, tmp_path, capsys):
     capsys.readouterr()
     assert main(["-q", "run", str(broken), "--no-build", "--no-plot", "--out", str(tmp_path / "r2")]) == 2
     assert "broken.ssp" in capsys.readouterr().err
+
+
+def test_fmi3_variable_types_map_to_ssp_types():
+    from orchestrator.ssp import _ssp_type
+
+    assert [_ssp_type(t) for t in ("Float64", "Float32", "Int32", "UInt8", "Real", "Integer", "Boolean",
+                                   "Enumeration", "Binary")] == \
+        ["Real", "Real", "Integer", "Integer", "Real", "Integer", "Boolean", "Enumeration", "String"]
