@@ -112,6 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grid", action="append", default=[], metavar="INSTANCE.PARAM=V1,V2,...",
                    help="values of one parameter (repeatable; replaces the scenario's values for that key)")
     p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: number of CPUs)")
+    p.add_argument("--reference", action="store_true",
+                   help="run the monolithic reference (see 'reference') at each point instead of the "
+                        "co-simulation; ideal scenarios only")
     _add_seed_options(p, required=False)
     p.set_defaults(handler=cmd_sweep)
 
@@ -129,6 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eps1", metavar="E1,E2,...", type=_float_list,
                    help="values of controller.eps1 (default: the scenario's)")
     p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: number of CPUs)")
+    p.add_argument("--reference", action="store_true",
+                   help="run the monolithic reference (see 'reference') at each point instead of the "
+                        "co-simulation; ideal scenarios only")
     _add_seed_options(p, required=True)
     p.set_defaults(handler=cmd_robustness)
 
@@ -380,11 +386,10 @@ def cmd_sweep(args) -> int:
             else:
                 bar.write(f"{row['folder']}: {row['status']}: {row['error']}")
 
-
     try:
         rows = run_sweep(args.scenario, grid, out_dir=out, workers=args.workers, parameters=args.overrides,
                          fmu_dirs=fmu_dirs, seeds=args.seeds, seed_start=args.seed_start,
-                         on_start=start, progress=progress, **_experiment(args))
+                         reference=args.reference, on_start=start, progress=progress, **_experiment(args))
     except KeyboardInterrupt:
         bar.close()
         _error(f"interrupted; finished points and the summary so far written to {out}/")

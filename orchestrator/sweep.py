@@ -102,7 +102,15 @@ def _run_point(task: dict) -> dict:
     try:
         system = load_system(task["scenario"], parameters=task["overrides"],
                              fmu_dirs=task["fmu_dirs"], **task["experiment"])
-        results = run(system, out_dir=task["out_dir"])
+        if task.get("reference"):
+            from .reference import run_reference
+
+            results = run_reference(system, task["out_dir"])
+            if results.metrics["status"] != "completed":
+                raise RuntimeError(f"reference stopped at t = {results.metrics['failure_time']} s: "
+                                   f"{results.metrics['error']}")
+        else:
+            results = run(system, out_dir=task["out_dir"])
         row.update(status="completed", error=None, metrics=results.metrics)
     except SimulationError as exc:
         metrics = exc.results.metrics if exc.results is not None else {}
@@ -119,7 +127,7 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
               output_interval: float | None = None, record: list[str] | None = None,
               fmu_dirs: Iterable[os.PathLike] | None = None,
               seeds: int | Iterable[int] | None = None, seed_start: int = 1,
-              points: list[Mapping[str, Any]] | None = None,
+              points: list[Mapping[str, Any]] | None = None, reference: bool = False,
               on_start: Callable[[int], None] | None = None,
               progress: Callable[[dict], None] | None = None) -> list[dict]:
     """Run every point of ``grid`` (default: the scenario's ``[sweep] grid``; keys given here
@@ -130,6 +138,8 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
     workers      worker processes (default: the number of CPUs; 1: run in this process)
     parameters   overrides applied to every point (``{"i.p": v}`` or ``["i.p=v", ...]``)
     stop_time, step, algorithm, output_interval, record: experiment overrides for every point
+    reference    run the monolithic reference (orchestrator.reference) at each point instead of the
+                 co-simulation (ideal scenarios only)
     seeds        Monte Carlo: a number N (the seeds seed_start .. seed_start + N - 1) or a list
                  of seeds; adds the grid axis ``sensor.seed`` (varying fastest) and the
                  ``statistics`` of the summary (see ``seed_statistics``)
@@ -199,7 +209,8 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
                 folder = f"{case}/{folder}"
             tasks.append(dict(index=len(tasks), folder=folder, point=point, case=case, scenario=str(base.file),
                               overrides={**case_parameters, **parameters, **point}, experiment=experiment,
-                              fmu_dirs=fmu_dirs, out_dir=str(out / folder), log_level=level))
+                              fmu_dirs=fmu_dirs, out_dir=str(out / folder), log_level=level,
+                              reference=reference))
 
     if on_start:
         on_start(len(tasks))
@@ -353,7 +364,7 @@ def _write_decay_table(out: Path, grid: Mapping[str, list], rows: list[dict]) ->
         return
     from .metrics import decay_table
 
-    table = [(row["parameters"][EPSILONS[0]], row["parameters"][EPSILONS[1]],
+    table = [(float(row["parameters"][EPSILONS[0]]), float(row["parameters"][EPSILONS[1]]),
               row["metrics"] if row["status"] == "completed" else {}) for row in rows]
     failed = [f"- {row['folder']}: {row['error']}" for row in rows if row["status"] != "completed"]
     text = decay_table(table) + ("\nRuns that did not complete (their cells are empty):\n\n"
