@@ -39,9 +39,6 @@ own subfolder). E.g. both trajectories of one grid::
 
 Validation reads every FMU's modelDescription.xml (fmpy, cached per file) before anything
 runs and reports every problem at once in one ``ConfigurationError``.
-
-Validation reads every FMU's modelDescription.xml (fmpy, cached per file) before anything
-runs and reports every problem at once in one ``ConfigurationError``.
 """
 from __future__ import annotations
 
