@@ -304,13 +304,10 @@ def test_shipped_scenarios_are_well_formed():
                                       "controller.eps2": [0.5, 1.5, 2.5, 3.5, 4.5]}
 
 
-def test_paper_ideal_validates_against_built_fmus():
-    from orchestrator.system import default_fmu_dirs
-    needed = ("Trajectory.fmu", "Controller.fmu", "Quadrotor.fmu")
-    if not any(all((d / n).is_file() for n in needed) for d in default_fmu_dirs()):
-        pytest.skip("the quadrotor FMUs are not built (python build_fmus.py)")
-    system = load_system("paper-ideal")
+def test_paper_ideal_validates_against_built_fmus(real_fmus):
+    dirs = [next(iter(real_fmus.values())).parent]
+    system = load_system("paper-ideal", fmu_dirs=dirs)
     assert system.warnings == []
     assert system.instances["controller"].feedthrough and not system.instances["plant"].feedthrough
-    sweep = load_system("paper-ideal-sweep")
+    sweep = load_system("paper-ideal-sweep", fmu_dirs=dirs)
     assert sweep.experiment.stop_time == 60.0 and len(sweep.sweep["controller.eps1"]) == 4
