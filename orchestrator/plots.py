@@ -39,9 +39,11 @@ being the columns whose name contains a dot); finally ``name=value`` pairs in th
 
 Sweep figures: ``sweep_errors`` (Fig. 4-like: ||p~|| and ||eta~|| over time) and
 ``sweep_time_scales`` (Figs. 5-6-like: ||x||, ||z||, ||y||), one column per varied parameter
-(at most two, seeds excluded), one colour per value of that parameter; and, when two parameters
-span a grid, ``heatmap_<metric>`` maps of the main metrics of ``metrics.json`` (mean over the
-points of a cell, e.g. over seeds).
+(at most two, seeds excluded), one colour per value of that parameter (for practical sweeps,
+noisy, as a 1 s moving RMS); and, when two parameters span a grid, ``heatmap_<metric>`` maps
+of the main metrics of ``metrics.json`` (mean over the points of a cell, e.g. over seeds) and,
+for practical sweeps, ``sweep_grid_rms``: the RMS of those five quantities over the RMS window
+at every grid point, breakdowns marked.
 """
 from __future__ import annotations
 
@@ -70,7 +72,9 @@ HEATMAP_METRICS = {
     "max_force": "max commanded force [N]",
     "saturated_fraction_any": "fraction of time saturated (any rotor)",
     "force_hf_fraction": "power fraction of f_cmd above 5 Hz",
+    "force_hf_power": "power of f_cmd above 5 Hz per rotor [N²]",
 }
+PRACTICAL_SMOOTHING = 1.0   # s, moving-RMS window of the sweep overlays of noisy (practical) runs
 _FOLDER_KEYS = ("dir", "folder", "path", "name", "point")
 
 
@@ -162,7 +166,9 @@ def _position_error(res):
 
 
 def _orientation_error_norm(res):
-    if "controller.z_norm" in res:
+    """||η~|| [rad]: true (η_d - plant η) when a sensor is in the loop, else the controller's z_norm."""
+    true = all(c in res for c in ("controller.phi_d", "controller.theta_d", "trajectory.psi_d", "plant.phi"))
+    if "controller.z_norm" in res and not ("sensor" in res.instances() and true):
         return res["controller.z_norm"]
     return _norm(res["controller.phi_d"] - res["plant.phi"], res["controller.theta_d"] - res["plant.theta"],
                  res["trajectory.psi_d"] - res["plant.psi"])
@@ -528,12 +534,24 @@ _SWEEP_COLUMNS = (["controller.ex", "controller.ey", "controller.ez", "controlle
                   + [f"trajectory.{a}_d" for a in "xyz"] + ["sensor.x"])
 
 
+def moving_rms(t: np.ndarray, y: np.ndarray, window: float) -> np.ndarray:
+    """Root of the mean of y² over the trailing ``window`` seconds at every sample (fewer samples
+    at the start); non-finite samples count as zero."""
+    y2 = np.where(np.isfinite(y), np.asarray(y, float) ** 2, 0.0)
+    csum = np.concatenate([[0.0], np.cumsum(y2)])
+    first = np.searchsorted(t, t - window + 1e-12, side="left")
+    count = np.arange(1, t.size + 1) - first
+    return np.sqrt((csum[1:] - csum[first]) / np.maximum(count, 1))
+
+
 def figure_sweep_overlay(runs: list[tuple[dict, object]], quantities: list[str], colour_by: list[str],
-                         title: str = "", log: bool = True) -> Figure:
+                         title: str = "", log: bool = True, smooth: float | None = None) -> Figure:
     """Overlay of a quantity over time for every sweep point (rows: quantities; columns: the
     parameter that sets the colour, one colour per value with a legend), as the paper's Figs. 4-6.
 
     ``runs`` = [(parameters, results), ...]; ``quantities`` are keys of ``SWEEP_QUANTITIES``.
+    ``smooth`` [s]: draw the moving RMS over that window instead of the raw signal (for noisy
+    runs, where the raw curves of a grid cover each other).
     """
     columns = colour_by or [None]
     fig = Figure(figsize=(6.5 * len(columns), 2.8 * len(quantities)), layout="constrained")
@@ -550,11 +568,13 @@ def figure_sweep_overlay(runs: list[tuple[dict, object]], quantities: list[str],
                     y = extract(res)
                 except KeyError:
                     continue
+                if smooth:
+                    y = moving_rms(res.time, y, smooth)
                 _line(ax, res.time, y, log=log, lw=0.9, color=colour[parameters.get(parameter)] if parameter
                       else None)
             if log:
                 ax.set_yscale("log")
-            ax.set_ylabel(label)
+            ax.set_ylabel(label if not smooth else f"{label}, {smooth:g} s moving RMS")
             ax.grid(alpha=0.3, which="both")
         if parameter:
             handles = [Line2D([], [], color=colour[v], label=f"{_short(parameter)} = {v:g}") for v in values]
@@ -600,6 +620,64 @@ def plot_heatmap(matrix, row_labels, col_labels, title: str, path, **options) ->
     return _save(figure_heatmap(matrix, row_labels, col_labels, title, **options), path)
 
 
+GRID_QUANTITIES = ("position", "orientation", "x", "z", "y")
+
+
+def figure_sweep_grid(runs: list[tuple[dict, object, dict]], rows: str, cols: str, window: tuple[float, float],
+                      title: str = "") -> Figure:
+    """Across the grid at a glance (practical sweeps, Figs. 9-11): the RMS over ``window`` of
+    ||p~||, ||η~||, ||x||, ||z||, ||y|| against ``cols`` (x axis), one line per value of ``rows``.
+    A run that ended before the window's end (a breakdown) is an "x" on the lower edge, labelled
+    with the time it ended.
+
+    ``runs`` = [(parameters, results, metrics), ...].
+    """
+    r_values = sorted({p[rows] for p, _, _ in runs})
+    cmap = colormaps["viridis"]
+    colour = {v: cmap(0.0 if len(r_values) == 1 else k / (len(r_values) - 1) * 0.9) for k, v in enumerate(r_values)}
+    fig = Figure(figsize=(16, 4.2), layout="constrained")
+    axes = fig.subplots(1, len(GRID_QUANTITIES))
+    a, b = window
+    for ax, quantity in zip(axes, GRID_QUANTITIES):
+        label, extract = SWEEP_QUANTITIES[quantity]
+        broken = []
+        for r in r_values:
+            xs, ys = [], []
+            for parameters, res, metrics in sorted((x for x in runs if x[0][rows] == r), key=lambda x: x[0][cols]):
+                t_end = float(res.time[-1]) if res.time.size else 0.0
+                if t_end < b - 1e-6:
+                    broken.append((parameters[cols], r, t_end))
+                    continue
+                try:
+                    y = extract(res)
+                except KeyError:
+                    continue
+                inside = (res.time >= a - 1e-9) & (res.time <= b + 1e-9) & np.isfinite(y)
+                if inside.any():
+                    xs.append(parameters[cols])
+                    ys.append(float(np.sqrt(np.mean(y[inside] ** 2))))
+            ax.plot(xs, ys, "o-", color=colour[r], lw=1.2, ms=4, label=f"{_short(rows)} = {r:g}")
+        ax.set_yscale("log")
+        # breakdowns: one row of markers per value of ``rows`` along the bottom (axes coordinates)
+        strip = ax.get_xaxis_transform()
+        for x, r, t_end in broken:
+            height = 0.04 + 0.07 * r_values.index(r)
+            ax.plot([x], [height], "x", color=colour[r], ms=7, mew=2, transform=strip)
+            if quantity == GRID_QUANTITIES[0]:
+                ax.annotate(f"{t_end:.2g} s", (x, height), xycoords=strip, textcoords="offset points",
+                            xytext=(5, -3), fontsize=6, color=colour[r])
+        low, high = ax.get_ylim()
+        ax.set_ylim(low / (high / low) ** 0.45, high)      # room for the breakdown rows
+        ax.set_xlabel(cols)
+        ax.set_title(f"RMS of {label}", fontsize=9)
+        ax.grid(alpha=0.3, which="both")
+    handles = [Line2D([], [], color=colour[v], marker="o", label=f"{_short(rows)} = {v:g}") for v in r_values]
+    handles.append(Line2D([], [], color="k", marker="x", ls="", label="broke down (time it ended)"))
+    axes[0].legend(handles=handles, fontsize=7, loc="upper left")
+    fig.suptitle(title or f"RMS over [{a:g}, {b:g}] s across the grid")
+    return fig
+
+
 def _metric_grid(points, rows: str, cols: str, key: str):
     r_values = sorted({p["parameters"][rows] for p in points})
     c_values = sorted({p["parameters"][cols] for p in points})
@@ -631,15 +709,31 @@ def plot_sweep(sweep_dir, fmt: str = "png") -> list[Path]:
     colour_by = varied_parameters(points)[:2]
     runs = [(p["parameters"], read_results(p["dir"] / "results.csv", _SWEEP_COLUMNS)) for p in points]
     out = sweep / "figures"
+    practical = any(_is_practical(res) for _, res in runs)
+    smooth = PRACTICAL_SMOOTHING if practical else None
+    figs = "Figs. 9-10" if practical else "Fig. 4"
     written = [
         _save(figure_sweep_overlay(runs, ["position", "orientation"], colour_by,
-                                   f"{name}: position and orientation errors across the grid (Fig. 4)"),
+                                   f"{name}: position and orientation errors across the grid ({figs})",
+                                   smooth=smooth),
               out / f"sweep_errors.{fmt}"),
         _save(figure_sweep_overlay(runs, ["x", "z", "y"], colour_by,
-                                   f"{name}: slow, medium and fast state norms across the grid (Figs. 5-6)"),
+                                   f"{name}: slow, medium and fast state norms across the grid "
+                                   f"({'Fig. 10' if practical else 'Figs. 5-6'})", smooth=smooth),
               out / f"sweep_time_scales.{fmt}"),
     ]
-    if len(colour_by) == 2 and all(all(k in p["parameters"] for k in colour_by) for p in points):
+    grid = len(colour_by) == 2 and all(all(k in p["parameters"] for k in colour_by) for p in points)
+    if grid and practical:
+        rows, cols = colour_by
+        stop = max(float(res.time[-1]) for _, res in runs if res.time.size)
+        window = next((tuple(p["metrics"]["rms_window"]) for p in points
+                       if p["metrics"] and p["metrics"].get("rms_window") and p["metrics"].get("completed")),
+                      (min(50.0, stop / 3.0), stop))
+        grid_runs = [(par, res, p["metrics"] or {}) for (par, res), p in zip(runs, points)]
+        written.append(_save(figure_sweep_grid(grid_runs, rows, cols, window,
+                                               f"{name}: RMS over [{window[0]:g}, {window[1]:g}] s across the "
+                                               f"grid (x: broke down)"), out / f"sweep_grid_rms.{fmt}"))
+    if grid:
         rows, cols = colour_by
         for key, label in HEATMAP_METRICS.items():
             matrix, r_values, c_values, repeats = _metric_grid(points, rows, cols, key)

@@ -268,3 +268,38 @@ def test_nonoise_flights_reproduce_the_spec_rms(name, spec_rms, fmu_dirs):
     saturated, applied = forces(results, "saturation"), forces(results, "wind")
     assert np.all((saturated >= 0.0) & (saturated <= 1.0))
     assert np.all((applied >= -WIND) & (applied <= 1.0 + WIND))  # lag output in [0, 1] plus the wind
+
+
+# ------------------------------------------------------------------ sweep cases and figures
+
+def test_practical_sweep_runs_both_cases_into_subfolders_and_draws_them(fmu_dirs, tmp_path):
+    from orchestrator.plots import plot_sweep
+
+    out = tmp_path / "ps"
+    rows = run_sweep("practical-sweep", {"controller.eps1": ["0.7", "1.0"], "controller.eps2": ["2.5", "3.5"]},
+                     out_dir=out, workers=1, stop_time=0.3, fmu_dirs=fmu_dirs)
+    assert [(r["case"], r["folder"]) for r in rows][:2] == [
+        ("rf", "rf/000_controller.eps1=0.7_controller.eps2=2.5"), ("rf", "rf/001_controller.eps1=0.7_controller.eps2=3.5")]
+    assert [r["case"] for r in rows] == ["rf"] * 4 + ["helix"] * 4
+    assert rows[4]["folder"] == "helix/000_controller.eps1=0.7_controller.eps2=2.5"
+    assert all(r["status"] == "completed" for r in rows)
+    for case, x0 in (("rf", 0.16), ("helix", 1.7)):
+        summary = json.loads((out / case / "summary.json").read_text())
+        assert summary["case"] == case and len(summary["points"]) == 4
+        assert Results.read(out / case / summary["points"][0]["folder"])["plant.x"][0] == x0
+    top = json.loads((out / "summary.json").read_text())
+    assert list(top["cases"]) == ["rf", "helix"] and len(top["points"]) == 8
+    names = {p.relative_to(out).as_posix() for p in plot_sweep(out)}
+    for case in ("rf", "helix"):
+        assert {f"{case}/figures/sweep_errors.png", f"{case}/figures/sweep_grid_rms.png",
+                f"{case}/figures/heatmap_force_hf_power.png"} <= names
+
+
+def test_moving_rms():
+    from orchestrator.plots import moving_rms
+
+    t = np.arange(0.0, 10.0, 0.01)
+    np.testing.assert_allclose(moving_rms(t, np.full(t.size, -3.0), 1.0), 3.0)
+    y = np.sin(2 * np.pi * 5.0 * t)
+    assert moving_rms(t, y, 1.0)[200:] == pytest.approx(np.full(t.size - 200, math.sqrt(0.5)), abs=2e-3)
+    assert moving_rms(t, y, 1.0)[0] == 0.0
