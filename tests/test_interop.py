@@ -9,7 +9,8 @@ What is asserted, for each tool and scenario (Jacobi, the same step):
   and about halved when the step is halved.
 
 The tools are optional packages: without them these tests skip, unless
-QUADROTOR_REQUIRE_INTEROP=1 (CI; install them with .ci/interop-deps.sh), which turns a
+QUADROTOR_REQUIRE_INTEROP=1 (set by .ci/run; the "test" extra installs the packages and
+.ci/system-deps.sh the libtbb12 that ecos needs), which turns a
 missing tool into a failure. Fast tests fly 0.5 s; the slow ones the README table's 20 s.
 """
 import os
