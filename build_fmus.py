@@ -14,9 +14,10 @@ The packaging is done here rather than by ``pythonfmu build``, for these reasons
 
 - Unique module names. pythonfmu puts each FMU's ``resources/`` first on ``sys.path`` and
   imports by name, so in one process the first loaded ``quadmodel`` would serve every FMU.
-  Here the script, ``fmu_support.py`` and the ``quadmodel`` package are shipped as
-  ``qfmi_<Name>_<hash8>_<module>``, where hash8 is a content hash of those sources, and the
-  ``quadmodel`` / ``fmu_support`` imports in the shipped files are rewritten to match.
+  Here the script, ``fmu_support.py``, ``fmu_block.py`` (the FMI-independent core of its
+  base class) and the ``quadmodel`` package are shipped as ``qfmi_<Name>_<hash8>_<module>``,
+  where hash8 is a content hash of those sources, and the ``quadmodel`` / ``fmu_support`` /
+  ``fmu_block`` imports in the shipped files are rewritten to match.
 - A complete modelDescription.xml: units with SI base-unit exponents, ModelStructure with
   output dependencies (none without direct feedthrough; with it the block's
   ``OUTPUT_DEPENDENCIES`` where it declares them, e.g. one channel each, else all inputs) and
@@ -32,7 +33,8 @@ files), ``resources/slavemodule.txt`` (the script's module name), and the shippe
 
 FMI 3.0 (``fmi=3``): the same scripts, unchanged. ``fmus/fmu_support3.py`` (the FMI 3.0
 twin of ``fmu_support.py``, on pythonfmu3) is shipped as ``<prefix>fmu_support3`` and the
-scripts' ``from fmu_support import`` is rewritten to it. pythonfmu3's wrapper finds the
+scripts' ``from fmu_support import`` is rewritten to it; ``fmu_block.py`` is shipped as
+``<prefix>fmu_block`` as for FMI 2.0 (the prefix differs, the sources do). pythonfmu3's wrapper finds the
 model class by a ``class X(... Fmi3Slave ...):`` line in the module named by
 ``slavemodule.txt``, which a block script does not have (its class derives from
 QuadFmuSlave); so a generated entry module ``<prefix>fmi3_entry.py`` defines
@@ -72,6 +74,9 @@ FMUS_DIR = REPO_ROOT / "fmus"
 QUADMODEL_DIR = FMUS_DIR / "quadmodel"
 SUPPORT_FILE = FMUS_DIR / "fmu_support.py"
 SUPPORT_FILE3 = FMUS_DIR / "fmu_support3.py"
+#: The FMI-version-independent core both support modules import (``from fmu_block import``).
+BLOCK_FILE = FMUS_DIR / "fmu_block.py"
+BLOCK_MODULE = "fmu_block"
 DEFAULT_OUT = REPO_ROOT / "build" / "fmus"
 DEFAULT_OUT3 = REPO_ROOT / "build" / "fmus3"
 
@@ -93,8 +98,9 @@ MANIFEST_NAME = "manifest.json"
 README_NAME = "README.txt"
 LOCK_NAME = ".build.lock"
 
-# The two module names the FMU scripts import by (docs/CONTRACTS.md); shipped renamed.
-SHIPPED_MODULES = ("quadmodel", "fmu_support")
+# The module names the FMU scripts (quadmodel, fmu_support) and the support modules
+# (quadmodel, fmu_block) import by (docs/CONTRACTS.md); shipped renamed.
+SHIPPED_MODULES = ("quadmodel", "fmu_support", BLOCK_MODULE)
 
 # Used when neither SOURCE_DATE_EPOCH nor a git commit time is available.
 FALLBACK_EPOCH = 946684800  # 2000-01-01T00:00:00Z
@@ -166,7 +172,7 @@ def ensure_built(out: str | Path | None = None, names: Iterable[str] | None = No
     """Build what is missing or out of date in ``out`` and return ``{name: FMU path}``.
 
     An FMU is up to date when the manifest records the same hash of its inputs (its script,
-    ``fmu_support.py`` or ``fmu_support3.py``, the ``quadmodel`` package, this file, the
+    ``fmu_support.py`` or ``fmu_support3.py``, ``fmu_block.py``, the ``quadmodel`` package, this file, the
     project and pythonfmu/pythonfmu3 versions) and the FMU file still has the recorded
     content. FMUs whose script does not exist yet are left out of the result. Cheap when
     nothing changed (hashing only). A new commit alone does not make an FMU out of date (its
@@ -369,9 +375,11 @@ def _locked(out: Path) -> Iterator[None]:
 # ---------------------------------------------------------------------------- sources
 def _collect_sources(script: Path, support: Path, quadmodel: Path | None,
                      flavour: _Flavour | None = None) -> list[tuple[str, bytes]]:
-    """The shipped sources as sorted ``(name relative to resources/, bytes)`` before renaming."""
+    """The shipped sources as sorted ``(name relative to resources/, bytes)`` before renaming:
+    the script, the support module, ``fmu_block.py`` and the ``quadmodel`` package."""
     support_name = (flavour or _FLAVOURS[2]).support_module + ".py"
-    sources = [(script.name, script.read_bytes()), (support_name, support.read_bytes())]
+    sources = [(script.name, script.read_bytes()), (support_name, support.read_bytes()),
+               (BLOCK_MODULE + ".py", BLOCK_FILE.read_bytes())]
     if quadmodel is not None and quadmodel.is_dir():
         for path in sorted(quadmodel.rglob("*")):
             relative = path.relative_to(quadmodel)
@@ -393,7 +401,7 @@ def _sources_hash(sources: Sequence[tuple[str, bytes]]) -> str:
 
 
 def _rewrite_imports(source: bytes, filename: str, prefix: str, renames: dict[str, str] | None = None) -> bytes:
-    """Rewrite ``quadmodel`` / ``fmu_support`` imports of one file to the prefixed names.
+    """Rewrite ``quadmodel`` / ``fmu_support`` / ``fmu_block`` imports of one file to the prefixed names.
 
     ``from quadmodel[.sub] import ...`` becomes ``from <prefix>quadmodel[.sub] import ...``;
     ``import quadmodel [as q]`` becomes ``import <prefix>quadmodel as quadmodel|q``. Only
