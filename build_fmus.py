@@ -626,16 +626,7 @@ def _model_description(instance, model_name: str, script: Path) -> ET.Element:
     if unknown_units:
         raise BuildError(f"{_show(script)}: units recorded for undeclared variables {sorted(unknown_units)}")
     if units:
-        definitions = ET.Element("UnitDefinitions")
-        for unit in sorted(set(units.values())):
-            try:
-                exponents = _base_unit_exponents(unit)
-            except ValueError as error:
-                users = sorted(name for name, u in units.items() if u == unit)
-                raise BuildError(f"{_show(script)}: variable(s) {', '.join(users)}: {error}") from None
-            element = ET.SubElement(definitions, "Unit", {"name": unit})
-            ET.SubElement(element, "BaseUnit", {key: str(exponents[key]) for key in _BASE_UNITS if key in exponents})
-        root.insert(list(root).index(cosimulation) + 1, definitions)
+        root.insert(list(root).index(cosimulation) + 1, _unit_definitions(units, script))
 
     root.remove(root.find("ModelStructure"))
     structure = ET.SubElement(root, "ModelStructure")
@@ -716,16 +707,7 @@ def _model_description3(instance, model_name: str, script: Path) -> ET.Element:
     if old_definitions is not None:
         root.remove(old_definitions)
     if units:
-        definitions = ET.Element("UnitDefinitions")
-        for unit in sorted(set(units.values())):
-            try:
-                exponents = _base_unit_exponents(unit)
-            except ValueError as error:
-                users = sorted(name for name, u in units.items() if u == unit)
-                raise BuildError(f"{_show(script)}: variable(s) {', '.join(users)}: {error}") from None
-            element = ET.SubElement(definitions, "Unit", {"name": unit})
-            ET.SubElement(element, "BaseUnit", {key: str(exponents[key]) for key in _BASE_UNITS if key in exponents})
-        root.insert(list(root).index(cosimulation) + 1, definitions)
+        root.insert(list(root).index(cosimulation) + 1, _unit_definitions(units, script))
 
     root.remove(root.find("ModelStructure"))
     structure = ET.SubElement(root, "ModelStructure")
@@ -759,6 +741,20 @@ def _output_dependencies(instance, outputs: list[str], inputs: list[str], script
         raise BuildError(f"{_show(script)}: OUTPUT_DEPENDENCIES names unknown variables {unknown}"
                          f" or leaves outputs out {missing}")
     return {name: [i for i in inputs if i in declared[name]] for name in outputs}
+
+
+def _unit_definitions(units: dict[str, str], script) -> ET.Element:
+    """<UnitDefinitions> with the SI base-unit exponents of every unit in ``units`` (variable -> unit)."""
+    definitions = ET.Element("UnitDefinitions")
+    for unit in sorted(set(units.values())):
+        try:
+            exponents = _base_unit_exponents(unit)
+        except ValueError as error:
+            users = sorted(name for name, u in units.items() if u == unit)
+            raise BuildError(f"{_show(script)}: variable(s) {', '.join(users)}: {error}") from None
+        element = ET.SubElement(definitions, "Unit", {"name": unit})
+        ET.SubElement(element, "BaseUnit", {key: str(exponents[key]) for key in _BASE_UNITS if key in exponents})
+    return definitions
 
 
 def _base_unit_exponents(unit: str) -> dict[str, int]:
