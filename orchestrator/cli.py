@@ -132,9 +132,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eps1", metavar="E1,E2,...", type=_float_list,
                    help="values of controller.eps1 (default: the scenario's)")
     p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: number of CPUs)")
-    p.add_argument("--reference", action="store_true",
-                   help="run the monolithic reference (see 'reference') at each point instead of the "
-                        "co-simulation; ideal scenarios only")
     _add_seed_options(p, required=True)
     p.set_defaults(handler=cmd_robustness)
 
