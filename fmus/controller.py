@@ -8,6 +8,8 @@ with the inputs held. Where the law is singular (mu1 <= 0, tilt beyond 1.5 rad) 
 reports an error naming the condition and the time; it never outputs a clamped or
 non-finite force.
 """
+from operator import itemgetter
+
 from fmu_support import QuadFmuSlave
 from quadmodel.controller import DIAGNOSTIC_DESCRIPTIONS, DIAGNOSTIC_NAMES, DIAGNOSTIC_UNITS, Controller as Law
 from quadmodel.integrators import rk4
@@ -15,6 +17,8 @@ from quadmodel.parameters import (CONTROLLER, DESIRED_DESCRIPTIONS, DESIRED_NAME
                                   STATE_DESCRIPTIONS, STATE_NAMES, STATE_UNITS)
 
 _OUTPUT_NAMES = FORCE_NAMES + DIAGNOSTIC_NAMES
+_MEASURED = itemgetter(*STATE_NAMES)
+_DESIRED = itemgetter(*DESIRED_NAMES)
 
 
 class Controller(QuadFmuSlave):
@@ -52,16 +56,14 @@ class Controller(QuadFmuSlave):
 
     def _inputs(self):
         d = self.__dict__
-        return [d[name] for name in STATE_NAMES], [d[name] for name in DESIRED_NAMES]
+        return _MEASURED(d), _DESIRED(d)
 
     def compute_outputs(self):
         measured, desired = self._inputs()
         forces, _, diagnostics = self._law.evaluate(self._states, measured, desired, True, self.time)
-        d = self.__dict__
-        for name, value in zip(_OUTPUT_NAMES, forces + diagnostics):
-            d[name] = value
+        self.__dict__.update(zip(_OUTPUT_NAMES, forces + diagnostics))
 
     def step(self, t, h):
         measured, desired = self._inputs()
-        evaluate = self._law.evaluate
-        self._states = rk4(lambda c: evaluate(c, measured, desired, False, t), self._states, h)
+        # the rates with the held inputs' share computed once per step (equal to evaluate(full=False))
+        self._states = rk4(self._law.state_rates(measured, desired, t), self._states, h)

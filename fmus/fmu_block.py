@@ -27,6 +27,7 @@ import pickle
 import random
 import traceback
 from abc import ABC, abstractmethod
+from operator import itemgetter
 from typing import Any
 
 CAUSALITIES = ("input", "output", "parameter", "local")
@@ -97,6 +98,11 @@ class FmuBlock(ABC):
         self._output_vrs: set[int] = set()
         self._output_names: list[str] = []             # Real and Integer outputs, in vr order
         self._variable_names: list[str] = []           # the block's variables, in vr order
+        # getters of the output and variable values from self.__dict__, as tuples (C speed)
+        self._output_values = _values_getter(())
+        self._variable_values = _values_getter(())
+        self._parameter_names: list[str] = []
+        self._parameter_values = _values_getter(())
         self._mode = Mode.INSTANTIATED
         self._params_dirty = True
         self._needs_initialize = True
@@ -119,9 +125,14 @@ class FmuBlock(ABC):
         if causality in ("input", "parameter"):
             (self._settable_reals if is_real else self._settable_integers)[vr] = name
             self._touches[vr] = _INPUT if causality == "input" else _PARAMETER
+            if causality == "parameter":
+                self._parameter_names.append(name)
+                self._parameter_values = _values_getter(self._parameter_names)
         elif causality == "output":
             self._output_vrs.add(vr)
             self._output_names.append(name)
+        self._output_values = _values_getter(self._output_names)
+        self._variable_values = _values_getter(self._variable_names)
 
     def parameter_error(self, message: str) -> ParameterError:
         """Return the exception for ``apply_parameters`` to raise on an invalid parameter."""
@@ -282,8 +293,7 @@ class FmuBlock(ABC):
             self._compute(final=True)
 
     def _initialize_block(self, final: bool) -> None:
-        d = self.__dict__
-        saved = [d[name] for name in self._output_names]
+        saved = self._output_values(self.__dict__)
         where = "applying parameters"
         try:
             self.apply_parameters()
@@ -301,8 +311,7 @@ class FmuBlock(ABC):
         self._outputs_stale = False
 
     def _compute(self, final: bool) -> None:
-        d = self.__dict__
-        saved = [d[name] for name in self._output_names]
+        saved = self._output_values(self.__dict__)
         try:
             if self._params_dirty:
                 self.apply_parameters()
@@ -314,7 +323,14 @@ class FmuBlock(ABC):
             self._report("computing outputs", error, final)
 
     def _check_outputs(self) -> None:
+        # A sum of finite values is finite unless it overflows, so one sum checks them all; only
+        # a non-finite sum needs the element-wise look (which also clears an overflow).
         d = self.__dict__
+        try:
+            if math.isfinite(sum(self._output_values(d))):
+                return
+        except TypeError:      # a non-number among the outputs: let the element-wise check name it
+            pass
         names = self._output_names
         if not all(map(math.isfinite, [d[name] for name in names])):
             bad = ", ".join(f"{name} = {d[name]!r}" for name in names if not math.isfinite(d[name]))
@@ -347,11 +363,12 @@ class FmuBlock(ABC):
                 if isinstance(value, random.Random):
                     generators[name] = value.getstate()
                 else:
-                    attributes[name] = copy.deepcopy(value)
+                    attributes[name] = _copy(value)
             return {
                 "format": self._STATE_FORMAT,
                 "model": type(self).__name__,
-                "variables": {name: d[name] for name in self._variable_names},
+                "names": self._variable_names,
+                "values": self._variable_values(d),
                 "attributes": attributes,
                 "generators": generators,
                 "internal": {key: getattr(self, attribute) for key, attribute in self._INTERNAL_STATE},
@@ -367,10 +384,13 @@ class FmuBlock(ABC):
             return
         try:
             d = self.__dict__
-            known = set(self._variable_names)
-            d.update((name, value) for name, value in state["variables"].items() if name in known)
+            names = state["names"]
+            if names is not self._variable_names and names != self._variable_names:
+                raise ValueError("the state's variables are not this FMU's (saved by another build?)")
+            parameters = self._parameter_values(d)
+            d.update(zip(names, state["values"]))
             for name, value in state["attributes"].items():
-                setattr(self, name, copy.deepcopy(value))
+                setattr(self, name, _copy(value))
             for name, generator_state in state["generators"].items():
                 generator = getattr(self, name, None)
                 if not isinstance(generator, random.Random):
@@ -380,8 +400,10 @@ class FmuBlock(ABC):
             internal = state["internal"]
             for key, attribute in self._INTERNAL_STATE:
                 setattr(self, attribute, internal[key])
-            # Derived constants are not saved: re-derive them from the restored parameters.
-            self._params_dirty = True
+            # Derived constants are not saved: re-derive them if the restored parameters differ
+            # (apply_parameters derives from the parameters only; a pending change stays pending).
+            if self._parameter_values(d) != parameters:
+                self._params_dirty = True
         except Exception as error:  # noqa: BLE001 - an exception here would crash the host
             self._report("setting the FMU state", error, final=True)
 
@@ -415,3 +437,30 @@ class FmuBlock(ABC):
             return pickle.loads(data[len(cls._STATE_MAGIC):])
         except Exception as error:  # noqa: BLE001 - an exception here would crash the host
             return {"error": f"the serialized FMU state is corrupt ({type(error).__name__}: {error})"}
+
+
+def _values_getter(names):
+    """``f(d)``: the values of ``names`` in the dict d, as a tuple (also for one name, or none)."""
+    names = tuple(names)
+    if len(names) > 1:
+        return itemgetter(*names)
+    if len(names) == 1:
+        one = itemgetter(names[0])
+        return lambda d: (one(d),)
+    return lambda d: ()
+
+
+_IMMUTABLE = (float, int, bool, str, bytes, type(None))
+
+
+def _copy(value):
+    """A deep copy, fast for what FMU states hold (floats, and lists and tuples of them)."""
+    kind = type(value)
+    if kind in _IMMUTABLE:
+        return value
+    if kind is list or kind is tuple:
+        if all(type(v) is float for v in value):
+            return value[:] if kind is list else value
+        items = [_copy(v) for v in value]
+        return items if kind is list else tuple(items)
+    return copy.deepcopy(value)

@@ -57,8 +57,8 @@ from fmu_block import (CAUSALITIES, MODEL_ERRORS, FmuBlock, Mode as _Mode, NonFi
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
-_STATE_MAGIC = b"quadrotor-fmi FMU state 1\n"
-_STATE_FORMAT = "quadrotor-fmi FMU state 1"
+_STATE_MAGIC = b"quadrotor-fmi FMU state 2\n"
+_STATE_FORMAT = "quadrotor-fmi FMU state 2"
 
 
 class QuadFmuSlave(FmuBlock, Fmi2Slave):
@@ -155,8 +155,7 @@ class QuadFmuSlave(FmuBlock, Fmi2Slave):
         if self._mode is not _Mode.STEPPING or self._failure is not None:
             return self._refuse_step(current_time)
         self.time = current_time
-        d = self.__dict__
-        saved = [d[name] for name in self._output_names]
+        saved = self._output_values(self.__dict__)
         try:
             if self._params_dirty:
                 self.apply_parameters()

@@ -89,8 +89,8 @@ TIME_NAME = "time"
 _STEP_OK = Fmi3StepResult(status=Fmi3Status.ok)
 _STEP_DISCARD = Fmi3StepResult(status=Fmi3Status.discard)
 
-_STATE_MAGIC = b"quadrotor-fmi FMI 3 FMU state 1\n"
-_STATE_FORMAT = "quadrotor-fmi FMI 3 FMU state 1"
+_STATE_MAGIC = b"quadrotor-fmi FMI 3 FMU state 2\n"
+_STATE_FORMAT = "quadrotor-fmi FMI 3 FMU state 2"
 
 
 class QuadFmuSlave(FmuBlock, Fmi3Slave):
@@ -185,8 +185,7 @@ class QuadFmuSlave(FmuBlock, Fmi3Slave):
                 if self._failure is not None:
                     return self._refuse_step(current_time)
         self.time = current_time
-        d = self.__dict__
-        saved = [d[name] for name in self._output_names]
+        saved = self._output_values(self.__dict__)
         try:
             if self._params_dirty:
                 self.apply_parameters()

@@ -40,9 +40,7 @@ class Quadrotor(QuadFmuSlave):
         self._publish()
 
     def step(self, t, h):
-        forces = (self.f1, self.f2, self.f3, self.f4)
-        derivatives = self._plant.derivatives
-        self._state = rk4(lambda y: derivatives(y, *forces), self._state, h)
+        self._state = rk4(self._plant.derivatives, self._state, h, args=(self.f1, self.f2, self.f3, self.f4))
         self._publish()
 
     def _publish(self):

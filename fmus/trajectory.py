@@ -1,14 +1,20 @@
 """Trajectory FMU: the desired signals of paper-model.md §9 (18 outputs, no inputs).
 
-kind = 1: Rabinovich-Fabrikant (65)-(66), its state advanced with exact Taylor steps;
+kind = 1: Rabinovich-Fabrikant (65)-(66), its state advanced with exact Taylor steps and the
+desired signals between expansion points from the Taylor polynomials (dense output: the
+coefficients, the costly part, are computed every RF_DENSE_INTERVAL = 10 ms, not every step);
 kind = 2: helix (72); kind = 3: hover at a fixed point. The yaw reference (67) is used
 with every kind. All derivatives are analytic.
 """
 from fmu_support import QuadFmuSlave
 from quadmodel.errors import ModelError
 from quadmodel.parameters import DESIRED_DESCRIPTIONS, DESIRED_NAMES, DESIRED_UNITS, TRAJECTORY, TRAJECTORY_KINDS
-from quadmodel.trajectory import (helix_desired, hover_desired, rf_advance, rf_desired_from_coefficients,
-                                  rf_taylor_coefficients, yaw_desired)
+from quadmodel.trajectory import (RF_DENSE_INTERVAL, RF_DENSE_ORDER, helix_desired, hover_desired, rf_advance,
+                                  rf_dense_desired, rf_dense_polynomials, rf_taylor_coefficients,
+                                  rf_taylor_sum, yaw_desired)
+
+# the dense output is re-expanded once it would be used beyond RF_DENSE_INTERVAL (plus round-off)
+_INTERVAL = RF_DENSE_INTERVAL * (1.0 + 1e-9)
 
 
 class Trajectory(QuadFmuSlave):
@@ -18,7 +24,8 @@ class Trajectory(QuadFmuSlave):
     description = ("Desired trajectories of Gonzalez-Vazquez & Moreno-Valenzuela (2013): "
                    "Rabinovich-Fabrikant (65)-(66), helix (72), hover; yaw (67)")
     DIRECT_FEEDTHROUGH = False
-    STATE_ATTRIBUTES = ("_r", "_coefficients", "_time")
+    STATE_ATTRIBUTES = ("_r", "_coefficients", "_polynomials", "_expansion_time", "_expanded_with",
+                        "_time")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -28,8 +35,11 @@ class Trajectory(QuadFmuSlave):
             self.real(name, "parameter", unit, text, default)
         for name, unit, text in zip(DESIRED_NAMES, DESIRED_UNITS, DESIRED_DESCRIPTIONS):
             self.real(name, "output", unit, text)
-        self._r = [0.0, 0.0, 0.0]
-        self._coefficients = None     # Taylor coefficients of the RF solution at self._r
+        self._r = [0.0, 0.0, 0.0]     # RF state at the expansion point
+        self._coefficients = None     # Taylor coefficients (order RF_DENSE_ORDER) of the RF solution at self._r
+        self._polynomials = None      # the 15 desired signals as polynomials in t - _expansion_time
+        self._expansion_time = 0.0    # [s]
+        self._expanded_with = None    # (sigma_o, gamma, alpha, a_o) of the expansion
         self._time = 0.0
 
     def apply_parameters(self):
@@ -39,24 +49,47 @@ class Trajectory(QuadFmuSlave):
         if self.kind == 1 and not self.zr0 > 0.0:
             raise ModelError(f"parameter zr0 = {self.zr0} must be > 0 (zr = 0 is invariant and "
                              "zr < 0 escapes, paper-model.md §12.5)", condition="bad zr0")
+        if self._coefficients is not None and self._expanded_with != self._rf_parameters():
+            # a tuned sigma_o, gamma, alpha or a_o: expand again at the current time with the new values
+            r = rf_taylor_sum(*self._coefficients, self._time - self._expansion_time)
+            self._expand(r, self._time)
+
+    def _rf_parameters(self):
+        return (self.sigma_o, self.gamma, self.alpha, self.a_o)
 
     def initialize(self):
-        self._r = [self.xr0, self.yr0, self.zr0]
-        self._coefficients = rf_taylor_coefficients(*self._r, self.sigma_o, self.gamma, self.alpha)
+        self._expand([self.xr0, self.yr0, self.zr0], self.start_time)
         self._time = self.start_time
         self._publish()
 
+    def _expand(self, r, time, coefficients=None):
+        """Make (r, time) the expansion point of the dense output."""
+        self._r = r
+        self._coefficients = coefficients or rf_taylor_coefficients(*r, self.sigma_o, self.gamma, self.alpha,
+                                                                    RF_DENSE_ORDER)
+        self._polynomials = rf_dense_polynomials(*self._coefficients, self.a_o)
+        self._expansion_time = time
+        self._expanded_with = self._rf_parameters()
+
     def step(self, t, h):
-        if self.kind == 1:
-            self._r, self._coefficients = rf_advance(self._r, h, self.sigma_o, self.gamma, self.alpha,
-                                                     self._coefficients)
-        self._time = t + h
+        t_end = t + h
+        if self.kind == 1 and t_end - self._expansion_time > _INTERVAL:
+            # expand again at the step start (at most the interval from the last expansion point) ...
+            dt = t - self._expansion_time
+            if dt != 0.0:
+                self._expand(rf_taylor_sum(*self._coefficients, dt), t)
+            if h > _INTERVAL:
+                # ... and for a step longer than the interval, at its end, with Taylor sub-steps
+                r, coefficients = rf_advance(self._r, h, self.sigma_o, self.gamma, self.alpha,
+                                             self._coefficients, RF_DENSE_ORDER)
+                self._expand(r, t_end, coefficients)
+        self._time = t_end
         self._publish()
 
     def _publish(self):
         t = self._time
         if self.kind == 1:
-            position = rf_desired_from_coefficients(*self._coefficients, self.a_o)
+            position = rf_dense_desired(self._polynomials, t - self._expansion_time, self.a_o)
         elif self.kind == 2:
             position = helix_desired(t, self.helix_radius, self.helix_rate, self.helix_climb, self.helix_z0)
         else:

@@ -20,6 +20,7 @@ from pathlib import Path
 from .system import REPO_ROOT, ConfigurationError, default_fmu_dirs, load_system, shipped_scenarios
 
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
+ALGORITHM_CHOICES = ("gauss-seidel", "jacobi", "predictor-corrector")
 RUNS_DIR = Path("runs")
 FORMATS = ("png", "svg", "pdf")
 
@@ -36,9 +37,12 @@ def _add_experiment_options(p: argparse.ArgumentParser) -> None:
                         "archive (.ssp) or an .ssd file next to the FMUs it names")
     p.add_argument("--stop-time", type=float, metavar="T", help="stop time, s (default: the scenario's)")
     p.add_argument("--step", type=float, metavar="H", help="master step, s (default: the scenario's, else 1e-3)")
-    p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), help="master algorithm (default: the scenario's)")
+    p.add_argument("--algorithm", choices=ALGORITHM_CHOICES,
+                   help="master algorithm (default: the scenario's); predictor-corrector is second order "
+                        "(docs/master-algorithms.md)")
     p.add_argument("--output-interval", type=float, metavar="DT",
                    help="recording interval, s, a multiple of the step (default: the scenario's)")
+    _add_control_options(p)
     p.add_argument("--set", action="append", default=[], metavar="INSTANCE.PARAM=VALUE", dest="overrides",
                    help="override a parameter, e.g. --set controller.eps1=0.4 (repeatable)")
     p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: runs/<scenario name>/)")
@@ -56,6 +60,20 @@ def _add_experiment_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", choices=FORMATS, default="png", help="figure format (default: png)")
 
 
+def _add_control_options(p: argparse.ArgumentParser) -> None:
+    """Step-size control and the predictor-corrector's settings."""
+    p.add_argument("--tolerance", type=float, metavar="TOL",
+                   help="step-size control (needs --algorithm predictor-corrector): adapt the step so that each "
+                        "step's error estimate, max over the connected outputs of |y_corr - y_pred| / (1 + |y_corr|), "
+                        "stays under TOL; the scenario's step is the first step")
+    p.add_argument("--min-step", type=float, metavar="H", help="smallest adapted step, s (default: step / 1000)")
+    p.add_argument("--max-step", type=float, metavar="H",
+                   help="largest adapted step, s (default: the output interval)")
+    p.add_argument("--corrector-iterations", type=int, metavar="N",
+                   help="predictor-corrector: corrector sweeps per step (default 1; more iterate the implicit "
+                        "trapezoidal coupling)")
+
+
 def _add_system_options(p: argparse.ArgumentParser, algorithm: bool = True) -> None:
     """The options that make a System (for export-ssp and cross-check)."""
     p.add_argument("scenario", metavar="SCENARIO",
@@ -63,7 +81,7 @@ def _add_system_options(p: argparse.ArgumentParser, algorithm: bool = True) -> N
     p.add_argument("--stop-time", type=float, metavar="T", help="stop time, s (default: the scenario's)")
     p.add_argument("--step", type=float, metavar="H", help="master step, s (default: the scenario's, else 1e-3)")
     if algorithm:
-        p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"),
+        p.add_argument("--algorithm", choices=ALGORITHM_CHOICES,
                        help="master algorithm (default: the scenario's)")
     p.add_argument("--output-interval", type=float, metavar="DT",
                    help="recording interval, s, a multiple of the step (default: the scenario's)")
@@ -272,8 +290,19 @@ def _plot(out: Path, fmt: str, sweep: bool = False) -> None:
 
 
 def _experiment(args) -> dict:
-    return dict(stop_time=args.stop_time, step=args.step, algorithm=args.algorithm,
-                output_interval=args.output_interval)
+    values = dict(stop_time=args.stop_time, step=args.step, algorithm=getattr(args, "algorithm", None),
+                  output_interval=args.output_interval)
+    for key in ("tolerance", "min_step", "max_step", "corrector_iterations"):
+        if getattr(args, key, None) is not None:
+            values[key] = getattr(args, key)
+    return values
+
+
+def _sweep_experiment(args) -> dict:
+    values = _experiment(args)
+    control = {key: values.pop(key) for key in ("tolerance", "min_step", "max_step", "corrector_iterations")
+               if key in values}
+    return dict(values, control=control)
 
 
 # --------------------------------------------------------------------------- commands
@@ -386,7 +415,7 @@ def cmd_sweep(args) -> int:
     try:
         rows = run_sweep(args.scenario, grid, out_dir=out, workers=args.workers, parameters=args.overrides,
                          fmu_dirs=fmu_dirs, seeds=args.seeds, seed_start=args.seed_start,
-                         reference=args.reference, on_start=start, progress=progress, **_experiment(args))
+                         reference=args.reference, on_start=start, progress=progress, **_sweep_experiment(args))
     except KeyboardInterrupt:
         bar.close()
         _error(f"interrupted; finished points and the summary so far written to {out}/")

@@ -129,7 +129,8 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
               seeds: int | Iterable[int] | None = None, seed_start: int = 1,
               points: list[Mapping[str, Any]] | None = None, reference: bool = False,
               on_start: Callable[[int], None] | None = None,
-              progress: Callable[[dict], None] | None = None) -> list[dict]:
+              progress: Callable[[dict], None] | None = None,
+              control: Mapping[str, Any] | None = None) -> list[dict]:
     """Run every point of ``grid`` (default: the scenario's ``[sweep] grid``; keys given here
     replace or extend it), once per case of the scenario's ``[sweep] cases`` if it has any, and
     return one summary row per run, in case and grid order.
@@ -138,6 +139,8 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
     workers      worker processes (default: the number of CPUs; 1: run in this process)
     parameters   overrides applied to every point (``{"i.p": v}`` or ``["i.p=v", ...]``)
     stop_time, step, algorithm, output_interval, record: experiment overrides for every point
+    control      more experiment overrides for every point: ``tolerance``, ``min_step``, ``max_step``,
+                 ``corrector_iterations`` (see ``system.load_system``)
     reference    run the monolithic reference (orchestrator.reference) at each point instead of the
                  co-simulation (ideal scenarios only)
     seeds        Monte Carlo: a number N (the seeds seed_start .. seed_start + N - 1) or a list
@@ -160,6 +163,8 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
     experiment = {k: v for k, v in dict(stop_time=stop_time, step=step, algorithm=algorithm,
                                          output_interval=output_interval, record=record).items()
                   if v is not None}
+    # step-size control and predictor-corrector settings (load_system's tolerance, min_step, ...)
+    experiment.update({k: v for k, v in (control or {}).items() if v is not None})
     fmu_dirs = [str(d) for d in fmu_dirs] if fmu_dirs is not None else None
     base = load_system(scenario, parameters=parameters, fmu_dirs=fmu_dirs, **experiment)
     seeds = seed_list(seeds, seed_start)

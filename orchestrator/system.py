@@ -9,8 +9,12 @@ A scenario names FMU instances, their parameters and start values, the connectio
     [experiment]
     stop_time = 300.0          # s
     step = 1e-3                # s, master (communication) step
-    algorithm = "gauss-seidel" # or "jacobi"
+    algorithm = "gauss-seidel" # or "jacobi", "predictor-corrector"
     output_interval = 0.01     # s, a multiple of step (default: step)
+    # tolerance = 1e-4         # step-size control (predictor-corrector): the step adapts from `step`
+    # min_step = 1e-6          # s, bounds of the adapted step (default: step / 1000, output_interval)
+    # max_step = 0.01
+    # corrector_iterations = 1 # predictor-corrector: corrector sweeps per step
     # record = ["plant.x", ...] (default: every Real output of every instance)
 
     [[instance]]
@@ -19,6 +23,7 @@ A scenario names FMU instances, their parameters and start values, the connectio
     [instance.parameters]
     eps1 = 1.0
     [instance.start]           # start values of inputs (kept by inputs left unconnected)
+    # step_multiplier = 10     # multi-rate: stepped every 10 master steps (or communication_step = 0.01, s)
 
 ``connections`` is a top-level key, so in TOML it must come before the first ``[table]``.
 A scenario may name a ``base`` scenario (by name or path) and override parts of it:
@@ -58,12 +63,13 @@ log = logging.getLogger(__name__)
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 REPO_ROOT = Path(__file__).resolve().parents[1]
-ALGORITHMS = ("gauss-seidel", "jacobi")
+ALGORITHMS = ("gauss-seidel", "jacobi", "predictor-corrector")
 DEFAULT_STEP = 1e-3
 
 _TOP_KEYS = {"description", "base", "connections", "experiment", "instance", "sweep"}
-_INSTANCE_KEYS = {"name", "fmu", "parameters", "start", "description"}
-_EXPERIMENT_KEYS = {"start_time", "stop_time", "step", "algorithm", "output_interval", "record"}
+_INSTANCE_KEYS = {"name", "fmu", "parameters", "start", "description", "step_multiplier", "communication_step"}
+_EXPERIMENT_KEYS = {"start_time", "stop_time", "step", "algorithm", "output_interval", "record",
+                    "tolerance", "min_step", "max_step", "corrector_iterations"}
 _SWEEP_KEYS = {"grid", "cases"}
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _CONNECTION_RE = re.compile(r"^\s*([^.\s]+)\.(\S+)\s*->\s*([^.\s]+)\.(\S+)\s*$")
@@ -142,6 +148,7 @@ class Instance:
     model_description: Any          # fmpy.model_description.ModelDescription
     variables: dict[str, Variable]
     dependencies: dict[str, tuple[str, ...]]   # output -> inputs it depends on directly (FMI ModelStructure)
+    multiplier: int = 1             # multi-rate: stepped every `multiplier` master steps
 
     @property
     def inputs(self) -> list[str]:
@@ -184,6 +191,10 @@ class Experiment:
     algorithm: str = "gauss-seidel"
     output_interval: float | None = None    # None: every master step
     record: list[str] | None = None         # None: every Real output of every instance
+    tolerance: float | None = None          # step-size control (predictor-corrector); None: fixed step
+    min_step: float | None = None           # bounds of the adapted step, s (None: step / 1000, output_interval)
+    max_step: float | None = None
+    corrector_iterations: int = 1           # predictor-corrector: corrector sweeps per step
 
     @property
     def n_steps(self) -> int:
@@ -297,6 +308,7 @@ class _RawInstance:
     file: Path
     parameters: dict[str, Any]
     start: dict[str, Any]
+    rate: dict[str, Any] = field(default_factory=dict)    # step_multiplier / communication_step, as written
 
 
 @dataclass
@@ -382,6 +394,9 @@ def _load_raw(path: Path, chain: tuple[Path, ...] = ()) -> _RawScenario:
             inst = _RawInstance(name, fmu, path.parent, path, dict(params), dict(start))
             result.instances.append(inst)
             by_name[name] = inst
+        rate = {key: entry[key] for key in ("step_multiplier", "communication_step") if key in entry}
+        if rate:
+            inst.rate = rate
 
     if "connections" in raw:
         result.connections = raw["connections"]
@@ -547,7 +562,9 @@ def load_system(scenario: str | os.PathLike, *,
                 stop_time: float | None = None, step: float | None = None,
                 algorithm: str | None = None, output_interval: float | None = None,
                 record: list[str] | None = None,
-                fmu_dirs: Iterable[os.PathLike] | None = None, fmi: int = 2) -> System:
+                fmu_dirs: Iterable[os.PathLike] | None = None, fmi: int = 2,
+                tolerance: float | None = None, min_step: float | None = None, max_step: float | None = None,
+                corrector_iterations: int | None = None) -> System:
     """Read, merge and validate a scenario; raise ConfigurationError listing every problem.
 
     scenario        shipped scenario name (``"paper-ideal"``), path of a TOML file, or of an SSP 1.0
@@ -556,6 +573,8 @@ def load_system(scenario: str | os.PathLike, *,
                     (values may be text, as from ``--set``; converted by the variable's type)
     stop_time, step, algorithm, output_interval, record
                     override the scenario's ``[experiment]`` (s, s, name, s, column names)
+    tolerance, min_step, max_step, corrector_iterations
+                    override the step-size control and the predictor-corrector's settings
     fmu_dirs        folders searched for relative FMU paths after the scenario's folder
                     (default: ``default_fmu_dirs(fmi)``)
     fmi             2 or 3: which build folder ``default_fmu_dirs`` gives (build/fmus or
@@ -658,7 +677,9 @@ def load_system(scenario: str | os.PathLike, *,
     _check_connections(instances, known_names, connections, problem)
 
     # experiment
-    experiment = _build_experiment(raw.experiment, stop_time, step, algorithm, output_interval, record, problem)
+    experiment = _build_experiment(raw.experiment, stop_time, step, algorithm, output_interval, record, problem,
+                                   {"tolerance": tolerance, "min_step": min_step, "max_step": max_step,
+                                    "corrector_iterations": corrector_iterations})
     if experiment is not None and experiment.record is not None:
         for column in experiment.record:
             inst_name, dot, var_name = str(column).partition(".")
@@ -673,6 +694,12 @@ def load_system(scenario: str | os.PathLike, *,
                 elif var.causality != "output" or var.type != "Real":
                     problem(f"recorded variable must be a Real output, '{var_name}' is a {var.type} {var.causality}",
                             inst_name, var_name)
+
+    if experiment is not None:
+        for ri in raw.instances:
+            if ri.rate and ri.name in instances:
+                instances[ri.name].multiplier = _step_multiplier(ri.rate, experiment.step,
+                                                                 lambda m, r=ri: problem(m, r.name, file=r.file))
 
     sweep = _check_sweep(raw.sweep.get("grid"), instances, known_names, problem)
     sweep_cases = _check_sweep_cases(raw.sweep.get("cases"), instances, known_names, problem)
@@ -775,10 +802,14 @@ def _check_connections(instances, known_names, connections, problem) -> None:
                     inst_name, var_name)
 
 
-def _build_experiment(raw: dict, stop_time, step, algorithm, output_interval, record, problem) -> Experiment | None:
+def _build_experiment(raw: dict, stop_time, step, algorithm, output_interval, record, problem,
+                      control: dict | None = None) -> Experiment | None:
     values = dict(raw)
     for key, value in (("stop_time", stop_time), ("step", step), ("algorithm", algorithm),
                        ("output_interval", output_interval), ("record", record)):
+        if value is not None:
+            values[key] = value
+    for key, value in (control or {}).items():
         if value is not None:
             values[key] = value
     ok = True
@@ -805,9 +836,30 @@ def _build_experiment(raw: dict, stop_time, step, algorithm, output_interval, re
         problem("experiment.record must be a list of \"instance.output\" names")
         ok = False
         rec = None
+    control_values = {}
+    for key in ("tolerance", "min_step", "max_step"):
+        value = values.get(key)
+        if value is None:
+            control_values[key] = None
+        elif isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            problem(f"experiment.{key} must be a positive finite number, got {value!r}")
+            ok = False
+        else:
+            control_values[key] = float(value)
+    iterations = values.get("corrector_iterations", 1)
+    if isinstance(iterations, bool) or not isinstance(iterations, int) or not 1 <= iterations <= 100:
+        problem(f"experiment.corrector_iterations must be a whole number from 1 to 100, got {iterations!r}")
+        ok = False
+    if control_values.get("tolerance") is not None and alg != "predictor-corrector":
+        problem(f"experiment.tolerance (step-size control) needs algorithm = \"predictor-corrector\", not {alg!r}")
+        ok = False
     if not ok:
         return None
     start, stop, h, dt = numbers["start_time"], numbers["stop_time"], numbers["step"], numbers["output_interval"]
+    lo, hi = control_values["min_step"], control_values["max_step"]
+    if lo is not None and hi is not None and lo > hi:
+        problem(f"experiment.min_step ({lo} s) is larger than max_step ({hi} s)")
+        return None
     if h <= 0:
         problem(f"experiment.step must be > 0, got {h}")
         return None
@@ -823,7 +875,31 @@ def _build_experiment(raw: dict, stop_time, step, algorithm, output_interval, re
         if dt <= 0 or round(m) < 1 or abs(m - round(m)) > 1e-9 * max(1.0, m):
             problem(f"experiment.output_interval ({dt} s) must be a positive multiple of the step ({h} s)")
             return None
-    return Experiment(stop_time=stop, start_time=start, step=h, algorithm=alg, output_interval=dt, record=rec)
+    return Experiment(stop_time=stop, start_time=start, step=h, algorithm=alg, output_interval=dt, record=rec,
+                      tolerance=control_values["tolerance"], min_step=lo, max_step=hi,
+                      corrector_iterations=iterations)
+
+
+def _step_multiplier(rate: dict, step: float, problem) -> int:
+    """The step multiplier of an instance from ``step_multiplier`` (whole) or ``communication_step``
+    (s, a whole multiple of the master step); 1 after a problem."""
+    if len(rate) > 1:
+        problem("give step_multiplier or communication_step, not both")
+        return 1
+    (key, value), = rate.items()
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        problem(f"{key} must be a positive number, got {value!r}")
+        return 1
+    if key == "step_multiplier":
+        if not isinstance(value, int):
+            problem(f"step_multiplier must be a whole number, got {value!r}")
+            return 1
+        return value
+    m = value / step
+    if round(m) < 1 or abs(m - round(m)) > 1e-9 * max(1.0, m):
+        problem(f"communication_step ({value} s) must be a whole multiple of the master step ({step} s)")
+        return 1
+    return round(m)
 
 
 def _check_sweep(grid, instances, known_names, problem) -> dict[str, list]:

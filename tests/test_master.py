@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fixtures.fmus import build_fixture, write_scenario
-from orchestrator import master as master_module
+from orchestrator import slaves as master_module   # the slave layer: fmpy, FMU2Slave
 from orchestrator import recorder as recorder_module
 from orchestrator.master import SimulationError, plan_schedule, run
 from orchestrator.recorder import Results

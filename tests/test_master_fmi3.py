@@ -14,7 +14,7 @@ import pytest
 
 import build_fmus
 from orchestrator import cli
-from orchestrator import master as master_module
+from orchestrator import slaves as master_module   # the slave layer: fmpy, FMU2Slave
 from orchestrator.master import Master, SimulationError, run
 from orchestrator.recorder import Results
 from orchestrator.system import Variable, convert_value, load_system, read_interface

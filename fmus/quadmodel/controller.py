@@ -234,3 +234,72 @@ class Controller:
             x_norm, z_norm, sqrt(y1_sq + y2_sq + y3_sq), sqrt(y1_sq), sqrt(y2_sq), sqrt(y3_sq),
         ]
         return forces, derivatives, diagnostics
+
+    def state_rates(self, s, d, time: float | None = None):
+        """The controller-state derivatives for inputs held over a step, as a function of the state.
+
+        Returns ``rates(c)``, which equals ``evaluate(c, s, d, full=False, time=time)`` bit for
+        bit (the same operations in the same order) but does once per step what does not
+        depend on the state ``c``: the errors p~ and p~', the products of gains and errors,
+        sin and cos of the measured attitude and of the desired yaw, the yaw terms of
+        omega_d, and the tilt check. It computes only what the rates need (the first
+        derivatives of phi_d and theta_d, not the second, which only the torques use). An
+        RK4 step evaluates it four times with the same held inputs. Raises ModelError as
+        ``evaluate`` does (mu1 <= 0 first, then the tilt).
+        """
+        Kpp, Kdp, Kf1, Kf2, Kpo = self.Kpp, self.Kdp, self.Kf1, self.Kf2, self.Kpo
+        ep0, ep1, ep2 = d[0] - s[0], d[1] - s[1], d[2] - s[2]
+        ev0, ev1, ev2 = d[3] - s[3], d[4] - s[4], d[5] - s[5]
+        pp0, pp1, pp2 = Kpp[0] * ep0, Kpp[1] * ep1, Kpp[2] * ep2
+        pv0, pv1, pv2 = Kdp[0] * ev0, Kdp[1] * ev1, Kdp[2] * ev2
+        kf10, kf11, kf12 = -Kf1[0], -Kf1[1], -Kf1[2]
+        kf20, kf21, kf22 = -Kf2[0], -Kf2[1], -Kf2[2]
+        d6, d7, d8g, d9, d10, d11 = d[6], d[7], d[8] + self.g, d[9], d[10], d[11]
+        m = self.m
+        psi_d, psi_dot = d[15], d[16]
+        cp, sp = cos(psi_d), sin(psi_d)
+        phi, theta, psi = s[6], s[7], s[8]
+        wx, wy, wz = s[9], s[10], s[11]
+        cf, sf, ct, st = cos(phi), sin(phi), cos(theta), sin(theta)
+        tilted = cf < TILT_LIMIT_COS or ct < TILT_LIMIT_COS
+        kpo0, kpo1 = Kpo[0], Kpo[1]
+        r2 = psi_dot + Kpo[2] * (psi_d - psi)
+        st_r2, sfct_r2, cfct_r2 = st * r2, sf * ct * r2, cf * ct * r2
+        msf = -sf
+
+        def rates(c):
+            n10, n11, n12 = c[3], c[4], c[5]
+            n20, n21, n22 = c[6], c[7], c[8]
+            n2d0 = kf20 * (n20 + pp0 + pv0)
+            n2d1 = kf21 * (n21 + pp1 + pv1)
+            n2d2 = kf22 * (n22 + pp2 + pv2)
+            n1d0 = kf10 * (n10 - n20)
+            n1d1 = kf11 * (n11 - n21)
+            n1d2 = kf12 * (n12 - n22)
+            x0, x1, s2 = d6 - n10, d7 - n11, d8g - n12
+            if not s2 > 0.0:
+                raise ModelError(
+                    f"mu1 = m*xi13 = {m * s2:.6g} N <= 0: the desired-attitude construction of "
+                    "eq. (32) is singular (commanded vertical acceleration <= -g)",
+                    condition="mu1 <= 0", time=time)
+            a0, a1, s2_d = d9 - n1d0, d10 - n1d1, d11 - n1d2
+            # desired_attitude, first derivatives only
+            u1 = sp * x0 - cp * x1
+            u2 = cp * x0 + sp * x1
+            u1_d = sp * a0 - cp * a1 + u2 * psi_dot
+            u2_d = cp * a0 + sp * a1 - u1 * psi_dot
+            s1 = sqrt(s2 * s2 + u2 * u2)
+            s1_d = (s2 * s2_d + u2 * u2_d) / s1
+            phi_d_d = (s1 * u1_d - u1 * s1_d) / (u1 * u1 + s1 * s1)
+            theta_d_d = (s2 * u2_d - u2 * s2_d) / (u2 * u2 + s2 * s2)
+            if tilted:
+                raise ModelError(
+                    f"measured attitude phi = {phi:.4g} rad, theta = {theta:.4g} rad is beyond 1.5 rad: "
+                    "B(eta) and W(eta) are singular at cos(phi) = 0 or cos(theta) = 0",
+                    condition="tilt beyond 1.5 rad", time=time)
+            r0 = phi_d_d + kpo0 * (atan(u1 / s1) - phi)
+            r1 = theta_d_d + kpo1 * (atan(u2 / s2) - theta)
+            return [r0 - st_r2 - wx, cf * r1 + sfct_r2 - wy, msf * r1 + cfct_r2 - wz,
+                    n1d0, n1d1, n1d2, n2d0, n2d1, n2d2]
+
+        return rates

@@ -13,19 +13,21 @@ DEFAULT_MAX_SUBSTEP = 1e-3  # [s]
 
 def substeps(h: float, max_substep: float = DEFAULT_MAX_SUBSTEP) -> tuple[int, float]:
     """Number of equal sub-steps of at most ``max_substep`` covering ``h``, and their length."""
+    if h <= max_substep * (1.0 + 1e-9):      # the common case: one sub-step
+        return 1, h
     n = max(1, ceil(h / max_substep - 1e-9))
     return n, h / n
 
 
-def rk4(derivatives, y: list, h: float, max_substep: float = DEFAULT_MAX_SUBSTEP) -> list:
-    """Integrate the autonomous ODE ``y' = derivatives(y)`` over ``h`` with RK4 sub-steps."""
+def rk4(derivatives, y: list, h: float, max_substep: float = DEFAULT_MAX_SUBSTEP, args: tuple = ()) -> list:
+    """Integrate the autonomous ODE ``y' = derivatives(y, *args)`` over ``h`` with RK4 sub-steps."""
     n, dt = substeps(h, max_substep)
     half = 0.5 * dt
     sixth = dt / 6.0
     for _ in range(n):
-        k1 = derivatives(y)
-        k2 = derivatives([a + half * b for a, b in zip(y, k1)])
-        k3 = derivatives([a + half * b for a, b in zip(y, k2)])
-        k4 = derivatives([a + dt * b for a, b in zip(y, k3)])
+        k1 = derivatives(y, *args)
+        k2 = derivatives([a + half * b for a, b in zip(y, k1)], *args)
+        k3 = derivatives([a + half * b for a, b in zip(y, k2)], *args)
+        k4 = derivatives([a + dt * b for a, b in zip(y, k3)], *args)
         y = [a + sixth * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]
     return y

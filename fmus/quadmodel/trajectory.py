@@ -88,21 +88,60 @@ def rf_taylor_sum(X: list, Y: list, Z: list, dt: float) -> list:
     return [x, y, z]
 
 
-def rf_advance(r, h: float, sigma: float, gamma: float, alpha: float, coefficients=None):
+def rf_advance(r, h: float, sigma: float, gamma: float, alpha: float, coefficients=None,
+               order: int = RF_PROPAGATION_ORDER):
     """Advance the RF state r = [xr, yr, zr] by h [s] with Taylor steps of at most RF_MAX_SUBSTEP.
 
-    ``coefficients`` may pass the Taylor coefficients (order RF_PROPAGATION_ORDER) already known
-    at r. Returns ``(new_state, coefficients_at_new_state)``, so that a caller stepping
+    ``coefficients`` may pass the Taylor coefficients (of ``order``) already known at r. Returns ``(new_state, coefficients_at_new_state)``, so that a caller stepping
     repeatedly computes one set of coefficients per step.
     """
     n = max(1, int(-(-h // RF_MAX_SUBSTEP)))
     dt = h / n
     if coefficients is None:
-        coefficients = rf_taylor_coefficients(*r, sigma, gamma, alpha)
+        coefficients = rf_taylor_coefficients(*r, sigma, gamma, alpha, order)
     for _ in range(n):
         r = rf_taylor_sum(*coefficients, dt)
-        coefficients = rf_taylor_coefficients(*r, sigma, gamma, alpha)
+        coefficients = rf_taylor_coefficients(*r, sigma, gamma, alpha, order)
     return r, coefficients
+
+
+RF_DENSE_ORDER = 10          # Taylor order of the dense output (relative error ~3e-14 at 10 ms)
+RF_DENSE_INTERVAL = RF_MAX_SUBSTEP   # [s]; the dense output is used at most this far from its expansion point
+
+
+def rf_dense_polynomials(X: list, Y: list, Z: list, a_o: float = 1.0) -> list:
+    """Dense output of eq. (65): the 15 desired signals as polynomials in the time since the expansion point.
+
+    From the Taylor coefficients X, Y, Z of order N at the expansion point, the k-th derivative of
+    a_o X(dt) is the polynomial sum_j a_o (j+k)!/j! X_{j+k} dt^j (degree N - k); likewise for Y and
+    Z (the +1 of z_d is added by ``rf_dense_desired``). Returns the 15 coefficient lists, highest
+    power first (the order Horner's rule uses them in), ordered as ``rf_desired``'s values.
+    """
+    n = len(X) - 1
+    polynomials = []
+    for k in range(RF_OUTPUT_ORDER + 1):
+        for C in (X, Y, Z):
+            coefficients = []
+            for j in range(n - k, -1, -1):
+                falling = 1.0
+                for i in range(j + 1, j + k + 1):
+                    falling *= i
+                coefficients.append(a_o * falling * C[j + k])
+            polynomials.append(coefficients)
+    return polynomials
+
+
+def rf_dense_desired(polynomials: list, dt: float, a_o: float = 1.0) -> list:
+    """The 15 desired signals of eq. (65) dt [s] after the expansion point of ``rf_dense_polynomials``."""
+    out = []
+    for coefficients in polynomials:
+        terms = iter(coefficients)
+        value = next(terms)
+        for c in terms:
+            value = value * dt + c
+        out.append(value)
+    out[2] += a_o
+    return out
 
 
 def helix_desired(t: float, radius: float = 1.7, rate: float = 1.0 / 12.0, climb: float = 1.0 / 320.0,

@@ -1,0 +1,291 @@
+"""The FMI slave layer: one FMU instance at run time, driven through fmpy's ctypes functions.
+
+Used by every master algorithm (``orchestrator.algorithms``) through ``orchestrator.master``.
+``Slave`` holds the fmpy object, the value references and the preallocated buffers of one
+instance, binds the argument packs of the stepping calls once (FMI 2.0 fmi2GetReal /
+fmi2SetReal / fmi2DoStep or FMI 3.0 fmi3GetFloat64 / fmi3SetFloat64 / fmi3DoStep, chosen
+from the modelDescription's ``fmiVersion``), saves and restores FMU states for the
+algorithms that roll back, and ends the instance as the FMI state machine allows, on every
+exit path. ``SimulationError`` is the one error type of a failed FMI call.
+"""
+from __future__ import annotations
+
+import ctypes
+import logging
+import os
+import shutil
+from collections import deque
+from ctypes import byref, c_bool, c_char_p, c_double, c_int, c_int32, c_int64, c_uint, c_void_p
+from dataclasses import dataclass
+
+import fmpy
+import numpy as np
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback
+
+from . import fmi_logging
+
+log = logging.getLogger(__name__)
+
+STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
+STATUS_NAMES_3 = tuple(name.replace("fmi2", "fmi3") for name in STATUS_NAMES)
+_MAX_WARNINGS_LOGGED = 5     # per instance and source; the rest are counted
+
+
+class SimulationError(Exception):
+    """An FMU failed during a run.
+
+    Attributes: instance, call (FMI function), time (s, the communication point), status
+    (FMI status name), fmu_message (what the FMU logged), results (recorded so far).
+    """
+
+    def __init__(self, instance: str, call: str, time: float | None, status: str,
+                 fmu_message: str = "", results: Results | None = None):
+        self.instance, self.call, self.time, self.status = instance, call, time, status
+        self.fmu_message = fmu_message
+        self.results = results
+        when = f" at t = {time:.6g} s" if time is not None else ""
+        said = f": {fmu_message}" if fmu_message else " (the FMU logged no message)"
+        super().__init__(f"{instance}: {call} returned {status}{when}{said}")
+
+
+
+@dataclass(frozen=True)
+class _Api:
+    """The FMI functions one instance is driven with, by FMI version (chosen at load time)."""
+
+    fmi: int
+    slave_class: type
+    instantiate: str
+    enter_initialization: str
+    exit_initialization: str
+    get_real: str                    # reads Real (FMI 2.0) / Float64 (FMI 3.0) values
+    set_real: str
+    do_step: str
+    terminate: str
+    free_instance: str
+    setters: dict                    # Variable.type -> (setter, ctypes element type)
+    with_counts: bool                # FMI 3.0: getters and setters take nValues after the values
+    status_names: tuple
+
+    def status_name(self, status: int) -> str:
+        return self.status_names[status] if 0 <= status < len(self.status_names) else f"status {status}"
+
+
+_FMI2 = _Api(2, FMU2Slave, "fmi2Instantiate", "fmi2EnterInitializationMode", "fmi2ExitInitializationMode",
+             "fmi2GetReal", "fmi2SetReal", "fmi2DoStep", "fmi2Terminate", "fmi2FreeInstance",
+             {"Real": ("fmi2SetReal", c_double), "Integer": ("fmi2SetInteger", c_int),
+              "Enumeration": ("fmi2SetInteger", c_int), "Boolean": ("fmi2SetBoolean", c_int),
+              "String": ("fmi2SetString", c_char_p)},
+             False, STATUS_NAMES)
+_FMI3 = _Api(3, FMU3Slave, "fmi3InstantiateCoSimulation", "fmi3EnterInitializationMode",
+             "fmi3ExitInitializationMode", "fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep", "fmi3Terminate",
+             "fmi3FreeInstance",
+             {"Real": ("fmi3SetFloat64", c_double), "Integer": ("fmi3SetInt32", c_int32),
+              "Enumeration": ("fmi3SetInt64", c_int64), "Boolean": ("fmi3SetBoolean", c_bool),
+              "String": ("fmi3SetString", c_char_p)},
+             True, STATUS_NAMES_3)
+_NO_INTERMEDIATE_UPDATE = fmi3IntermediateUpdateCallback()   # NULL: not used (earlyReturnAllowed false)
+
+
+def _api_of(model_description) -> _Api:
+    version = getattr(model_description, "fmiVersion", None) or "2.0"
+    return _FMI3 if version.startswith("3.") else _FMI2
+
+
+class Slave:
+    """One FMU instance at run time: fmpy object, value references, preallocated buffers.
+
+    ``outputs`` are the instance's Real outputs in buffer order: the ``n_connected`` outputs that
+    feed other instances first (read after every step), then the ``n_recorded`` ones only
+    recorded (read at recording instants), then the rest (read at initialization only). The
+    values live in a view into the system-wide output buffer ``y_buffer`` at ``offset``.
+    ``multiplier``: the instance is stepped every ``multiplier`` master steps (multi-rate).
+    """
+
+    def __init__(self, name: str, instance, y_buffer, offset: int, outputs: list[str] | None = None,
+                 n_connected: int | None = None, n_recorded: int = 0, multiplier: int = 1):
+        self.name = name
+        self.instance = instance
+        self.api = _api_of(instance.model_description)
+        self.unzipdir: str | None = None
+        self.fmu: FMU2Slave | FMU3Slave | None = None
+        self.environment: int | None = None            # FMI 3.0 instanceEnvironment token (fmi_logging)
+        self.state = "new"   # new -> instantiated -> initialized -> terminated | discarded | error | fatal
+        outputs = list(instance.real_outputs if outputs is None else outputs)
+        self.output_names = outputs
+        self.offset = offset
+        self.n_out = len(outputs)
+        self.n_connected = self.n_out if n_connected is None else n_connected
+        self.n_recorded = n_recorded
+        self.multiplier = multiplier
+        self.out_vr = (c_uint * max(1, self.n_out))(*[instance.variables[o].value_reference for o in outputs])
+        # a view into the system-wide output buffer: getReal writes straight into it
+        if self.n_out:
+            self.out_values = (c_double * self.n_out).from_buffer(y_buffer, offset * ctypes.sizeof(c_double))
+        else:
+            self.out_values = (c_double * 1)()
+        self.n_in = 0
+        self.in_vr = (c_uint * 1)()
+        self.in_values = (c_double * 1)()
+        self.in_np = np.zeros(1)
+        self.in_src = np.zeros(0, dtype=np.intp)
+        # fmi3DoStep's output flags; terminate_requested is never set for FMI 2.0 (one loop for both)
+        self.event_needed, self.terminate_requested, self.early_return = c_bool(), c_bool(), c_bool()
+        self.last_successful_time = c_double()
+        self.messages: deque[str] = deque(maxlen=5)    # recent warning messages of the FMU
+        self.errors: list[str] = []                    # error messages not yet reported
+        self.logged = 0
+        self.set_args: tuple = ()
+        self.get_args: tuple = ()          # every output (initialization)
+        self.get_connected_args: tuple = ()
+        self.get_recorded_args: tuple = ()
+        self.step_tail: tuple = ()
+        self.fmu_state = c_void_p()        # the saved FMU state (fmi2FMUstate / fmi3FMUState), or NULL
+        cs = getattr(instance.model_description, "coSimulation", None)
+        self.can_get_and_set_state = bool(getattr(cs, "canGetAndSetFMUstate", False))
+        self.can_vary_step = bool(getattr(cs, "canHandleVariableCommunicationStepSize", False))
+
+    def connect_inputs(self, inputs: list[str], sources: list[int]) -> None:
+        self.n_in = len(inputs)
+        self.in_vr = (c_uint * max(1, self.n_in))(*[self.instance.variables[i].value_reference for i in inputs])
+        self.in_values = (c_double * max(1, self.n_in))()
+        self.in_np = np.frombuffer(self.in_values, dtype=np.float64)
+        self.in_src = np.array(sources, dtype=np.intp)
+
+    def load(self) -> None:
+        """Extract the FMU and load its shared library (raises what fmpy raises)."""
+        md = self.instance.model_description
+        self.unzipdir = fmpy.extract(str(self.instance.fmu))
+        self.fmu = self.api.slave_class(guid=md.guid, unzipDirectory=self.unzipdir,
+                                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
+
+    def instantiate(self) -> None:
+        """Instantiate with logging on, through the process-wide callbacks of ``fmi_logging``;
+        raises if the FMU returns NULL. Logging is on for every category: restricting it to the
+        logStatus* categories drops pythonfmu's fatal messages (which come without a category)."""
+        fmu = self.fmu
+        if self.api.fmi == 2:
+            fmu.instantiate(callbacks=fmi_logging.callbacks(), loggingOn=True)
+            return
+        # not FMU3Slave.instantiate: it passes no instanceEnvironment and a callback owned by fmu
+        self.environment = fmi_logging.environment(self.name)
+        fmu.logMessage, fmu.intermediateUpdate = fmi_logging.LOG_MESSAGE_3, _NO_INTERMEDIATE_UPDATE
+        resources = os.path.join(self.unzipdir, "resources") + os.path.sep     # as fmpy passes it
+        fmu.component = fmu.fmi3InstantiateCoSimulation(
+            self.name.encode(), self.instance.model_description.guid.encode(), resources.encode(),
+            False, True, False, False, (c_uint * 0)(), 0,      # visible, loggingOn, eventModeUsed, earlyReturnAllowed
+            self.environment, fmi_logging.LOG_MESSAGE_3, _NO_INTERMEDIATE_UPDATE)
+        if not fmu.component:
+            fmu.component = None
+            raise RuntimeError("fmi3InstantiateCoSimulation returned NULL")
+
+    def bind(self) -> None:
+        """The argument packs of the stepping calls, fixed once the instance exists:
+        ``set_real(*set_args)``, ``get_real(*get_args)`` (also ``get_connected_args``,
+        ``get_recorded_args``: the two leading segments of the outputs),
+        ``do_step(component, t, h, *step_tail)``."""
+        c = self.fmu.component
+        counts = self.api.with_counts
+        n_c, n_r = self.n_connected, self.n_recorded
+
+        def getter(first: int, n: int) -> tuple:
+            vr = (c_uint * max(1, n)).from_buffer(self.out_vr, first * ctypes.sizeof(c_uint)) if n else self.out_vr
+            values = (c_double * max(1, n)).from_buffer(self.out_values, first * ctypes.sizeof(c_double)) \
+                if n else self.out_values
+            return (c, vr, n, values, n) if counts else (c, vr, n, values)
+
+        self.get_args = getter(0, self.n_out)
+        self.get_connected_args = getter(0, n_c)
+        self.get_recorded_args = getter(n_c, n_r)
+        if counts:
+            self.set_args = (c, self.in_vr, self.n_in, self.in_values, self.n_in)
+            self.step_tail = (True, byref(self.event_needed), byref(self.terminate_requested),
+                              byref(self.early_return), byref(self.last_successful_time))
+        else:
+            self.set_args = (c, self.in_vr, self.n_in, self.in_values)
+            self.step_tail = (1,)      # noSetFMUStatePriorToCurrentPoint
+
+    def state_functions(self) -> tuple:
+        """``(get, set, free)``: the dll's fmi2GetFMUstate / fmi2SetFMUstate / fmi2FreeFMUstate (or the
+        FMI 3.0 fmi3*FMUState), called as ``get(component, byref(slave.fmu_state))``,
+        ``set(component, slave.fmu_state)``, ``free(component, byref(slave.fmu_state))``."""
+        dll = self.fmu.dll
+        names = (("fmi3GetFMUState", "fmi3SetFMUState", "fmi3FreeFMUState") if self.api.fmi == 3 else
+                 ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate"))
+        return tuple(getattr(dll, n) for n in names)
+
+    def free_fmu_state(self) -> None:
+        """Free the saved FMU state, if any (never raises)."""
+        if self.fmu_state and self.fmu is not None and self.fmu.component is not None:
+            try:
+                self.state_functions()[2](self.fmu.component, byref(self.fmu_state))
+            except Exception as exc:       # noqa: BLE001 - cleanup goes on
+                log.warning("%s: freeing the FMU state failed: %s", self.name, exc)
+        self.fmu_state = c_void_p()
+
+    def _release_pythonfmu_state(self, fmu) -> None:
+        """Work around a use-after-free at process exit in pythonfmu 0.7's (and pythonfmu3 0.3's) binaries.
+
+        Their shared library is never unloaded by dlclose, so at exit its static
+        ``shared_ptr<PyState>`` is destroyed first and the library destructor then assigns
+        to it (``finalizePythonInterpreter``), which corrupts the heap and aborts the process
+        now and then ("corrupted double-linked list"). Calling that exported function once
+        the instance is freed releases the state while it is still valid; the destructor then
+        finds it empty. Only for FMUs generated by PythonFMU or pythonfmu3 (generationTool
+        "PythonFMU 0.7.0", or "quadrotor-fmi ... (pythonfmu 0.7.0)" / "(pythonfmu3 0.3.4)" as
+        build_fmus writes it), and only if the symbol exists.
+        """
+        tool = getattr(self.instance.model_description, "generationTool", None) or ""
+        if "pythonfmu" not in tool.lower():
+            return
+        finalize = getattr(fmu.dll, "finalizePythonInterpreter", None)
+        if finalize is not None:
+            finalize.restype = None
+            finalize.argtypes = []
+            finalize()
+
+    def close(self) -> None:
+        """End the instance as the FMI state machine allows, remove the extracted folder; never raises.
+
+        Step mode or after Discard: terminate, then freeInstance. After Error: freeInstance
+        only. After Fatal no function of the instance may be called at all, so the instance is
+        left as it is (for pythonfmu and pythonfmu3, freeing it then would release its Python
+        objects a second time and corrupt the interpreter). The same for FMI 2.0 and 3.0.
+        """
+        fmu, api = self.fmu, self.api
+        try:
+            if fmu is None:
+                pass
+            elif self.state == "fatal":
+                self._release_pythonfmu_state(fmu)
+            else:
+                if fmu.component is not None:
+                    if self.state != "error":
+                        self.free_fmu_state()
+                    if self.state in ("initialized", "discarded"):
+                        try:
+                            status = getattr(fmu, api.terminate)(fmu.component)
+                            if status == 1:
+                                log.warning("%s: %s returned %s", self.name, api.terminate, api.status_name(1))
+                        except FMICallException as exc:
+                            log.warning("%s: %s failed: %s", self.name, api.terminate, exc)
+                        self.state = "terminated"
+                    getattr(fmu, api.free_instance)(fmu.component)
+                    fmu.component = None
+                self._release_pythonfmu_state(fmu)
+                fmu.freeLibrary()
+        except Exception as exc:       # cleanup must go on for the other instances
+            log.warning("%s: freeing the instance failed: %s", self.name, exc)
+        finally:
+            self.fmu = None
+            fmi_logging.release_environment(self.environment)
+            self.environment = None
+            if self.unzipdir is not None:
+                shutil.rmtree(self.unzipdir, ignore_errors=True)
+                self.unzipdir = None
+
+
+
+_Slave = Slave     # the name used before the slave layer had its own module
