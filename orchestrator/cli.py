@@ -70,8 +70,12 @@ def _add_control_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-step", type=float, metavar="H",
                    help="largest adapted step, s (default: the output interval)")
     p.add_argument("--corrector-iterations", type=int, metavar="N",
-                   help="predictor-corrector: corrector sweeps per step (default 1; more iterate the implicit "
-                        "trapezoidal coupling)")
+                   help="predictor-corrector: corrector sweeps per step (default 1, which gives the error "
+                        "estimate; 0: the second-order extrapolated predictor alone, one sweep per step; more "
+                        "iterate the implicit trapezoidal coupling)")
+    p.add_argument("--predictor", choices=("extrapolated", "gauss-seidel"),
+                   help="predictor-corrector: the predictor sweep (default extrapolated: inputs held at their "
+                        "mean over the step, second order; gauss-seidel: first order)")
 
 
 def _add_system_options(p: argparse.ArgumentParser, algorithm: bool = True) -> None:
@@ -292,7 +296,7 @@ def _plot(out: Path, fmt: str, sweep: bool = False) -> None:
 def _experiment(args) -> dict:
     values = dict(stop_time=args.stop_time, step=args.step, algorithm=getattr(args, "algorithm", None),
                   output_interval=args.output_interval)
-    for key in ("tolerance", "min_step", "max_step", "corrector_iterations"):
+    for key in ("tolerance", "min_step", "max_step", "corrector_iterations", "predictor"):
         if getattr(args, key, None) is not None:
             values[key] = getattr(args, key)
     return values
@@ -300,8 +304,8 @@ def _experiment(args) -> dict:
 
 def _sweep_experiment(args) -> dict:
     values = _experiment(args)
-    control = {key: values.pop(key) for key in ("tolerance", "min_step", "max_step", "corrector_iterations")
-               if key in values}
+    control = {key: values.pop(key) for key in ("tolerance", "min_step", "max_step", "corrector_iterations",
+                                                 "predictor") if key in values}
     return dict(values, control=control)
 
 

@@ -36,8 +36,9 @@ others at initialization only.
 Step-size control (``experiment.tolerance``, predictor-corrector only): the step adapts
 within [min_step, max_step] so that the error estimate of each step
 (``algorithms.error_norm``, max over every connected output of |y^c - y^p| / (1 + |y^c|))
-stays under the tolerance: h_new = h * min(2, max(0.2, 0.9 * sqrt(tol / est))) (the
-predictor's local error is O(h^2)). A step whose estimate exceeds the tolerance is
+stays under the tolerance: h_new = h * min(2, max(0.2, 0.9 * (tol / est)^(1/(p+1)))), where
+the estimate is the predictor's local error, O(h^(p+1)), p = 2 for the extrapolated predictor
+and 1 for the Gauss-Seidel one. A step whose estimate exceeds the tolerance is
 rejected: every instance is set back to its FMU state at t_k and the step is repeated with
 the smaller h (which needs every instance to get and set its state). Steps end exactly on
 the recording instants (start_time + j * output_interval) and on the grid of every instance
@@ -315,7 +316,7 @@ class Master:
         if self.profile:
             coupling = _profiled(coupling, self)
         if name == "predictor-corrector":
-            return PredictorCorrector(coupling, iterations=getattr(exp, "corrector_iterations", 1) or 1)
+            return PredictorCorrector(coupling, iterations=exp.corrector_iterations, predictor=exp.predictor)
         return ALGORITHMS[name](coupling)
 
     def _read_recorded(self) -> None:
@@ -386,7 +387,10 @@ class Master:
         exp = self.experiment
         if not isinstance(algorithm, PredictorCorrector):
             raise ValueError("step-size control (tolerance) needs the predictor-corrector algorithm")
+        if not algorithm.iterations:
+            raise ValueError("step-size control needs an error estimate: corrector_iterations >= 1")
         tol = exp.tolerance
+        exponent = 1.0 / (algorithm.order + 1)     # the estimate is the predictor's local error, O(h^(order+1))
         h_min = exp.min_step if getattr(exp, "min_step", None) else exp.step * 1e-3
         h_max = exp.max_step if getattr(exp, "max_step", None) else (exp.output_interval or exp.step)
         t0, t_end = exp.start_time, exp.stop_time
@@ -435,8 +439,9 @@ class Master:
                 algorithm.restore_states(every_op)
                 y[:] = y_saved
                 self.rejected_steps += 1
-                h = max(h_min, h_try * max(0.2, 0.9 * math.sqrt(tol / est)))
+                h = max(h_min, h_try * max(0.2, 0.9 * (tol / est) ** exponent))
                 continue
+            algorithm.accept()
             self.step_log.append((t, h_try, est))
             t = target if h_try == remaining else t + h_try
             self._adaptive_time = t
@@ -450,7 +455,7 @@ class Master:
                 next_record += 1
                 if progress is not None:
                     progress(t)
-            factor = 2.0 if est == 0.0 else min(2.0, max(0.2, 0.9 * math.sqrt(tol / est)))
+            factor = 2.0 if est == 0.0 else min(2.0, max(0.2, 0.9 * (tol / est) ** exponent))
             h = min(h_max, max(h_min, h_try * factor))
 
     def results(self, status: str, error: str | None = None) -> Results:

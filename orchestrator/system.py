@@ -14,7 +14,8 @@ A scenario names FMU instances, their parameters and start values, the connectio
     # tolerance = 1e-4         # step-size control (predictor-corrector): the step adapts from `step`
     # min_step = 1e-6          # s, bounds of the adapted step (default: step / 1000, output_interval)
     # max_step = 0.01
-    # corrector_iterations = 1 # predictor-corrector: corrector sweeps per step
+    # corrector_iterations = 1 # predictor-corrector: corrector sweeps per step (0: the predictor alone)
+    # predictor = "extrapolated"  # or "gauss-seidel" (predictor-corrector)
     # record = ["plant.x", ...] (default: every Real output of every instance)
 
     [[instance]]
@@ -64,12 +65,13 @@ log = logging.getLogger(__name__)
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 REPO_ROOT = Path(__file__).resolve().parents[1]
 ALGORITHMS = ("gauss-seidel", "jacobi", "predictor-corrector")
+PREDICTORS = ("extrapolated", "gauss-seidel")      # of the predictor-corrector
 DEFAULT_STEP = 1e-3
 
 _TOP_KEYS = {"description", "base", "connections", "experiment", "instance", "sweep"}
 _INSTANCE_KEYS = {"name", "fmu", "parameters", "start", "description", "step_multiplier", "communication_step"}
 _EXPERIMENT_KEYS = {"start_time", "stop_time", "step", "algorithm", "output_interval", "record",
-                    "tolerance", "min_step", "max_step", "corrector_iterations"}
+                    "tolerance", "min_step", "max_step", "corrector_iterations", "predictor"}
 _SWEEP_KEYS = {"grid", "cases"}
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _CONNECTION_RE = re.compile(r"^\s*([^.\s]+)\.(\S+)\s*->\s*([^.\s]+)\.(\S+)\s*$")
@@ -194,7 +196,8 @@ class Experiment:
     tolerance: float | None = None          # step-size control (predictor-corrector); None: fixed step
     min_step: float | None = None           # bounds of the adapted step, s (None: step / 1000, output_interval)
     max_step: float | None = None
-    corrector_iterations: int = 1           # predictor-corrector: corrector sweeps per step
+    corrector_iterations: int = 1           # predictor-corrector: corrector sweeps per step (0: predictor only)
+    predictor: str = "extrapolated"         # predictor-corrector: "extrapolated" or "gauss-seidel"
 
     @property
     def n_steps(self) -> int:
@@ -564,7 +567,7 @@ def load_system(scenario: str | os.PathLike, *,
                 record: list[str] | None = None,
                 fmu_dirs: Iterable[os.PathLike] | None = None, fmi: int = 2,
                 tolerance: float | None = None, min_step: float | None = None, max_step: float | None = None,
-                corrector_iterations: int | None = None) -> System:
+                corrector_iterations: int | None = None, predictor: str | None = None) -> System:
     """Read, merge and validate a scenario; raise ConfigurationError listing every problem.
 
     scenario        shipped scenario name (``"paper-ideal"``), path of a TOML file, or of an SSP 1.0
@@ -573,7 +576,7 @@ def load_system(scenario: str | os.PathLike, *,
                     (values may be text, as from ``--set``; converted by the variable's type)
     stop_time, step, algorithm, output_interval, record
                     override the scenario's ``[experiment]`` (s, s, name, s, column names)
-    tolerance, min_step, max_step, corrector_iterations
+    tolerance, min_step, max_step, corrector_iterations, predictor
                     override the step-size control and the predictor-corrector's settings
     fmu_dirs        folders searched for relative FMU paths after the scenario's folder
                     (default: ``default_fmu_dirs(fmi)``)
@@ -679,7 +682,7 @@ def load_system(scenario: str | os.PathLike, *,
     # experiment
     experiment = _build_experiment(raw.experiment, stop_time, step, algorithm, output_interval, record, problem,
                                    {"tolerance": tolerance, "min_step": min_step, "max_step": max_step,
-                                    "corrector_iterations": corrector_iterations})
+                                    "corrector_iterations": corrector_iterations, "predictor": predictor})
     if experiment is not None and experiment.record is not None:
         for column in experiment.record:
             inst_name, dot, var_name = str(column).partition(".")
@@ -847,8 +850,15 @@ def _build_experiment(raw: dict, stop_time, step, algorithm, output_interval, re
         else:
             control_values[key] = float(value)
     iterations = values.get("corrector_iterations", 1)
-    if isinstance(iterations, bool) or not isinstance(iterations, int) or not 1 <= iterations <= 100:
-        problem(f"experiment.corrector_iterations must be a whole number from 1 to 100, got {iterations!r}")
+    if isinstance(iterations, bool) or not isinstance(iterations, int) or not 0 <= iterations <= 100:
+        problem(f"experiment.corrector_iterations must be a whole number from 0 to 100, got {iterations!r}")
+        ok = False
+    predictor = values.get("predictor", "extrapolated")
+    if predictor not in PREDICTORS:
+        problem(f"experiment.predictor must be one of {', '.join(PREDICTORS)}, got {predictor!r}")
+        ok = False
+    elif control_values.get("tolerance") is not None and iterations == 0:
+        problem("experiment.tolerance (step-size control) needs an error estimate: corrector_iterations >= 1")
         ok = False
     if control_values.get("tolerance") is not None and alg != "predictor-corrector":
         problem(f"experiment.tolerance (step-size control) needs algorithm = \"predictor-corrector\", not {alg!r}")
@@ -877,7 +887,7 @@ def _build_experiment(raw: dict, stop_time, step, algorithm, output_interval, re
             return None
     return Experiment(stop_time=stop, start_time=start, step=h, algorithm=alg, output_interval=dt, record=rec,
                       tolerance=control_values["tolerance"], min_step=lo, max_step=hi,
-                      corrector_iterations=iterations)
+                      corrector_iterations=iterations, predictor=predictor)
 
 
 def _step_multiplier(rate: dict, step: float, problem) -> int:
