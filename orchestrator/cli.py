@@ -1,7 +1,7 @@
-"""Command line: ``python -m orchestrator {run,sweep,robustness,reference,plot,list} ...`` (``--help`` on each).
+"""Command line: ``python -m orchestrator {run,sweep,robustness,reference,plot,animate,list} ...`` (``--help`` on each).
 
-A thin shell over the library: ``system.load_system``, ``master.run``, ``sweep.run_sweep``
-and ``plots.plot_run``. User mistakes (a bad scenario, a bad ``--set``, an FMU failing
+A thin shell over the library: ``system.load_system``, ``master.run``, ``sweep.run_sweep``,
+``plots.plot_run``, ``animate.animate`` and ``realtime.Pacer`` / ``live.open_live_view``. User mistakes (a bad scenario, a bad ``--set``, an FMU failing
 mid-run) print one clear message and exit non-zero, without a traceback; the results
 recorded up to a failure are still written.
 
@@ -120,6 +120,14 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run one scenario and write results.csv, metrics.json and figures/ "
                                    "into the output folder.")
     _add_experiment_options(p)
+    p.add_argument("--realtime", action="store_true",
+                   help="pace the stepping to real time (times --speed) on a monotonic clock; late steps "
+                        "(overruns) are reported on screen and in metrics.json's 'realtime'")
+    p.add_argument("--speed", type=float, metavar="X",
+                   help="with --realtime or --live: X simulated seconds per wall-clock second (default: 1)")
+    p.add_argument("--live", action="store_true",
+                   help="show the flight while it runs (implies --realtime): a matplotlib window where a "
+                        "display is available, else a status line in the terminal")
     p.set_defaults(handler=cmd_run)
 
     p = sub.add_parser("sweep", help="run a scenario over a parameter grid",
@@ -195,6 +203,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("results_dir", type=Path, metavar="RESULTS_DIR", help="folder written by 'run' or 'sweep'")
     p.add_argument("--format", choices=FORMATS, default="png", help="figure format (default: png)")
     p.set_defaults(handler=cmd_plot)
+
+    p = sub.add_parser("animate", help="animate the flight of one or more run folders (GIF or MP4)",
+                       description="Draw the recorded flight of a run folder frame by frame: the quadrotor's "
+                                   "body frame with its four arms, the rotor forces (coloured by saturation), "
+                                   "the desired point, the trail of the path, the time and ||p~||, in a 3-D "
+                                   "view kept to scale. Several folders (e.g. the points of a sweep) are drawn "
+                                   "together, one colour each, labelled by their differing parameters. GIF "
+                                   "needs only matplotlib and Pillow; MP4 needs ffmpeg (on PATH, or the "
+                                   "imageio-ffmpeg package).")
+    p.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR", help="folder(s) written by 'run' or 'sweep'")
+    p.add_argument("--out", type=Path, metavar="FILE",
+                   help="flight.gif or flight.mp4 (default: RUN_DIR/flight.gif of the first folder)")
+    p.add_argument("--speed", type=float, default=1.0, metavar="X",
+                   help="simulated seconds per second of animation (default: 1)")
+    p.add_argument("--fps", type=int, default=10, metavar="N", help="frames per second (default: 10)")
+    p.add_argument("--from", type=float, dest="t_from", metavar="T", help="first simulated time, s (default: start)")
+    p.add_argument("--to", type=float, dest="t_to", metavar="T", help="last simulated time, s (default: end)")
+    p.add_argument("--size", default="640x480", metavar="WxH", help="frame size in pixels (default: 640x480)")
+    p.set_defaults(handler=cmd_animate)
 
     p = sub.add_parser("list", help="list the shipped scenarios",
                        description="List the scenarios shipped with the package, with their descriptions.")
@@ -307,6 +334,49 @@ def _sweep_experiment(args) -> dict:
 
 # --------------------------------------------------------------------------- commands
 
+def _pacing(args, system):
+    """(on_step callback or None, Pacer or None, live view or None) of --realtime/--speed/--live."""
+    realtime = args.realtime or args.live
+    if args.speed is not None and not realtime:
+        raise ConfigurationError("--speed needs --realtime (or --live)")
+    if not realtime:
+        return None, None, None
+    from .realtime import Pacer
+
+    try:
+        pacer = Pacer(1.0 if args.speed is None else args.speed)
+    except ValueError as exc:
+        raise ConfigurationError(f"--speed: {exc}") from None
+    view = None
+    if args.live:
+        from .live import open_live_view
+
+        view = open_live_view(system, pacer)
+
+    def on_step(t: float, master) -> None:
+        pacer(t)
+        if view is not None:
+            view.update(t, master)
+
+    return on_step, pacer, view
+
+
+def _finish_pacing(out: Path, pacer, view, quiet: bool) -> None:
+    """Close the live view; add the pacing figures to metrics.json and say them."""
+    if view is not None:
+        view.close()
+    if pacer is None:
+        return
+    from .realtime import add_to_metrics
+
+    try:
+        add_to_metrics(out, "realtime", pacer.report())
+    except OSError as exc:
+        _error(f"cannot add the real-time figures to {out}/metrics.json: {exc.strerror or exc}")
+    if not quiet:
+        print(pacer.summary())
+
+
 def cmd_run(args) -> int:
     from tqdm.contrib.logging import logging_redirect_tqdm
 
@@ -316,7 +386,9 @@ def cmd_run(args) -> int:
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_dirs, **_experiment(args))
     out = args.out or RUNS_DIR / system.name
     exp = system.experiment
-    bar = _progress_bar(exp.stop_time - exp.start_time, args.quiet, unit="s", desc=system.name,
+    on_step, pacer, view = _pacing(args, system)
+    bar = _progress_bar(exp.stop_time - exp.start_time, args.quiet or getattr(view, "terminal", False),
+                        unit="s", desc=system.name,
                         bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s "
                                    "[{elapsed}<{remaining}]")
 
@@ -325,9 +397,10 @@ def cmd_run(args) -> int:
 
     try:
         with logging_redirect_tqdm():
-            results = run(system, out_dir=out, progress=progress)
+            results = run(system, out_dir=out, progress=progress, **({"on_step": on_step} if on_step else {}))
     except SimulationError as exc:
         bar.close()
+        _finish_pacing(out, pacer, view, args.quiet)
         if exc.results is None:
             _error(f"simulation stopped: {exc}")
             return EXIT_FAILED
@@ -338,13 +411,17 @@ def cmd_run(args) -> int:
         return EXIT_FAILED
     except KeyboardInterrupt:
         bar.close()
+        _finish_pacing(out, pacer, view, args.quiet)
         _error(f"interrupted; results so far written to {out}/")
         return EXIT_INTERRUPTED
     except OSError as exc:
         bar.close()
+        if view is not None:
+            view.close()
         _error(f"cannot write the results to {out}: {exc.strerror or exc}")
         return EXIT_FAILED
     bar.close()
+    _finish_pacing(out, pacer, view, args.quiet)
     if not args.no_plot:
         _plot(out, args.format)
     m = results.metrics
@@ -492,6 +569,25 @@ def cmd_plot(args) -> int:
         return EXIT_FAILED
     if written:
         print(f"figures written: {', '.join(str(p) for p in written)}")
+    return EXIT_OK
+
+
+def cmd_animate(args) -> int:
+    from .animate import AnimationError, animate, parse_size
+
+    out = args.out or args.run_dirs[0] / "flight.gif"
+    try:
+        done = animate(args.run_dirs, out, speed=args.speed, fps=args.fps, t_from=args.t_from, t_to=args.t_to,
+                       size=parse_size(args.size), progress=not args.quiet)
+    except AnimationError as exc:
+        _error(str(exc))
+        return EXIT_CONFIG
+    except OSError as exc:
+        _error(f"cannot write {out}: {exc.strerror or exc}")
+        return EXIT_FAILED
+    if not args.quiet:
+        print(f"{done['path']}: {done['frames']} frames at {done['fps']} fps, {done['t_from']:g} to "
+              f"{done['t_to']:g} s at x{done['speed']:g}, {done['size'][0]}x{done['size'][1]} px")
     return EXIT_OK
 
 

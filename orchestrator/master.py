@@ -84,11 +84,13 @@ class Master:
     """
 
     def __init__(self, system: System, *, progress: Callable[[float], None] | None = None,
-                 schedule: Schedule | None = None, profile: bool = False):
+                 schedule: Schedule | None = None, profile: bool = False,
+                 on_step: Callable[[float, "Master"], None] | None = None):
         self.system = system
         self.experiment = system.experiment
         self.schedule = schedule or plan_schedule(system)
         self.progress = progress
+        self.on_step = on_step          # called with (t, self) at every communication point, after recording
         self.profile = profile
         self.k = 0                      # current master step (the communication point t_k)
         self._adaptive_time: float | None = None    # the communication point, under step-size control
@@ -362,6 +364,7 @@ class Master:
         propagate_each = self.schedule.propagate_each_step
         step = algorithm.step
         progress = self.progress
+        on_step = self.on_step
         progress_every = max(1, n_steps // 500)
         k = 0
         while True:
@@ -372,6 +375,8 @@ class Master:
             if k % every == 0 or k == n_steps:
                 read_recorded()
                 record(t)
+            if on_step is not None:
+                on_step(t, self)
             if progress is not None and k % progress_every == 0:
                 progress(t)
             if k == n_steps:
@@ -407,12 +412,15 @@ class Master:
         record, read_recorded = self.recorder.record, self._read_recorded
         propagate, propagation = algorithm.coupling.propagate, self._propagation
         progress = self.progress
+        on_step = self.on_step
         y, y_saved = self.y_np, np.empty_like(self.y_np)
         t, h = t0, min(exp.step, h_max)
         self._adaptive_time = t
         propagate(propagation)
         read_recorded()
         record(t)
+        if on_step is not None:
+            on_step(t, self)
         next_record, next_event = 1, 1
         while next_record < len(record_times):
             while events[next_event] <= t + 1e-12 * max(1.0, abs(t)):
@@ -450,6 +458,8 @@ class Master:
                 next_record += 1
                 if progress is not None:
                     progress(t)
+            if on_step is not None:
+                on_step(t, self)
             factor = 2.0 if est == 0.0 else min(2.0, max(0.2, 0.9 * math.sqrt(tol / est)))
             h = min(h_max, max(h_min, h_try * factor))
 
@@ -506,20 +516,24 @@ class Master:
 
 
 def run(system: System, *, out_dir: str | Path | None = None,
-        progress: Callable[[float], None] | None = None, profile: bool = False) -> Results:
+        progress: Callable[[float], None] | None = None, profile: bool = False,
+        on_step: Callable[[float, Master], None] | None = None) -> Results:
     """Run ``system`` and return its Results; write them into ``out_dir`` if given.
 
     system      a validated System (``load_system``)
     out_dir     folder for results.csv and metrics.json (created); written also when the run fails
     progress    called with the simulation time (s) now and then, and at the end
     profile     time every FMI call per instance (``metrics["profile"]``; slows the run a little)
+    on_step     called with (t, master) at every communication point (every accepted step, t_0
+                included), right after the recording (``master.recorder`` holds the rows so far);
+                used by the real-time pacing and the live view (``orchestrator.realtime``, ``live``)
 
     On an FMU failure raises SimulationError (``.results``: what was recorded up to then,
     already written, with ``metrics["failure"]`` = instance, call, time_s, status and
     fmu_message of the error); on Ctrl-C writes the results so far and re-raises KeyboardInterrupt.
     """
     wall0 = _time.perf_counter()
-    master = Master(system, progress=progress, profile=profile)
+    master = Master(system, progress=progress, profile=profile, on_step=on_step)
     error: BaseException | None = None
     try:
         with master:

@@ -1,0 +1,629 @@
+"""Animation of recorded flights: ``python -m orchestrator animate RUN_DIR [RUN_DIR ...]``.
+
+Reads the results of any run folder (``results.parquet`` when pyarrow or pandas can read it,
+else ``results.csv`` through ``orchestrator.recorder.Results.read``; ``metrics.json`` for the
+parameters) and draws, frame by frame, a 3-D view kept to scale (equal length units on the three
+axes):
+
+* the quadrotor as its body frame: the four rotor arms of length ``l`` (the run's ``plant.l``,
+  else the default of ``quadmodel.parameters.PLANT``), rotor 1 on +x_b, 2 on +y_b, 3 on -x_b,
+  4 on -y_b, rotated by R = Rz(psi) Ry(theta) Rx(phi) (``quadmodel.rotation``); rotor 1 is
+  marked with a dot (the nose);
+* each rotor force as a bar along the thrust axis z_b from its rotor, one arm length ``l`` per
+  hover force ``m g / 4`` (downwards for a negative force). Colour: with a ``saturation`` block in
+  the run, green within the limits, orange within 5 % of the range [f_min, f_max] from a limit,
+  red at a limit (the saturation block's output, else the commanded force, judged against its
+  ``f_min``/``f_max``); without one, the force magnitude on a colour scale;
+* the desired point p_d (cross), the desired path (dashed, grey) and the trail of the path;
+* the time and ||p~|| = ||p_d - p|| on screen.
+
+Frames are taken at simulated times ``t_k = from + k * speed / fps`` (k = 0, 1, ... while
+``t_k <= to``; the recorded samples are linearly interpolated), so the animation plays
+``speed`` simulated seconds per second. GIF is written with matplotlib's Pillow writer, MP4
+with its FFmpeg writer when an ffmpeg is found (on PATH, ``animation.ffmpeg_path``, or the
+binary of the ``imageio-ffmpeg`` package). Several run folders draw together (fleet view), one
+colour each, labelled by the parameters in which their ``metrics.json`` differ.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from quadmodel.parameters import GRAVITY, PLANT, SATURATION
+from quadmodel.rotation import rotation_matrix as _rotation_rows
+
+from .recorder import Results
+
+FORMATS = (".gif", ".mp4")
+RESULT_FILES = ("results.parquet", "results.csv")
+ROTOR_DIRECTIONS = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+NEAR_LIMIT = 0.05               # "near a limit": within this fraction of f_max - f_min
+AT_LIMIT = 1e-9                 # "at a limit": within this fraction of the range (or beyond)
+SATURATION_COLOURS = ("tab:gray", "tab:orange", "tab:red")    # within, near, at a limit
+TRACK_COLOURS = ("tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "black")
+FORCE_STAGES = ("controller", "saturation", "lag", "wind")    # the Fig. 8 chain, in order
+MAX_TRAIL_POINTS = 4000
+BOX_ZOOM = 1.1                  # the 3-D box a little larger than matplotlib's default
+GIF_FRAMES_WARNING = 1000
+MAX_ERROR_LINES = 8             # ||p~|| lines on screen in a fleet view
+FFMPEG_HELP = ("writing MP4 needs an ffmpeg program, and none was found (not on PATH, not in matplotlib's "
+               "animation.ffmpeg_path, no imageio-ffmpeg package): install one (e.g. 'apt-get install "
+               "ffmpeg', or 'pip install imageio-ffmpeg', which ships a binary) or write a GIF (--out flight.gif)")
+
+
+class AnimationError(Exception):
+    """A user mistake (missing folder or column, bad time window, no ffmpeg): one line, no traceback."""
+
+
+# --------------------------------------------------------------------------- reading
+
+def read_results(run_dir: str | Path) -> Results:
+    """The recorded results of a run folder, with its metrics.json.
+
+    ``results.parquet`` is read when present and pyarrow (or pandas) is importable, else
+    ``results.csv`` (``Results.read``). Both hold a ``time`` column and ``<instance>.<variable>``
+    columns. Raises AnimationError naming the folder when neither can be read.
+    """
+    run = Path(run_dir)
+    if not run.is_dir():
+        raise AnimationError(f"{run}: no such run folder")
+    parquet, csv = (run / name for name in RESULT_FILES)
+    if parquet.is_file():
+        table = _read_parquet(parquet)
+        if table is not None:
+            time, columns, data = table
+            return Results(time, columns, data, _read_metrics(run))
+        if not csv.is_file():
+            raise AnimationError(f"{parquet}: reading Parquet results needs pyarrow or pandas "
+                                 "(pip install pyarrow), and there is no results.csv")
+    if not csv.is_file():
+        raise AnimationError(f"{run} holds no results.csv (nor results.parquet); give a folder written by 'run'")
+    try:
+        return Results.read(run)
+    except (ValueError, OSError) as exc:
+        raise AnimationError(f"{csv}: cannot read the results: {exc}") from None
+
+
+def _read_metrics(run: Path) -> dict:
+    path = run / "metrics.json"
+    if not path.is_file():
+        return {}
+    try:
+        return json.loads(path.read_text())
+    except (ValueError, OSError) as exc:
+        raise AnimationError(f"{path}: not valid JSON ({exc})") from None
+
+
+def _read_parquet(path: Path):
+    """(time, columns, data) of a Parquet results file, or None if neither pyarrow nor pandas exists."""
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        pq = None
+    try:
+        if pq is not None:
+            table = pq.read_table(path)
+            names = list(table.column_names)
+            arrays = [np.asarray(table.column(n).to_numpy(), dtype=float) for n in names]
+        else:
+            try:
+                import pandas as pd
+            except ImportError:
+                return None
+            frame = pd.read_parquet(path)
+            names = [str(c) for c in frame.columns]
+            arrays = [frame[c].to_numpy(dtype=float) for c in frame.columns]
+    except ImportError:
+        return None
+    except Exception as exc:
+        raise AnimationError(f"{path}: cannot read the Parquet results: {exc}") from None
+    if "time" not in names:
+        raise AnimationError(f"{path}: no 'time' column")
+    k = names.index("time")
+    columns = [n for j, n in enumerate(names) if j != k]
+    data = np.column_stack([a for j, a in enumerate(arrays) if j != k]) if columns else np.zeros((len(arrays[k]), 0))
+    return arrays[k], columns, data
+
+
+# --------------------------------------------------------------------------- one flight
+
+@dataclass
+class Track:
+    """What the animation needs of one flight, as arrays over the recorded samples.
+
+    time (n,) [s]; p (n, 3) plant position [m]; eta (n, 3) phi, theta, psi [rad];
+    forces (n, 4) the rotor forces acting on the plant [N] or None; force_source their
+    instance; judged (n, 4) the forces compared with ``limits`` (the saturation block's
+    output, else the commanded) or None; limits (f_min, f_max) [N] when the run has a
+    saturation block; p_d (n, 3) desired position or None; l arm length [m]; hover_force
+    m g / 4 [N]; label; status of the run.
+    """
+
+    label: str
+    time: np.ndarray
+    p: np.ndarray
+    eta: np.ndarray
+    forces: np.ndarray | None
+    force_source: str | None
+    judged: np.ndarray | None
+    limits: tuple[float, float] | None
+    p_d: np.ndarray | None
+    l: float
+    hover_force: float
+    status: str = "completed"
+    source: str = ""
+
+    @property
+    def t_start(self) -> float:
+        return float(self.time[0])
+
+    @property
+    def t_end(self) -> float:
+        return float(self.time[-1])
+
+    def at(self, t: float) -> dict:
+        """State at simulated time ``t`` (linear interpolation; held at the ends)."""
+        time = self.time
+        t = min(max(t, time[0]), time[-1])
+        k = int(np.searchsorted(time, t, side="right")) - 1
+        k = min(max(k, 0), len(time) - 1)
+        if k < len(time) - 1 and time[k + 1] > time[k]:
+            w = (t - time[k]) / (time[k + 1] - time[k])
+        else:
+            w = 0.0
+
+        def blend(a):
+            if a is None:
+                return None
+            return a[k] if w == 0.0 else (1.0 - w) * a[k] + w * a[k + 1]
+
+        state = {"t": t, "p": blend(self.p), "eta": blend(self.eta), "forces": blend(self.forces),
+                 "judged": blend(self.judged), "p_d": blend(self.p_d)}
+        state["error"] = float(np.linalg.norm(state["p_d"] - state["p"])) if state["p_d"] is not None else None
+        return state
+
+    def window(self, t_from: float, t_to: float) -> slice:
+        """Sample indices with t_from <= t <= t_to."""
+        return slice(int(np.searchsorted(self.time, t_from, side="left")),
+                     int(np.searchsorted(self.time, t_to, side="right")))
+
+
+def _parameter(parameters: dict, key: str, default: float) -> float:
+    value = parameters.get(key, default)
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return float(default)
+
+
+def _forces(results, instance: str) -> np.ndarray | None:
+    names = [f"{instance}.f{i}" for i in range(1, 5)]
+    if all(n in results for n in names):
+        return np.column_stack([results[n] for n in names])
+    return None
+
+
+def track_from_results(results, label: str = "", parameters: dict | None = None, source: str = "") -> Track:
+    """A Track from recorded results (``.time``, ``.columns``, ``[column]``, ``.metrics``).
+
+    ``parameters`` (default: ``results.metrics["parameters"]``) gives ``plant.l``, ``plant.m``,
+    ``plant.g`` and the saturation limits. Rows from the first non-finite position or angle on
+    are left out (a run that broke down). Raises AnimationError if a plant column is missing.
+    """
+    metrics = getattr(results, "metrics", {}) or {}
+    parameters = dict(metrics.get("parameters") or {}) if parameters is None else dict(parameters)
+    needed = [f"plant.{v}" for v in ("x", "y", "z", "phi", "theta", "psi")]
+    missing = [c for c in needed if c not in results]
+    where = f"{source}: " if source else ""
+    if missing:
+        raise AnimationError(f"{where}the results have no {', '.join(missing)} column(s); the animation needs the "
+                             "plant position and Euler angles")
+    time = np.asarray(results.time, dtype=float)
+    if time.size == 0:
+        raise AnimationError(f"{where}the results hold no samples")
+    p = np.column_stack([results[f"plant.{a}"] for a in "xyz"])
+    eta = np.column_stack([results[f"plant.{a}"] for a in ("phi", "theta", "psi")])
+
+    instances = {c.split(".", 1)[0] for c in results.columns}
+    forces, force_source = _forces(results, "plant"), "plant"
+    if forces is None:
+        force_source = None
+        for stage in FORCE_STAGES:
+            f = _forces(results, stage)
+            if f is not None:
+                forces, force_source = f, stage
+    has_saturation = "saturation" in instances or any(k.startswith("saturation.") for k in parameters)
+    limits = judged = None
+    if has_saturation:
+        default = SATURATION
+        limits = (_parameter(parameters, "saturation.f_min", default["f_min"][0]),
+                  _parameter(parameters, "saturation.f_max", default["f_max"][0]))
+        judged = _forces(results, "saturation")
+        if judged is None:
+            judged = _forces(results, "controller")
+        if judged is None:
+            judged = forces
+    if all(f"trajectory.{a}_d" in results for a in "xyz"):
+        p_d = np.column_stack([results[f"trajectory.{a}_d"] for a in "xyz"])
+    elif all(f"controller.e{a}" in results for a in "xyz") and "sensor" not in instances:
+        p_d = p + np.column_stack([results[f"controller.e{a}"] for a in "xyz"])
+    else:
+        p_d = None
+
+    finite = np.isfinite(p).all(axis=1) & np.isfinite(eta).all(axis=1) & np.isfinite(time)
+    n = int(np.argmin(finite)) if not finite.all() else len(time)
+    if n == 0:
+        raise AnimationError(f"{where}the first sample already has a non-finite position or angle")
+    cut = slice(0, n)
+    l = _parameter(parameters, "plant.l", PLANT["l"][0])
+    m = _parameter(parameters, "plant.m", PLANT["m"][0])
+    g = _parameter(parameters, "plant.g", GRAVITY)
+
+    def clean(a):
+        return None if a is None else np.nan_to_num(a[cut], nan=0.0, posinf=0.0, neginf=0.0)
+
+    p_d_cut = None if p_d is None else p_d[cut]
+    if p_d_cut is not None and not np.isfinite(p_d_cut).all():
+        p_d_cut = None
+    return Track(label=label, time=time[cut], p=p[cut], eta=eta[cut], forces=clean(forces), force_source=force_source,
+                 judged=clean(judged), limits=limits, p_d=p_d_cut, l=l, hover_force=m * g / 4.0,
+                 status=str(metrics.get("status", "completed")) if n == len(time) else "ended early",
+                 source=source)
+
+
+def load_track(run_dir: str | Path, label: str = "") -> Track:
+    """Read a run folder into a Track."""
+    results = read_results(run_dir)
+    return track_from_results(results, label=label or Path(run_dir).name, source=str(run_dir))
+
+
+def fleet_labels(parameter_sets: list[dict], folders: list[str], scenarios: list | None = None,
+                 max_length: int = 48) -> list[str]:
+    """Legend labels of several runs: the parameters that every run sets and in which they differ
+    (``eps1=0.5, eps2=0.5``), after the scenario name when the scenarios differ; the folder names
+    where nothing differs. Labels longer than ``max_length`` characters are cut with '...'."""
+    scenarios = scenarios or [None] * len(parameter_sets)
+    common = set.intersection(*(set(ps) for ps in parameter_sets)) if parameter_sets else set()
+    varied = sorted(k for k in common if len({json.dumps(ps[k], sort_keys=True) for ps in parameter_sets}) > 1)
+    short = {k: k.split(".", 1)[-1] for k in varied}
+    if len(set(short.values())) < len(varied):
+        short = {k: k for k in varied}
+
+    def text(value):
+        return f"{value:g}" if isinstance(value, (int, float)) and not isinstance(value, bool) else str(value)
+
+    differ = len({str(s) for s in scenarios}) > 1
+    labels = []
+    for ps, scenario in zip(parameter_sets, scenarios):
+        parts = ([str(scenario)] if differ and scenario else []) + [f"{short[k]}={text(ps[k])}" for k in varied]
+        labels.append(", ".join(parts))
+    if not all(labels) or len(set(labels)) < len(labels):
+        names = [Path(f).name for f in folders]
+        names = names if len(set(names)) == len(names) else [str(f) for f in folders]
+        labels = [f"{label} ({name})" if label else name for label, name in zip(labels, names)]
+    return [label if len(label) <= max_length else label[:max_length - 3] + "..." for label in labels]
+
+
+# --------------------------------------------------------------------------- geometry
+
+def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
+    """Body-to-inertial R = Rz(psi) Ry(theta) Rx(phi) (``quadmodel.rotation``), as a 3x3 array."""
+    return np.array(_rotation_rows(float(phi), float(theta), float(psi)))
+
+
+def rotor_points(p, eta, l: float) -> np.ndarray:
+    """Inertial positions (4, 3) [m] of rotors 1..4: p + R (l d_i), d_i = +x_b, +y_b, -x_b, -y_b."""
+    R = rotation_matrix(*eta)
+    return np.asarray(p, dtype=float) + (l * ROTOR_DIRECTIONS) @ R.T
+
+
+def force_bars(p, eta, l: float, forces, metres_per_newton: float) -> np.ndarray:
+    """Force bars (4, 2, 3): from each rotor along the thrust axis z_b = R e3, of length f_i * scale."""
+    R = rotation_matrix(*eta)
+    start = np.asarray(p, dtype=float) + (l * ROTOR_DIRECTIONS) @ R.T
+    end = start + np.outer(np.asarray(forces, dtype=float) * metres_per_newton, R[:, 2])
+    return np.stack([start, end], axis=1)
+
+
+def saturation_level(forces, limits: tuple[float, float]) -> np.ndarray:
+    """Per force: 0 within the limits, 1 within NEAR_LIMIT of the range from a limit, 2 at or beyond one."""
+    f = np.asarray(forces, dtype=float)
+    lo, hi = limits
+    span = max(hi - lo, 0.0)
+    at = (f <= lo + AT_LIMIT * max(span, 1.0)) | (f >= hi - AT_LIMIT * max(span, 1.0))
+    near = (f <= lo + NEAR_LIMIT * span) | (f >= hi - NEAR_LIMIT * span)
+    return np.where(at, 2, np.where(near, 1, 0))
+
+
+def frame_times(t_from: float, t_to: float, fps: float, speed: float) -> np.ndarray:
+    """Simulated times of the frames: t_from + k * speed / fps, k = 0 .. floor((t_to - t_from) fps / speed)."""
+    n = int(math.floor((t_to - t_from) * fps / speed + 1e-9)) + 1
+    return t_from + np.arange(n) * (speed / fps)
+
+
+# --------------------------------------------------------------------------- drawing
+
+class Scene:
+    """The 3-D view of one or more Tracks, redrawn for a simulated time with :meth:`update`.
+
+    Attributes per track (lists indexed like ``tracks``): ``arms`` (two Line3D: rotors 1-3 and
+    2-4), ``nose`` (rotor 1 marker), ``bars`` (four Line3D), ``trails``, ``targets`` (desired point).
+    """
+
+    def __init__(self, fig: Figure, tracks: list[Track], *, t_from: float, t_to: float, title: str = "",
+                 colours: list | None = None, force_range: tuple[float, float] | None = None):
+        self.fig = fig
+        self.tracks = tracks
+        self.t_from, self.t_to = t_from, t_to
+        self.ax = ax = fig.add_axes((0.0, 0.05, 1.0, 0.88), projection="3d")
+        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+            axis.set_pane_color((1.0, 1.0, 1.0, 0.0))
+        for name, label in (("x", "x [m]"), ("y", "y [m]"), ("z", "z [m]")):
+            getattr(ax, f"set_{name}label")(label, fontsize="x-small", labelpad=-2)
+        ax.tick_params(labelsize="xx-small", pad=0)
+        self.colours = colours or [TRACK_COLOURS[i % len(TRACK_COLOURS)] for i in range(len(tracks))]
+        magnitude = [t for t in tracks if t.forces is not None and t.limits is None]
+        self.norm = None
+        if magnitude:
+            if force_range is None:
+                values = np.concatenate([t.forces[t.window(t_from, t_to)].ravel() for t in magnitude])
+                values = values if values.size else np.zeros(1)
+                force_range = (float(values.min()), float(values.max()))
+            lo, hi = force_range
+            self.norm = Normalize(lo, hi if hi > lo else lo + 1.0)
+            self.cmap = matplotlib.colormaps["viridis"]
+        self.arms, self.nose, self.bars, self.trails, self.targets = [], [], [], [], []
+        self.paths: list[tuple[int, object]] = []          # (track index, Line3D) of the distinct desired paths
+        drawn_paths: list[np.ndarray] = []
+        for j, (track, colour) in enumerate(zip(tracks, self.colours)):
+            if track.p_d is not None:
+                desired = track.p_d[track.window(t_from, t_to)]
+                if not any(d.shape == desired.shape and np.allclose(d, desired) for d in drawn_paths):
+                    drawn_paths.append(desired)
+                    self.paths.append((j, ax.plot([], [], [], "--", color="0.45", lw=1.0)[0]))
+            self.trails.append(ax.plot([], [], [], color=colour, lw=1.0, alpha=0.8)[0])
+            self.arms.append([ax.plot([], [], [], color=colour, lw=2.0, solid_capstyle="round")[0] for _ in range(2)])
+            self.nose.append(ax.plot([], [], [], "o", color=colour, ms=3)[0])
+            self.bars.append([ax.plot([], [], [], lw=2.5)[0] for _ in range(4)] if track.forces is not None else [])
+            self.targets.append(ax.plot([], [], [], "x", color=colour, ms=6, mew=1.5)[0]
+                                if track.p_d is not None else None)
+        self.set_tracks(tracks, t_from=t_from, t_to=t_to)
+        handles = []
+        if len(tracks) > 1 or tracks[0].label:
+            handles += [Line2D([], [], color=c, lw=2, label=t.label) for t, c in zip(tracks, self.colours)]
+        if any(t.p_d is not None for t in tracks):
+            handles.append(Line2D([], [], color="0.4", ls="none", marker="x", label="desired p_d"))
+        if any(t.limits is not None for t in tracks):
+            handles += [Line2D([], [], color=SATURATION_COLOURS[0], lw=2.5, label="force within limits"),
+                        Line2D([], [], color=SATURATION_COLOURS[1], lw=2.5, label="force near a limit"),
+                        Line2D([], [], color=SATURATION_COLOURS[2], lw=2.5, label="force at a limit")]
+        if handles:
+            fig.legend(handles=handles, loc="upper right", fontsize="x-small", framealpha=0.8)
+        if self.norm is not None:
+            from matplotlib.cm import ScalarMappable
+
+            cax = fig.add_axes((0.03, 0.12, 0.015, 0.35))
+            bar = fig.colorbar(ScalarMappable(self.norm, self.cmap), cax=cax)
+            bar.set_label("rotor force [N]", fontsize="x-small")
+            bar.ax.tick_params(labelsize="x-small")
+        fig.text(0.5, 0.965, title, ha="center", va="center", fontsize="small")
+        self.clock = fig.text(0.02, 0.965, "", ha="left", va="center", fontsize="small", family="monospace")
+        self.errors = [fig.text(0.02, 0.925 - 0.035 * j, "", ha="left", va="top", fontsize="x-small",
+                                family="monospace", color=colour if len(tracks) > 1 else "black")
+                       for j, colour in enumerate(self.colours[:MAX_ERROR_LINES])]
+        scale = tracks[0].l / tracks[0].hover_force
+        fig.text(0.02, 0.02, f"force bar of one arm length ({tracks[0].l:g} m) = m g/4 = "
+                 f"{tracks[0].hover_force:.3g} N", ha="left", va="bottom", fontsize="xx-small", color="0.3")
+        self._scale = scale
+
+    def set_tracks(self, tracks: list[Track], *, t_from: float, t_to: float) -> None:
+        """Replace the tracks by new ones with the same columns (the live view's growing flight):
+        redraw the desired paths over [t_from, t_to] and fit the axes to them."""
+        self.tracks = tracks
+        self.t_from, self.t_to = t_from, t_to
+        for j, line in self.paths:
+            desired = tracks[j].p_d[tracks[j].window(t_from, t_to)]
+            desired = desired[_stride(len(desired))]
+            line.set_data_3d(desired[:, 0], desired[:, 1], desired[:, 2])
+        self.fit(t_from, t_to)
+
+    def fit(self, t_from: float, t_to: float) -> None:
+        """Axis limits holding every path, desired path and drawn quadrotor over [t_from, t_to], with the
+        same length scale on x, y and z (box aspect proportional to the ranges)."""
+        points, margin = [], 0.0
+        for track in self.tracks:
+            w = track.window(t_from, t_to)
+            if w.stop <= w.start:
+                w = slice(max(0, len(track.time) - 1), len(track.time))
+            points.append(track.p[w])
+            if track.p_d is not None:
+                points.append(track.p_d[w])
+            reach = 1.0
+            if track.forces is not None and track.forces[w].size:     # the bars of all but brief force peaks
+                reach += float(np.percentile(np.abs(track.forces[w]), 99.0)) / track.hover_force
+            margin = max(margin, track.l * reach)
+        cloud = np.concatenate(points)
+        lo, hi = cloud.min(axis=0) - margin, cloud.max(axis=0) + margin
+        minimum = 4.0 * max(t.l for t in self.tracks)
+        centre, span = (lo + hi) / 2.0, np.maximum(hi - lo, minimum)
+        lo, hi = centre - span / 2.0, centre + span / 2.0
+        self.ax.set_xlim(lo[0], hi[0])
+        self.ax.set_ylim(lo[1], hi[1])
+        self.ax.set_zlim(lo[2], hi[2])
+        self.ax.set_box_aspect(tuple(span), zoom=BOX_ZOOM)
+        self.limits = (lo, hi)
+
+    def force_colours(self, track: Track, state: dict) -> list:
+        if track.limits is not None:
+            judged = state["judged"] if state["judged"] is not None else state["forces"]
+            return [SATURATION_COLOURS[k] for k in saturation_level(judged, track.limits)]
+        return [self.cmap(self.norm(f)) for f in state["forces"]]
+
+    def update(self, t: float) -> list[dict]:
+        """Draw every track at simulated time ``t``; returns their states (``Track.at``)."""
+        states = []
+        lines = []
+        for j, track in enumerate(self.tracks):
+            state = track.at(t)
+            states.append(state)
+            p, eta = state["p"], state["eta"]
+            rotors = rotor_points(p, eta, track.l)
+            for arm, (a, b) in zip(self.arms[j], ((0, 2), (1, 3))):
+                arm.set_data_3d(rotors[[a, b], 0], rotors[[a, b], 1], rotors[[a, b], 2])
+            self.nose[j].set_data_3d(rotors[:1, 0], rotors[:1, 1], rotors[:1, 2])
+            if self.bars[j]:
+                bars = force_bars(p, eta, track.l, state["forces"], track.l / track.hover_force)
+                for bar, segment, colour in zip(self.bars[j], bars, self.force_colours(track, state)):
+                    bar.set_data_3d(segment[:, 0], segment[:, 1], segment[:, 2])
+                    bar.set_color(colour)
+            w = track.window(self.t_from, min(t, track.t_end))
+            trail = np.vstack([track.p[w][_stride(w.stop - w.start)], p[None, :]])
+            self.trails[j].set_data_3d(trail[:, 0], trail[:, 1], trail[:, 2])
+            if self.targets[j] is not None:
+                d = state["p_d"]
+                self.targets[j].set_data_3d([d[0]], [d[1]], [d[2]])
+            error = "n/a" if state["error"] is None else f"{state['error']:.3f} m"
+            ended = f" ({track.status} at {track.t_end:g} s)" if t > track.t_end + 1e-12 else ""
+            lines.append(f"||p~|| = {error}{ended}")
+        self.clock.set_text(f"t = {t:8.3f} s")
+        for text, line in zip(self.errors, lines):
+            text.set_text(line)
+        return states
+
+
+def _stride(n: int, max_points: int = MAX_TRAIL_POINTS) -> slice:
+    return slice(None, None, max(1, int(math.ceil(n / max_points))))
+
+
+# --------------------------------------------------------------------------- writing
+
+def find_ffmpeg() -> str | None:
+    """An ffmpeg executable: matplotlib's ``animation.ffmpeg_path`` (default 'ffmpeg' on PATH), else the
+    binary of the imageio-ffmpeg package; None if there is none."""
+    configured = matplotlib.rcParams["animation.ffmpeg_path"]
+    found = shutil.which(configured)
+    if found:
+        return found
+    try:
+        import imageio_ffmpeg
+        exe = imageio_ffmpeg.get_ffmpeg_exe()
+    except Exception:
+        return None
+    return exe if exe and os.path.isfile(exe) else None
+
+
+def _writer(suffix: str, fps: int):
+    from matplotlib import animation
+
+    if suffix == ".gif":
+        return animation.PillowWriter(fps=fps), None
+    exe = find_ffmpeg()
+    if exe is None:
+        raise AnimationError(FFMPEG_HELP)
+    return animation.FFMpegWriter(fps=fps, codec="h264", metadata={"title": "quadrotor flight"}), exe
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """'640x480' -> (640, 480) pixels."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise AnimationError(f"--size must be WIDTHxHEIGHT in pixels, e.g. 640x480, got '{text}'") from None
+    if not (64 <= w <= 4096 and 64 <= h <= 4096):
+        raise AnimationError(f"--size {text}: width and height must be between 64 and 4096 pixels")
+    return w, h
+
+
+def animate(run_dirs: list[str | Path], out: str | Path, *, speed: float = 1.0, fps: int = 10,
+            t_from: float | None = None, t_to: float | None = None, size: tuple[int, int] = (640, 480),
+            progress: bool = True, tracks: list[Track] | None = None) -> dict:
+    """Render the flights of ``run_dirs`` into ``out`` (.gif or .mp4); returns a summary dict
+    (path, frames, fps, speed, t_from, t_to, size).
+
+    The file appears only when complete (it is written under a temporary name first). Raises
+    AnimationError for a user mistake (folder, columns, time window, format, no ffmpeg).
+    """
+    out = Path(out)
+    suffix = out.suffix.lower()
+    if suffix not in FORMATS:
+        raise AnimationError(f"--out {out}: the animation format is chosen by the extension, one of "
+                             f"{', '.join(FORMATS)}")
+    speed, fps = float(speed), int(fps)
+    if not (math.isfinite(speed) and speed > 0):
+        raise AnimationError(f"--speed must be a positive number, got {speed:g}")
+    if fps < 1:
+        raise AnimationError(f"--fps must be a positive integer, got {fps}")
+    w, h = size
+    if suffix == ".mp4" and (w % 2 or h % 2):
+        raise AnimationError(f"--size {w}x{h}: MP4 (h264) needs an even width and height")
+    if tracks is None:
+        if not run_dirs:
+            raise AnimationError("give at least one run folder")
+        tracks = [load_track(d) for d in run_dirs]
+        metrics = [_read_metrics(Path(d)) for d in run_dirs]
+        labels = fleet_labels([m.get("parameters") or {} for m in metrics], [str(d) for d in run_dirs],
+                              [m.get("scenario") for m in metrics])
+        for track, label in zip(tracks, labels):
+            track.label = label
+    start = min(t.t_start for t in tracks)
+    end = max(t.t_end for t in tracks)
+    a = start if t_from is None else float(t_from)
+    b = end if t_to is None else float(t_to)
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise AnimationError("--from and --to must be finite times in seconds")
+    if a < start - 1e-9 or a > end:
+        raise AnimationError(f"--from {a:g} s is outside the recorded time [{start:g}, {end:g}] s")
+    if b > end + 1e-9 or b < start:
+        raise AnimationError(f"--to {b:g} s is outside the recorded time [{start:g}, {end:g}] s")
+    if b <= a:
+        raise AnimationError(f"--from {a:g} s must come before --to {b:g} s")
+    times = frame_times(a, b, fps, speed)
+    writer, exe = _writer(suffix, fps)
+    if suffix == ".gif" and len(times) > GIF_FRAMES_WARNING:
+        print(f"note: a GIF of {len(times)} frames is large and slow to write; --speed, --fps, --from/--to "
+              "or an .mp4 make it smaller", file=sys.stderr)
+
+    fig = Figure(figsize=((w + 1e-6) / 100.0, (h + 1e-6) / 100.0), dpi=100)
+    FigureCanvasAgg(fig)
+    single = len(tracks) == 1
+    title = _title(tracks, run_dirs) if single else f"{len(tracks)} flights"
+    if single:
+        tracks[0].label = ""
+    scene = Scene(fig, tracks, t_from=a, t_to=b, title=title)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    partial = out.with_name(f".{out.stem}.partial{suffix}")
+    from tqdm import tqdm
+
+    rc = {"animation.ffmpeg_path": exe} if exe else {}
+    try:
+        with matplotlib.rc_context(rc), writer.saving(fig, str(partial), dpi=100):
+            for t in tqdm(times, desc=f"rendering {out.name}", unit="frame", disable=True if not progress else None,
+                          dynamic_ncols=True):
+                scene.update(float(t))
+                writer.grab_frame()
+        os.replace(partial, out)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
+    return {"path": out, "frames": len(times), "fps": fps, "speed": speed, "t_from": a, "t_to": b,
+            "size": (w, h), "tracks": len(tracks)}
+
+
+def _title(tracks: list[Track], run_dirs) -> str:
+    folder = Path(run_dirs[0]) if run_dirs else None
+    scenario = None
+    if folder is not None:
+        scenario = _read_metrics(folder).get("scenario")
+    return str(scenario or (folder.name if folder is not None else ""))
