@@ -9,17 +9,20 @@ axes):
   else the default of ``quadmodel.parameters.PLANT``), rotor 1 on +x_b, 2 on +y_b, 3 on -x_b,
   4 on -y_b, rotated by R = Rz(psi) Ry(theta) Rx(phi) (``quadmodel.rotation``); rotor 1 is
   marked with a dot (the nose);
-* each rotor force as a bar along the thrust axis z_b from its rotor, one arm length ``l`` per
-  hover force ``m g / 4`` (downwards for a negative force). Colour: with a ``saturation`` block in
-  the run, green within the limits, orange within 5 % of the range [f_min, f_max] from a limit,
-  red at a limit (the saturation block's output, else the commanded force, judged against its
-  ``f_min``/``f_max``); without one, the force magnitude on a colour scale;
+* each rotor force acting on the plant (``plant.f1..f4`` if recorded, else the last of controller ->
+  saturation -> lag -> wind present) as a bar along the thrust axis z_b from its rotor, one arm
+  length ``l`` per hover force ``m g / 4`` (downwards for a negative force). Colour: with a
+  ``saturation`` block in the run, grey within the limits, orange within 5 % of the range
+  [f_min, f_max] from a limit, red at or beyond a limit (the saturation block's output, else the
+  commanded force, judged against the run's ``saturation.f_min``/``f_max``, default 0 and 1 N);
+  without one, the force on a colour scale (viridis, over the forces of the animated window);
 * the desired point p_d (cross), the desired path (dashed, grey) and the trail of the path;
 * the time and ||p~|| = ||p_d - p|| on screen.
 
 Frames are taken at simulated times ``t_k = from + k * speed / fps`` (k = 0, 1, ... while
 ``t_k <= to``; the recorded samples are linearly interpolated), so the animation plays
-``speed`` simulated seconds per second. GIF is written with matplotlib's Pillow writer, MP4
+``speed`` simulated seconds per second (an ``.png`` output is one still: the frame at ``to``).
+GIF is written with matplotlib's Pillow writer, MP4
 with its FFmpeg writer when an ffmpeg is found (on PATH, ``animation.ffmpeg_path``, or the
 binary of the ``imageio-ffmpeg`` package). Several run folders draw together (fleet view), one
 colour each, labelled by the parameters in which their ``metrics.json`` differ.
@@ -46,7 +49,7 @@ from quadmodel.rotation import rotation_matrix as _rotation_rows
 
 from .recorder import Results
 
-FORMATS = (".gif", ".mp4")
+FORMATS = (".gif", ".mp4", ".png")        # .png: one still, the frame at --to
 RESULT_FILES = ("results.parquet", "results.csv")
 ROTOR_DIRECTIONS = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 NEAR_LIMIT = 0.05               # "near a limit": within this fraction of f_max - f_min
@@ -406,9 +409,12 @@ class Scene:
         if any(t.p_d is not None for t in tracks):
             handles.append(Line2D([], [], color="0.4", ls="none", marker="x", label="desired p_d"))
         if any(t.limits is not None for t in tracks):
-            handles += [Line2D([], [], color=SATURATION_COLOURS[0], lw=2.5, label="force within limits"),
-                        Line2D([], [], color=SATURATION_COLOURS[1], lw=2.5, label="force near a limit"),
-                        Line2D([], [], color=SATURATION_COLOURS[2], lw=2.5, label="force at a limit")]
+            handles += [Line2D([], [], color=SATURATION_COLOURS[0], lw=2.5, label="saturation: within limits"),
+                        Line2D([], [], color=SATURATION_COLOURS[1], lw=2.5, label="saturation: near a limit"),
+                        Line2D([], [], color=SATURATION_COLOURS[2], lw=2.5, label="saturation: at a limit")]
+        if any(t.forces is not None for t in tracks):
+            handles.append(Line2D([], [], color="black", lw=1.0, label=f"force bar length {tracks[0].l:g} m = "
+                                  f"m g/4 = {tracks[0].hover_force:.3g} N"))
         if handles:
             fig.legend(handles=handles, loc="upper right", fontsize="x-small", framealpha=0.8)
         if self.norm is not None:
@@ -418,15 +424,11 @@ class Scene:
             bar = fig.colorbar(ScalarMappable(self.norm, self.cmap), cax=cax)
             bar.set_label("rotor force [N]", fontsize="x-small")
             bar.ax.tick_params(labelsize="x-small")
-        fig.text(0.5, 0.965, title, ha="center", va="center", fontsize="small")
-        self.clock = fig.text(0.02, 0.965, "", ha="left", va="center", fontsize="small", family="monospace")
-        self.errors = [fig.text(0.02, 0.925 - 0.035 * j, "", ha="left", va="top", fontsize="x-small",
+        fig.text(0.02, 0.975, title, ha="left", va="center", fontsize="small", weight="bold")
+        self.clock = fig.text(0.02, 0.93, "", ha="left", va="center", fontsize="small", family="monospace")
+        self.errors = [fig.text(0.02, 0.895 - 0.035 * j, "", ha="left", va="top", fontsize="x-small",
                                 family="monospace", color=colour if len(tracks) > 1 else "black")
                        for j, colour in enumerate(self.colours[:MAX_ERROR_LINES])]
-        scale = tracks[0].l / tracks[0].hover_force
-        fig.text(0.02, 0.02, f"force bar of one arm length ({tracks[0].l:g} m) = m g/4 = "
-                 f"{tracks[0].hover_force:.3g} N", ha="left", va="bottom", fontsize="xx-small", color="0.3")
-        self._scale = scale
 
     def set_tracks(self, tracks: list[Track], *, t_from: float, t_to: float) -> None:
         """Replace the tracks by new ones with the same columns (the live view's growing flight):
@@ -549,8 +551,8 @@ def parse_size(text: str) -> tuple[int, int]:
 def animate(run_dirs: list[str | Path], out: str | Path, *, speed: float = 1.0, fps: int = 10,
             t_from: float | None = None, t_to: float | None = None, size: tuple[int, int] = (640, 480),
             progress: bool = True, tracks: list[Track] | None = None) -> dict:
-    """Render the flights of ``run_dirs`` into ``out`` (.gif or .mp4); returns a summary dict
-    (path, frames, fps, speed, t_from, t_to, size).
+    """Render the flights of ``run_dirs`` into ``out`` (.gif or .mp4; .png: the one frame at ``t_to``, with the
+    trail from ``t_from``); returns a summary dict (path, frames, fps, speed, t_from, t_to, size, tracks).
 
     The file appears only when complete (it is written under a temporary name first). Raises
     AnimationError for a user mistake (folder, columns, time window, format, no ffmpeg).
@@ -589,8 +591,9 @@ def animate(run_dirs: list[str | Path], out: str | Path, *, speed: float = 1.0, 
         raise AnimationError(f"--to {b:g} s is outside the recorded time [{start:g}, {end:g}] s")
     if b <= a:
         raise AnimationError(f"--from {a:g} s must come before --to {b:g} s")
-    times = frame_times(a, b, fps, speed)
-    writer, exe = _writer(suffix, fps)
+    still = suffix == ".png"
+    times = np.array([b]) if still else frame_times(a, b, fps, speed)
+    writer, exe = (None, None) if still else _writer(suffix, fps)
     if suffix == ".gif" and len(times) > GIF_FRAMES_WARNING:
         print(f"note: a GIF of {len(times)} frames is large and slow to write; --speed, --fps, --from/--to "
               "or an .mp4 make it smaller", file=sys.stderr)
@@ -608,6 +611,12 @@ def animate(run_dirs: list[str | Path], out: str | Path, *, speed: float = 1.0, 
 
     rc = {"animation.ffmpeg_path": exe} if exe else {}
     try:
+        if still:
+            scene.update(b)
+            fig.savefig(partial, dpi=100)
+            os.replace(partial, out)
+            return {"path": out, "frames": 1, "fps": fps, "speed": speed, "t_from": a, "t_to": b,
+                    "size": (w, h), "tracks": len(tracks)}
         with matplotlib.rc_context(rc), writer.saving(fig, str(partial), dpi=100):
             for t in tqdm(times, desc=f"rendering {out.name}", unit="frame", disable=True if not progress else None,
                           dynamic_ncols=True):

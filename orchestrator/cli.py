@@ -214,7 +214,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "imageio-ffmpeg package).")
     p.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR", help="folder(s) written by 'run' or 'sweep'")
     p.add_argument("--out", type=Path, metavar="FILE",
-                   help="flight.gif or flight.mp4 (default: RUN_DIR/flight.gif of the first folder)")
+                   help="flight.gif or flight.mp4, or frame.png for one still at --to (default: "
+                        "RUN_DIR/flight.gif of the first folder)")
     p.add_argument("--speed", type=float, default=1.0, metavar="X",
                    help="simulated seconds per second of animation (default: 1)")
     p.add_argument("--fps", type=int, default=10, metavar="N", help="frames per second (default: 10)")
@@ -586,8 +587,12 @@ def cmd_animate(args) -> int:
         _error(f"cannot write {out}: {exc.strerror or exc}")
         return EXIT_FAILED
     if not args.quiet:
-        print(f"{done['path']}: {done['frames']} frames at {done['fps']} fps, {done['t_from']:g} to "
-              f"{done['t_to']:g} s at x{done['speed']:g}, {done['size'][0]}x{done['size'][1]} px")
+        size = f"{done['size'][0]}x{done['size'][1]} px"
+        if done["path"].suffix.lower() == ".png":
+            print(f"{done['path']}: the frame at t = {done['t_to']:g} s (trail from {done['t_from']:g} s), {size}")
+        else:
+            print(f"{done['path']}: {done['frames']} frames at {done['fps']} fps, {done['t_from']:g} to "
+                  f"{done['t_to']:g} s at x{done['speed']:g}, {size}")
     return EXIT_OK
 
 

@@ -242,7 +242,7 @@ def test_parquet_results_are_read(runs, tmp_path):
     (["animate", "{tmp}/nowhere"], ["nowhere", "no such run folder"]),
     (["animate", "{run}", "--from", "0.8", "--to", "0.2"], ["--from 0.8", "before --to 0.2"]),
     (["animate", "{run}", "--to", "5"], ["--to 5", "outside the recorded time [0, 1]"]),
-    (["animate", "{run}", "--out", "{tmp}/a.avi"], ["a.avi", ".gif, .mp4"]),
+    (["animate", "{run}", "--out", "{tmp}/a.avi"], ["a.avi", ".gif, .mp4, .png"]),
     (["animate", "{run}", "--speed", "0"], ["--speed"]),
     (["animate", "{run}", "--size", "big"], ["--size", "WIDTHxHEIGHT"]),
     (["animate", "{tmp}"], ["holds no results.csv"]),
@@ -255,3 +255,9 @@ def test_bad_input_gives_one_line_and_exit_2(runs, tmp_path, capsys, argv, words
     for word in words:
         assert word in err
     assert not list(tmp_path.glob("*.gif")) and not list(runs["eps1-1"].glob("*.gif"))
+
+
+def test_png_is_the_still_at_to(runs, tmp_path):
+    out = tmp_path / "frame.png"
+    assert main("-q", "animate", runs["eps1-1"], "--out", out, "--to", 0.7, "--size", "300x200") == 0
+    assert Image.open(out).size == (300, 200)
