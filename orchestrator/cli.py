@@ -212,7 +212,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "together, one colour each, labelled by their differing parameters. GIF "
                                    "needs only matplotlib and Pillow; MP4 needs ffmpeg (on PATH, or the "
                                    "imageio-ffmpeg package).")
-    p.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR", help="folder(s) written by 'run' or 'sweep'")
+    p.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR",
+                   help="folder(s) written by 'run', or the point folders of a 'sweep'")
     p.add_argument("--out", type=Path, metavar="FILE",
                    help="flight.gif or flight.mp4, or frame.png for one still at --to (default: "
                         "RUN_DIR/flight.gif of the first folder)")

@@ -167,3 +167,35 @@ def test_speed_without_realtime_is_a_usage_error(fmu_dir, capsys):
 def test_bad_speed_is_a_usage_error(fmu_dir, capsys):
     assert main("run", "paper-ideal", "--no-build", "--fmu-dir", fmu_dir, "--realtime", "--speed", -1) == 2
     assert "--speed" in capsys.readouterr().err
+
+
+def test_window_view_draws_the_flight_so_far(fmu_dir, monkeypatch):
+    """The window view's drawing path, on the Agg backend (no display needed)."""
+    import matplotlib.pyplot as plt
+
+    monkeypatch.setattr("sys.stdin", io.StringIO())           # not a terminal: close() does not wait
+    plt.switch_backend("Agg")
+    system = load_system("paper-ideal", fmu_dirs=[fmu_dir], stop_time=0.05)
+    view = live.WindowView(system, Pacer(50.0), interval=0.0)
+    results = run(system, on_step=lambda t, master: view.update(t, master))
+    scene = view.scene
+    assert scene.tracks[0].t_end == pytest.approx(0.05)
+    final = [results[f"plant.{a}"][-1] for a in "xyz"]
+    trail = scene.trails[0].get_data_3d()
+    assert [float(v[-1]) for v in trail] == pytest.approx(final, abs=1e-12)
+    assert "0.050 s" in scene.clock.get_text() and "late" in scene.clock.get_text()
+    view.close()
+    assert not plt.fignum_exists(view.fig.number)
+
+
+def test_live_falls_back_to_the_terminal_when_the_window_fails(monkeypatch, fmu_dir, capsys):
+    monkeypatch.setattr(live, "display_available", lambda: True)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("no GUI toolkit")
+
+    monkeypatch.setattr(live, "WindowView", broken)
+    system = load_system("paper-ideal", fmu_dirs=[fmu_dir], stop_time=0.05)
+    view = live.open_live_view(system)
+    assert isinstance(view, live.TerminalView)
+    assert "cannot open the live window (no GUI toolkit)" in capsys.readouterr().err
