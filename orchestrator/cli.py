@@ -1,4 +1,5 @@
-"""Command line: ``python -m orchestrator {run,sweep,robustness,reference,plot,animate,list} ...`` (``--help`` on each).
+"""Command line: ``python -m orchestrator {run,sweep,robustness,reference,plot,animate,list} ...``
+(``--help`` on each).
 
 A thin shell over the library: ``system.load_system``, ``master.run``, ``sweep.run_sweep``,
 ``plots.plot_run``, ``animate.animate`` and ``realtime.Pacer`` / ``live.open_live_view``. User mistakes (a bad scenario, a bad ``--set``, an FMU failing
