@@ -222,8 +222,9 @@ def track_from_results(results, label: str = "", parameters: dict | None = None,
     """A Track from recorded results (``.time``, ``.columns``, ``[column]``, ``.metrics``).
 
     ``parameters`` (default: ``results.metrics["parameters"]``) gives ``plant.l``, ``plant.m``,
-    ``plant.g`` and the saturation limits. Rows from the first non-finite position or angle on
-    are left out (a run that broke down). Raises AnimationError if a plant column is missing.
+    ``plant.g`` and the saturation limits. Rows from the first non-finite value on (position,
+    angle, force or desired position: a run that broke down) are left out. Raises AnimationError
+    if a plant column is missing.
     """
     metrics = getattr(results, "metrics", {}) or {}
     parameters = dict(metrics.get("parameters") or {}) if parameters is None else dict(parameters)
@@ -265,23 +266,24 @@ def track_from_results(results, label: str = "", parameters: dict | None = None,
     else:
         p_d = None
 
-    finite = np.isfinite(p).all(axis=1) & np.isfinite(eta).all(axis=1) & np.isfinite(time)
+    finite = np.isfinite(time) & np.isfinite(p).all(axis=1) & np.isfinite(eta).all(axis=1)
+    for a in (forces, judged, p_d):
+        if a is not None:
+            finite &= np.isfinite(a).all(axis=1)
     n = int(np.argmin(finite)) if not finite.all() else len(time)
     if n == 0:
-        raise AnimationError(f"{where}the first sample already has a non-finite position or angle")
+        raise AnimationError(f"{where}the first sample already holds a non-finite value (position, angle, "
+                             "force or desired position)")
     cut = slice(0, n)
     l = _parameter(parameters, "plant.l", PLANT["l"][0])
     m = _parameter(parameters, "plant.m", PLANT["m"][0])
     g = _parameter(parameters, "plant.g", GRAVITY)
 
-    def clean(a):
-        return None if a is None else np.nan_to_num(a[cut], nan=0.0, posinf=0.0, neginf=0.0)
+    def upto(a):
+        return None if a is None else a[cut]
 
-    p_d_cut = None if p_d is None else p_d[cut]
-    if p_d_cut is not None and not np.isfinite(p_d_cut).all():
-        p_d_cut = None
-    return Track(label=label, time=time[cut], p=p[cut], eta=eta[cut], forces=clean(forces), force_source=force_source,
-                 judged=clean(judged), limits=limits, p_d=p_d_cut, l=l, hover_force=m * g / 4.0,
+    return Track(label=label, time=time[cut], p=p[cut], eta=eta[cut], forces=upto(forces), force_source=force_source,
+                 judged=upto(judged), limits=limits, p_d=upto(p_d), l=l, hover_force=m * g / 4.0,
                  status=str(metrics.get("status", "completed")) if n == len(time) else "ended early",
                  source=source)
 

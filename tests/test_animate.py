@@ -170,6 +170,11 @@ def test_a_broken_down_run_is_cut_at_its_first_non_finite_sample():
     data[2, 3] = np.nan
     track = anim.track_from_results(Results(np.arange(4.0), columns, data, {"status": "failed"}))
     assert len(track.time) == 2 and track.status == "ended early" and track.forces is None
+    forces = np.ones((4, 4))
+    forces[1, 2] = np.inf                                  # a non-finite force is never drawn as a number
+    track = anim.track_from_results(Results(np.arange(4.0), columns + [f"controller.f{i}" for i in range(1, 5)],
+                                            np.hstack([np.zeros((4, 6)), forces])))
+    assert len(track.time) == 1 and np.isfinite(track.forces).all()
 
 
 def test_fleet_view_of_two_runs(runs, tmp_path):
