@@ -357,9 +357,9 @@ def _pacing(args, system):
         view = open_live_view(system, pacer)
 
     def on_step(t: float, master) -> None:
-        pacer(t)
-        if view is not None:
+        if view is not None:         # first: opening the window at t_0 is not counted as lateness
             view.update(t, master)
+        pacer(t)
 
     return on_step, pacer, view
 

@@ -6,7 +6,8 @@ rotor forces and ||p~||:
 
 * :class:`WindowView`, a matplotlib window with the 3-D view of ``orchestrator.animate.Scene``
   (body frame, force bars, desired point, trail), where an interactive backend and a display
-  exist;
+  exist, redrawn four times a second or, when redrawing is slow, so that it takes at most a
+  fifth of the wall time;
 * :class:`TerminalView` otherwise: one status line on stderr, rewritten in place on a terminal
   (a new line every second when stderr is not a terminal, e.g. a log file).
 
@@ -128,9 +129,15 @@ class TerminalView:
 
 
 class WindowView:
-    """A matplotlib window with the 3-D view of the flight so far, redrawn every ``interval`` s of wall time."""
+    """A matplotlib window with the 3-D view of the flight so far.
+
+    Redrawn every ``interval`` s of wall time, or less often when a redraw is slow: the next one
+    comes at least ``DRAW_SHARE**-1`` times the last redraw's duration later, so that drawing takes at
+    most about ``DRAW_SHARE`` of the wall time.
+    """
 
     terminal = False
+    DRAW_SHARE = 0.2
 
     def __init__(self, system, pacer=None, *, interval: float = 0.25):
         import matplotlib.pyplot as plt
@@ -142,7 +149,7 @@ class WindowView:
         self.interval = interval
         self.stop_time = system.experiment.stop_time
         self.half_step = 0.5 * system.experiment.step
-        self.fig = plt.figure(figsize=(7.0, 6.0))
+        self.fig = plt.figure(figsize=(6.4, 4.8))
         self.fig.canvas.manager.set_window_title(f"{system.name} (live)")
         self.scene: Scene | None = None
         self.closed = False
@@ -156,7 +163,13 @@ class WindowView:
         final = t >= self.stop_time - self.half_step
         if now < self.next_wall and not final:
             return
-        self.next_wall = now + self.interval
+        self.draw(t, master)
+        done = time.monotonic()
+        spent = done - now
+        self.next_wall = done + max(self.interval - spent, spent * (1.0 / self.DRAW_SHARE - 1.0))
+
+    def draw(self, t: float, master) -> None:
+        """Redraw the window with the rows recorded so far."""
         if not self.plt.fignum_exists(self.fig.number):
             self.closed = True          # the user closed the window: fly on without it
             return
@@ -174,8 +187,8 @@ class WindowView:
         self.scene.update(t)
         if self.pacer is not None:
             self.scene.clock.set_text(f"t = {t:8.3f} s  late {self.pacer.overruns}")
-        self.fig.canvas.draw_idle()
-        self.fig.canvas.start_event_loop(0.001)
+        self.fig.canvas.draw()
+        self.fig.canvas.flush_events()
 
     def close(self) -> None:
         if self.closed or not self.plt.fignum_exists(self.fig.number):
