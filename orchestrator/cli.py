@@ -2,9 +2,10 @@
 (``--help`` on each).
 
 A thin shell over the library: ``system.load_system``, ``master.run``, ``sweep.run_sweep``,
-``plots.plot_run``, ``animate.animate`` and ``realtime.Pacer`` / ``live.open_live_view``. User mistakes (a bad scenario, a bad ``--set``, an FMU failing
-mid-run) print one clear message and exit non-zero, without a traceback; the results
-recorded up to a failure are still written.
+``plots.plot_run``, ``animate.animate`` and ``realtime.Pacer`` / ``live.open_live_view``.
+User mistakes (a bad scenario, a bad ``--set``, an FMU failing mid-run) print one clear
+message and exit non-zero, without a traceback; the results recorded up to a failure are
+still written.
 
 Exit status: 0 done, 1 the simulation failed (or nothing to plot), 2 bad configuration or
 usage, 130 interrupted.
