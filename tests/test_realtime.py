@@ -101,6 +101,24 @@ def test_on_step_is_called_at_every_communication_point_after_recording(tmp_path
     assert all(last <= t + 1e-12 for t, _, last in calls)
 
 
+def test_on_step_under_step_size_control_sees_every_accepted_step(tmp_path):
+    fx = {name: build_fixture(name) for name in ("FxIntegrator", "FxGain")}
+    path = write_scenario(tmp_path, [("integ", fx["FxIntegrator"], {"x0": 1.0}), ("gain", fx["FxGain"], {"k": -2.0})],
+                          ["integ.x -> gain.u", "gain.y -> integ.u"], name="decay",
+                          experiment={"stop_time": 0.5, "step": 0.01, "output_interval": 0.1,
+                                      "algorithm": "predictor-corrector", "tolerance": 1e-6})
+    system = load_system(path)
+    calls = []
+    run(system, on_step=lambda t, master: calls.append(t))
+    assert calls[0] == 0.0 and calls[-1] == pytest.approx(0.5)
+    assert all(b > a for a, b in zip(calls, calls[1:]))            # accepted steps only, in time order
+    assert {round(t, 9) for t in calls} >= {0.1, 0.2, 0.3, 0.4, 0.5}   # the recording instants included
+    pacer = Pacer(1e6)                      # and a Pacer accepts the uneven steps
+    for t in calls:
+        pacer(t)
+    assert pacer.points == len(calls)
+
+
 @pytest.fixture(scope="module")
 def fmu_dir(real_fmus):
     return next(iter(real_fmus.values())).parent
