@@ -1,0 +1,101 @@
+"""Per-instance breakdown of a co-simulation's stepping time: inside each instance's FMI calls, and the master's own share.
+
+Preferred source: the master's own profile, ``orchestrator.master.run(system, profile=True)``,
+which puts into ``results.metrics["profile"]``::
+
+    {"instances": {name: {"set_s": float, "do_step_s": float, "get_s": float, "calls": int}},
+     "master_s": float, "total_s": float}
+
+Where the installed master has no ``profile`` argument, the fallback is cProfile over
+``Master.run`` (the stepping loop only): the FMUs' Python code runs in this interpreter
+(pythonfmu's wrapper calls into it), so cProfile sees the functions the C wrapper calls
+(``do_step``, ``get_real``, ``set_real`` of the block class), in files named
+``qfmi_<FMU>_<hash>_*`` inside each extracted FMU. Their cumulative times, summed per FMU and
+by kind (names with "set", with "get", the rest as do_step), are the instances' times;
+``master_s`` is the rest of the profiled stepping time. That leaves the C side of every call
+(ctypes, pythonfmu's wrapper and its conversion of the value arrays) in the master's share,
+and cProfile's own overhead inflates every Python function, so the fallback's shares are
+indicative only (the result's ``note`` says so).
+"""
+from __future__ import annotations
+
+import cProfile
+import inspect
+import pstats
+import re
+import time as _time
+
+FALLBACK_NOTE = ("cProfile fallback (orchestrator.master.run has no profile=True yet): instance times are "
+                 "the FMUs' Python entry points only; the C side of each call (ctypes, pythonfmu's wrapper) "
+                 "counts to the master, and profiling overhead inflates everything")
+
+
+def master_has_profile() -> bool:
+    """True when ``orchestrator.master.run`` accepts ``profile=True``."""
+    from orchestrator import master
+
+    try:
+        return "profile" in inspect.signature(master.run).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def measure(system) -> dict:
+    """The breakdown of one run of ``system``: ``{"source", "instances", "master_s", "total_s",
+    "master_steps"[, "note"]}``; times in s."""
+    from orchestrator import master
+
+    if master_has_profile():
+        results = master.run(system, profile=True)
+        _check_completed(results, system)
+        profile = dict(results.metrics["profile"])
+        profile["source"] = "orchestrator.master profile"
+        profile["master_steps"] = results.metrics["master_steps"]
+        return profile
+    return _cprofile(system)
+
+
+def _check_completed(results, system) -> None:
+    if results.metrics.get("status") != "completed":
+        raise RuntimeError(f"{system.name}: run {results.metrics.get('status')}: {results.metrics.get('error')}")
+
+
+def _cprofile(system) -> dict:
+    from orchestrator.master import Master
+
+    profiler = cProfile.Profile()
+    with Master(system) as m:
+        prefixes = {name: f"qfmi_{inst.model_description.coSimulation.modelIdentifier}_"
+                    for name, inst in system.instances.items()}
+        profiler.enable()
+        wall0 = _time.perf_counter()
+        results = m.run()
+        total = _time.perf_counter() - wall0
+        profiler.disable()
+    _check_completed(results, system)
+    stats = pstats.Stats(profiler).stats     # (file, line, name) -> (cc, nc, tt, ct, callers)
+    pattern = re.compile(r"(qfmi_[A-Za-z0-9]+_)[0-9a-f]{8}_")
+
+    def fmu_of(filename: str) -> str | None:
+        found = pattern.findall(filename.replace("\\", "/"))     # a module or a package of the FMU
+        return found[-1] if found else None
+
+    instances = {name: {"set_s": 0.0, "do_step_s": 0.0, "get_s": 0.0, "calls": 0} for name in system.instances}
+    by_prefix = {prefix: name for name, prefix in prefixes.items()}
+    for (filename, _, function), (_, _, _, _, callers) in stats.items():
+        prefix = fmu_of(filename)
+        if prefix not in by_prefix:
+            continue
+        # entry points: the calls coming from outside the FMU's files (from C, inside a ctypes call)
+        for caller, (_, nc, _, ct) in callers.items():
+            if fmu_of(caller[0]) == prefix:
+                continue
+            entry = instances[by_prefix[prefix]]
+            kind = "set_s" if "set" in function else "get_s" if "get" in function else "do_step_s"
+            entry[kind] += ct
+            if kind == "do_step_s":
+                entry["calls"] += nc
+    inside = sum(e["set_s"] + e["do_step_s"] + e["get_s"] for e in instances.values())
+    return {"source": "cProfile", "note": FALLBACK_NOTE, "instances": instances,
+            "master_s": max(0.0, total - inside), "total_s": total,
+            "master_steps": results.metrics["master_steps"]}

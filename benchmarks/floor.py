@@ -1,0 +1,162 @@
+"""The physics floor: a system's blocks stepped in a plain Python loop, no FMI.
+
+:class:`PlainLoop` instantiates the FMU scripts' own block classes (``fmus/controller.py``,
+``fmus/quadrotor.py``, ..., whichever scripts the system's FMUs were built from, through
+``build_fmus.FMU_NAMES``) directly in this process, takes them through their FMI
+initialization in Python (``setup_experiment``, ``enter_initialization_mode``, the
+scenario's parameters and start values through ``set_real``/``set_integer``,
+``exit_initialization_mode``: none of it timed), and then steps them with the blocks'
+hooks only:
+
+- per master step, for each instance in the master's Gauss-Seidel stepping order
+  (``orchestrator.master.plan_schedule``): copy its connected inputs from the source
+  blocks' output attributes (plain attribute assignments), set ``time = t``, call its
+  ``step(t, h)`` hook, set ``time = t + h`` and, for a direct-feedthrough block, call its
+  ``compute_outputs()`` hook (what the master's getReal after the doStep triggers);
+- at the start time (and, where the schedule needs it, at every communication point), the
+  propagation through the feedthrough blocks as the master does it (inputs copied,
+  ``compute_outputs()``).
+
+So the floor runs exactly the arithmetic the FMUs run, with the same integrators and sub-steps
+(the blocks' own ``step``: the Controller's law and its RK4 with held inputs, the
+Quadrotor's RK4, the Trajectory's Rabinovich-Fabrikant advance and desired signals, and in
+the practical chain the Saturation, ActuatorLag, Wind and Sensor blocks), and whatever
+makes those blocks cheaper makes the floor cheaper. It leaves out everything between the
+master and the hooks: FMI and ctypes, pythonfmu's C wrapper and its list conversions, the
+FMU base class's per-call work (``do_step``'s saved outputs and finiteness check, the
+getters' lazy refresh), the master's loop and the recording. Because the calls and their
+order are the master's, the floor's final state equals a Gauss-Seidel co-simulation's
+bit for bit (``tests/test_benchmarks.py`` checks it).
+"""
+from __future__ import annotations
+
+import importlib.util
+import sys
+import time as _time
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+FMUS_DIR = REPO_ROOT / "fmus"
+
+
+def _importable() -> None:
+    """Make ``fmu_support``/``fmu_block``/``quadmodel`` (fmus/) and ``build_fmus`` importable."""
+    for path in (FMUS_DIR, REPO_ROOT):
+        if str(path) not in sys.path:
+            sys.path.insert(0, str(path))
+
+
+_classes: dict[Path, type] = {}
+
+
+def block_class(model_identifier: str) -> type:
+    """The block class of the FMU script that builds ``model_identifier`` (e.g. ``"Controller"``)."""
+    _importable()
+    import build_fmus
+
+    script = build_fmus.FMU_NAMES.get(model_identifier)
+    if script is None:
+        raise ValueError(f"no FMU script builds {model_identifier!r} (build_fmus.FMU_NAMES has "
+                         f"{', '.join(build_fmus.FMU_NAMES)})")
+    if script not in _classes:
+        spec = importlib.util.spec_from_file_location(f"_benchmark_block_{model_identifier}", script)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        cls = getattr(module, model_identifier, None)
+        if cls is None:
+            raise ValueError(f"{script} defines no class {model_identifier}")
+        _classes[script] = cls
+    return _classes[script]
+
+
+class PlainLoop:
+    """The blocks of ``system`` (a validated ``orchestrator`` System), initialized, ready to ``run``.
+
+    Attributes: blocks ``{instance: block object}``, step_order (instance names), t (s, the
+    current communication point).
+    """
+
+    def __init__(self, system):
+        from orchestrator.master import plan_schedule
+
+        self.system = system
+        exp = system.experiment
+        self.t0, self.h = exp.start_time, exp.step
+        self.k = 0
+        self.blocks = {}
+        for name, inst in system.instances.items():
+            cls = block_class(inst.model_description.coSimulation.modelIdentifier)
+            block = cls(instance_name=name)
+            block.setup_experiment(exp.start_time, exp.stop_time, None)
+            block.enter_initialization_mode()
+            values = {**inst.start_values, **inst.parameters}
+            for variable_name, value in values.items():
+                variable = inst.variables[variable_name]
+                if variable.type == "Real":
+                    block.set_real([variable.value_reference], [float(value)])
+                else:
+                    block.set_integer([variable.value_reference], [int(value)])
+            block.exit_initialization_mode()
+            failure = getattr(block, "_failure", None)
+            if failure:
+                raise RuntimeError(f"{name}: initialization failed: {failure}")
+            self.blocks[name] = block
+        schedule = plan_schedule(system, "gauss-seidel")
+        self.step_order = list(schedule.step_order)
+        # per instance: (block, its __dict__, [(source __dict__, output name, input name)], feedthrough)
+        self._plan = {}
+        for name in system.instances:
+            pairs = [(self.blocks[c.source].__dict__, c.source_variable, c.target_variable)
+                     for c in system.connections if c.target == name]
+            block = self.blocks[name]
+            self._plan[name] = (block, block.__dict__, pairs, bool(block.DIRECT_FEEDTHROUGH))
+        self._propagation = [self._plan[name] for name in schedule.propagation_order] \
+            * max(1, schedule.propagation_passes)
+        self._propagate_each_step = bool(schedule.propagate_each_step)
+        self._propagate()
+
+    def _propagate(self) -> None:
+        for block, d, pairs, _ in self._propagation:
+            for source, output, input_name in pairs:
+                d[input_name] = source[output]
+            block.compute_outputs()
+
+    @property
+    def t(self) -> float:
+        return self.t0 + self.k * self.h
+
+    def run(self, n_steps: int) -> float:
+        """Advance ``n_steps`` master steps; return the wall time taken (s)."""
+        plan = [self._plan[name] for name in self.step_order]
+        t0, h, k = self.t0, self.h, self.k
+        propagate = self._propagate if self._propagate_each_step else None
+        wall0 = _time.perf_counter()
+        for k in range(k, k + n_steps):
+            if propagate is not None and k > 0:
+                propagate()
+            t = t0 + k * h
+            t_next = t0 + (k + 1) * h
+            for block, d, pairs, feedthrough in plan:
+                for source, output, input_name in pairs:
+                    d[input_name] = source[output]
+                block.time = t
+                block.step(t, h)
+                block.time = t_next
+                if feedthrough:
+                    block.compute_outputs()
+        wall = _time.perf_counter() - wall0
+        self.k += n_steps
+        return wall
+
+    def value(self, column: str) -> float:
+        """The current value of ``<instance>.<variable>``."""
+        instance, variable = column.split(".", 1)
+        return self.blocks[instance].__dict__[variable]
+
+
+def measure(system, sim_time: float) -> dict:
+    """Simulated seconds per wall second of the plain loop over ``sim_time`` s (after setup)."""
+    loop = PlainLoop(system)
+    n = max(1, round(sim_time / loop.h))
+    wall = loop.run(n)
+    return {"simulated_s": n * loop.h, "wall_s": wall}

@@ -1,0 +1,135 @@
+"""Peers: libcosim and ecos stepping the exported SSP archive alone, recording off.
+
+The archive is written by ``python -m orchestrator export-ssp SCENARIO OUT.ssp --step 0.001``
+(once per system). Each tool then runs in a child process of its own (``python -m
+benchmarks.peers TOOL ARCHIVE SIM_TIME``), which prints one JSON line and leaves with
+``os._exit`` (pythonfmu 0.7's binaries can corrupt the heap at a normal process exit, see
+``orchestrator.master._Slave._release_pythonfmu_state``; a crash there must not lose the figure).
+
+libcosim  ``CosimExecution.from_ssp_file`` (integer nanosecond step), no observer attached;
+          the first step (which initializes the FMUs) is not timed, then
+          ``simulate_until(stop)`` is.
+ecos      ``EcosSimulation(ssp_path=..., step_size=h)``; every parameter and input start value
+          set explicitly (ecos ignores the SSD's inline ParameterBindings, as
+          ``orchestrator.interop`` explains), ``init``, one untimed ``step``, then
+          ``step_until(stop)`` is timed; no CSV writer or listener.
+
+Both tools are Jacobi masters, so the orchestrator's figure they are compared with is its
+Jacobi stepping at the same step and flight time.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time as _time
+from pathlib import Path
+
+TOOLS = ("libcosim", "ecos")
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def available(tool: str) -> str | None:
+    """None if ``tool`` can be imported here, else the reason it cannot."""
+    try:
+        if tool == "libcosim":
+            import libcosimpy.CosimExecution  # noqa: F401
+        elif tool == "ecos":
+            import ecospy.EcosSimulation  # noqa: F401
+        else:
+            return f"unknown tool {tool!r}"
+    except Exception as exc:     # ImportError, or OSError for a missing libtbb12
+        return f"{type(exc).__name__}: {exc}"
+    return None
+
+
+def export(scenario: str, out: Path, step: float = 1e-3) -> Path:
+    """``python -m orchestrator export-ssp scenario out --step step``; return ``out``."""
+    done = subprocess.run([sys.executable, "-m", "orchestrator", "-q", "export-ssp", scenario, str(out),
+                           "--step", repr(step)], capture_output=True, text=True, cwd=REPO_ROOT)
+    if done.returncode != 0 or not out.is_file():
+        raise RuntimeError(f"export-ssp {scenario} failed: {(done.stderr or done.stdout).strip()}")
+    return out
+
+
+def measure(tool: str, archive: Path, sim_time: float, step: float = 1e-3) -> dict:
+    """Run ``tool`` on ``archive`` in a child process; ``{"simulated_s", "wall_s"}`` of its timed stepping."""
+    done = subprocess.run([sys.executable, "-m", "benchmarks.peers", tool, str(archive), repr(sim_time), repr(step)],
+                          capture_output=True, text=True, cwd=REPO_ROOT)
+    lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
+    if not lines:
+        raise RuntimeError(f"{tool} on {archive.name} gave no result (exit status {done.returncode}): "
+                           f"{done.stderr.strip()[-500:]}")
+    result = json.loads(lines[-1])
+    if "error" in result:
+        raise RuntimeError(f"{tool} on {archive.name}: {result['error']}")
+    return result
+
+
+def _run_libcosim(archive: str, sim_time: float, step: float) -> dict:
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    log_output_level(CosimLogLevel.WARNING)
+    step_ns = round(step * 1e9)
+    execution = CosimExecution.from_ssp_file(archive, step_size=step_ns)
+    if not execution.step(1):
+        raise RuntimeError("the first step failed")
+    stop_ns = round(sim_time * 1e9)
+    wall0 = _time.perf_counter()
+    ok = execution.simulate_until(target_time=stop_ns)
+    wall = _time.perf_counter() - wall0
+    if not ok:
+        raise RuntimeError("simulate_until failed")
+    return {"simulated_s": (stop_ns - step_ns) * 1e-9, "wall_s": wall}
+
+
+def _run_ecos(archive: str, sim_time: float, step: float) -> dict:
+    from ecospy.EcosSimulation import EcosSimulation
+
+    from orchestrator.system import load_system
+
+    system = load_system(archive)
+    sim = EcosSimulation(ssp_path=archive, step_size=step)
+    try:
+        for inst in system.instances.values():
+            for name, value in {**inst.start_values, **inst.parameters}.items():
+                kind = inst.variables[name].type
+                identifier = f"{inst.name}::{name}"
+                if kind == "Real":
+                    sim.set_real(identifier, float(value))
+                elif kind in ("Integer", "Enumeration"):
+                    sim.set_integer(identifier, int(value))
+                elif kind == "Boolean":
+                    sim.set_bool(identifier, bool(value))
+                else:
+                    sim.set_string(identifier, str(value))
+        if not sim.init(start_time=0.0):
+            raise RuntimeError("init failed")
+        sim.step()
+        wall0 = _time.perf_counter()
+        sim.step_until(sim_time)
+        wall = _time.perf_counter() - wall0
+        simulated = sim.get_time() - step
+        sim.terminate()
+    finally:
+        sim.free()
+    return {"simulated_s": simulated, "wall_s": wall}
+
+
+def _worker(argv: list[str]) -> None:
+    tool, archive, sim_time, step = argv[0], argv[1], float(argv[2]), float(argv[3])
+    try:
+        runner = {"libcosim": _run_libcosim, "ecos": _run_ecos}[tool]
+        result = runner(archive, sim_time, step)
+    except Exception as exc:      # reported by the parent, with the tool's name
+        result = {"error": f"{type(exc).__name__}: {exc}"}
+    sys.stdout.write(json.dumps(result) + "\n")
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
+
+
+if __name__ == "__main__":
+    _worker(sys.argv[1:])

@@ -1,0 +1,596 @@
+"""Benchmark of the co-simulation (issue 8): where a master step's time goes, side by side in one process.
+
+Usage::
+
+    python benchmarks/run.py [--quick] [--out FILE.json] [--sim-time S] [--repeats N]
+                             [--only SECTION ...] [--skip-peers] [--main-job]
+
+It measures the code that is installed (the ``orchestrator`` package and the FMUs of this
+checkout, rebuilt first by ``build_fmus.ensure_built`` when their sources changed), prints
+a table of absolute figures and of ratios between them, and writes everything to a JSON
+file (default ``benchmarks/results/latest.json``) with the machine it ran on.
+
+Measurements are interleaved: every repeat ("round") runs each measurement once, in
+alternating order, so that load from other processes hits all of them alike; each figure
+is the median over the rounds. Sections (``--only`` picks some):
+
+speed           simulated seconds per wall second at a 1 ms master step, for
+                ``paper-ideal`` (Trajectory, Controller, Quadrotor) and
+                ``practical-nonoise-rf`` (plus Saturation, ActuatorLag, Wind, Sensor), with
+                Gauss-Seidel and Jacobi: "stepping" is ``metrics["stepping_wall_time_s"]`` of
+                ``orchestrator.master.run`` (the stepping loop with its recording, no loading or
+                writing); "whole command" is the wall clock of ``python -m orchestrator run
+                SCENARIO --stop-time S --step 0.001 --algorithm A --no-plot --out TMP`` in a child
+                process (interpreter start, imports, FMU check, loading, stepping, metrics, CSV).
+floor           the physics floor (``benchmarks/floor.py``): the FMU scripts' own block classes
+                instantiated in this process and stepped through their ``step`` /
+                ``compute_outputs`` hooks in a plain Python loop, in the master's Gauss-Seidel
+                order, same step and integrators, no FMI, no FMU base class per-call work, no
+                master; so it follows whatever the blocks' arithmetic costs.
+bridging        the bridging floor (``benchmarks/bridging.py``): µs per fmi2DoStep,
+                fmi2SetReal(n) and fmi2GetReal(n) (n = 1, 12, 30) of a minimal FMU (plain
+                pythonfmu, and one on this project's base class) through the ctypes functions the
+                master calls, and µs per master step of a system of that one FMU.
+breakdown       per instance, the time inside its setReal, doStep and getReal calls, and the
+                master's own share (``benchmarks/breakdown.py``: the master's ``profile=True``
+                where it exists, else a cProfile fallback, with a note).
+peers           libcosim (``simulate_until``) and ecos (``step_until``) stepping the SSP archive
+                of ``python -m orchestrator export-ssp`` alone, recording off
+                (``benchmarks/peers.py``); compared with the orchestrator's Jacobi stepping.
+                Skipped, with a note, for a tool that is not installed.
+sweep           ``orchestrator.sweep.run_sweep`` of paper-ideal over 8 values of controller.eps1
+                (flights of 8 s, 2 s with --quick) on 1 and on 2 workers: wall times and the
+                parallel efficiency t1 / (2 t2).
+main_job        with ``--main-job`` (not with --quick): the wall time of the Quick start's
+                ``python -m orchestrator run paper-ideal`` (300 s flight, figures), once.
+
+Ratios are computed from the medians in the JSON file (each ratio names its numerator and
+denominator there). On a machine shared with other work the absolute figures move from run
+to run; the ratios of one run move less.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import logging
+import math
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time as _time
+from importlib import metadata
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+if str(REPO_ROOT) not in sys.path:          # run as a script: the checkout's packages first
+    sys.path.insert(0, str(REPO_ROOT))
+
+from benchmarks import bridging, breakdown, floor, peers  # noqa: E402
+
+SCENARIOS = ("paper-ideal", "practical-nonoise-rf")
+ALGORITHMS = ("gauss-seidel", "jacobi")
+SECTIONS = ("speed", "floor", "bridging", "breakdown", "peers", "sweep", "main_job")
+STEP = 1e-3
+WARM_UP = 0.05                              # s, one untimed flight of each system before the rounds
+SWEEP_SCENARIO = "paper-ideal"
+SWEEP_GRID = {"controller.eps1": [0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3]}
+CALLS_PER_SIMULATED_SECOND = 2000           # bridging: calls timed per call kind and round
+DEFAULT_OUT = REPO_ROOT / "benchmarks" / "results" / "latest.json"
+#: issue 8's targets: (label, path of the measured figure, "min" or "max", target value)
+TARGETS = (
+    ("ideal loop, stepping, Gauss-Seidel [sim s / wall s]",
+     ("speed", "paper-ideal", "gauss-seidel", "stepping", "sim_s_per_wall_s"), "min", 12.0),
+    ("practical chain, stepping, Gauss-Seidel [sim s / wall s]",
+     ("speed", "practical-nonoise-rf", "gauss-seidel", "stepping", "sim_s_per_wall_s"), "min", 8.0),
+    ("ideal loop: physics floor / co-simulation", ("ratios", "paper-ideal gauss-seidel: floor / stepping"),
+     "max", 1.5),
+    ("practical chain: physics floor / co-simulation",
+     ("ratios", "practical-nonoise-rf gauss-seidel: floor / stepping"), "max", 1.5),
+    ("ideal loop: orchestrator / libcosim", ("ratios", "paper-ideal: orchestrator / libcosim"), "min", 3.0),
+    ("ideal loop: orchestrator / ecos", ("ratios", "paper-ideal: orchestrator / ecos"), "min", 3.0),
+    ("practical chain: orchestrator / libcosim", ("ratios", "practical-nonoise-rf: orchestrator / libcosim"),
+     "min", 3.0),
+    ("practical chain: orchestrator / ecos", ("ratios", "practical-nonoise-rf: orchestrator / ecos"), "min", 3.0),
+    ("sweep parallel efficiency on 2 workers", ("ratios", "sweep: parallel efficiency t1 / (2 t2)"), "min", 0.85),
+    ("main job (300 s flight, figures) [wall s]", ("main_job", "wall_s"), "max", 40.0),
+)
+
+
+class BenchmarkError(RuntimeError):
+    """A measurement could not be made (the message says which and why)."""
+
+
+# --------------------------------------------------------------------------- machine
+
+def machine() -> dict:
+    """CPU model, cores, Python and package versions, date, load, and the checkout's commit."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+
+    def version(package: str) -> str | None:
+        try:
+            return metadata.version(package)
+        except metadata.PackageNotFoundError:
+            return None
+
+    try:
+        commit = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=REPO_ROOT, capture_output=True,
+                                text=True, timeout=30).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        commit = None
+    return {
+        "cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(),
+        "python": platform.python_version(),
+        "fmpy": version("fmpy"), "pythonfmu": version("pythonfmu"),
+        "libcosimpy": version("libcosimpy"), "ecospy": version("ecospy"),
+        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+        "commit": commit,
+    }
+
+
+# --------------------------------------------------------------------------- measurements
+
+def _load(scenario: str, sim_time: float, algorithm: str | None = None):
+    from orchestrator.system import load_system
+
+    return load_system(scenario, stop_time=sim_time, step=STEP, algorithm=algorithm)
+
+
+def _completed(results, what: str):
+    status = results.metrics.get("status")
+    if status != "completed":
+        raise BenchmarkError(f"{what}: the run {status}: {results.metrics.get('error')}")
+    return results
+
+
+def stepping(system) -> dict:
+    """One ``orchestrator.master.run``: simulated time and stepping wall time."""
+    from orchestrator.master import run
+
+    m = _completed(run(system), f"{system.name} ({system.experiment.algorithm})").metrics
+    return {"simulated_s": m["simulated_time_s"], "wall_s": m["stepping_wall_time_s"]}
+
+
+def whole_command(scenario: str, algorithm: str, sim_time: float, work: Path) -> dict:
+    """Wall clock of ``python -m orchestrator run`` in a child process."""
+    out = Path(tempfile.mkdtemp(prefix="run-", dir=work))
+    command = [sys.executable, "-m", "orchestrator", "-q", "run", scenario, "--stop-time", repr(sim_time),
+               "--step", repr(STEP), "--algorithm", algorithm, "--no-plot", "--out", str(out)]
+    try:
+        wall0 = _time.perf_counter()
+        done = subprocess.run(command, capture_output=True, text=True, cwd=REPO_ROOT)
+        wall = _time.perf_counter() - wall0
+        if done.returncode != 0:
+            raise BenchmarkError(f"'{' '.join(command[1:])}' exited with {done.returncode}: "
+                                 f"{(done.stderr or done.stdout).strip()[-500:]}")
+        simulated = json.loads((out / "metrics.json").read_text())["simulated_time_s"]
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+    return {"simulated_s": simulated, "wall_s": wall}
+
+
+def sweep(workers: int, flight: float, work: Path) -> dict:
+    """Wall time of ``run_sweep`` of SWEEP_SCENARIO over SWEEP_GRID on ``workers`` workers."""
+    from orchestrator.sweep import run_sweep
+
+    out = Path(tempfile.mkdtemp(prefix=f"sweep{workers}-", dir=work))
+    try:
+        wall0 = _time.perf_counter()
+        rows = run_sweep(SWEEP_SCENARIO, SWEEP_GRID, out_dir=out, workers=workers, stop_time=flight, step=STEP)
+        wall = _time.perf_counter() - wall0
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+    bad = [r for r in rows if r.get("status") != "completed"]
+    if bad:
+        raise BenchmarkError(f"sweep on {workers} worker(s): run {bad[0]['index']} {bad[0]['status']}: "
+                             f"{bad[0].get('error')}")
+    return {"runs": len(rows), "wall_s": wall}
+
+
+def main_job(work: Path) -> dict:
+    """Wall time of the Quick start's main job (paper-ideal, 300 s, figures), in a child process."""
+    out = Path(tempfile.mkdtemp(prefix="main-job-", dir=work))
+    command = [sys.executable, "-m", "orchestrator", "-q", "run", "paper-ideal", "--out", str(out)]
+    try:
+        wall0 = _time.perf_counter()
+        done = subprocess.run(command, capture_output=True, text=True, cwd=REPO_ROOT)
+        wall = _time.perf_counter() - wall0
+        if done.returncode != 0:
+            raise BenchmarkError(f"the main job exited with {done.returncode}: {done.stderr.strip()[-500:]}")
+        metrics = json.loads((out / "metrics.json").read_text())
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+    return {"wall_s": wall, "simulated_s": metrics["simulated_time_s"],
+            "stepping_wall_s": metrics["stepping_wall_time_s"]}
+
+
+# --------------------------------------------------------------------------- plan
+
+def plan(args, work: Path, notes: list[str]) -> list[tuple[tuple, callable]]:
+    """The measurements of one round: ``[(key, function returning a dict of figures)]``."""
+    tasks: list[tuple[tuple, callable]] = []
+    sections = set(args.only or SECTIONS)
+    S = args.sim_time
+    if "speed" in sections or "peers" in sections:
+        systems = {(s, a): _load(s, S, a) for s in SCENARIOS for a in ALGORITHMS}
+        for s in SCENARIOS:                 # warm-up, untimed: first imports and loads in this process
+            stepping(_load(s, WARM_UP))
+    if "speed" in sections:
+        for (s, a), system in systems.items():
+            tasks.append((("speed", s, a, "stepping"), lambda system=system: stepping(system)))
+        for s in SCENARIOS:
+            for a in ALGORITHMS:
+                tasks.append((("speed", s, a, "whole_command"),
+                              lambda s=s, a=a: whole_command(s, a, S, work)))
+    if "floor" in sections:
+        for s in SCENARIOS:
+            system = _load(s, S)
+            tasks.append((("physics_floor", s), lambda system=system: floor.measure(system, S)))
+    if "bridging" in sections:
+        fmus = bridging.build(work / "bridging")
+        n_calls = max(100, round(CALLS_PER_SIMULATED_SECOND * S))
+        for kind, path in fmus.items():
+            tasks.append((("bridging_floor", kind), lambda path=path: bridging.measure(path, n_calls, S)))
+    if "breakdown" in sections:
+        if not breakdown.master_has_profile():
+            notes.append("breakdown: " + breakdown.FALLBACK_NOTE)
+        for s in SCENARIOS:
+            system = _load(s, S, "gauss-seidel")
+            tasks.append((("breakdown", s), lambda system=system: breakdown.measure(system)))
+    if "peers" in sections and not args.skip_peers:
+        for s in SCENARIOS:
+            archive = None
+            for tool in peers.TOOLS:
+                reason = peers.available(tool)
+                if reason is not None:
+                    notes.append(f"peers: {tool} skipped, not installed ({reason})")
+                    continue
+                archive = archive or peers.export(s, work / f"{s}.ssp", STEP)
+                tasks.append((("peers", s, tool), lambda tool=tool, archive=archive: peers.measure(tool, archive, S)))
+        if "speed" not in sections:       # the orchestrator's Jacobi figure the peers are compared with
+            for s in SCENARIOS:
+                system = systems[(s, "jacobi")]
+                tasks.append((("speed", s, "jacobi", "stepping"), lambda system=system: stepping(system)))
+    elif "peers" in sections:
+        notes.append("peers: skipped (--skip-peers)")
+    if "sweep" in sections:
+        for workers in (1, 2):
+            tasks.append((("sweep", f"workers_{workers}"), lambda w=workers: sweep(w, args.sweep_time, work)))
+    return tasks
+
+
+def measure_all(tasks, repeats: int, progress) -> dict[tuple, list[dict]]:
+    """Run every task ``repeats`` times, round by round, alternating the order; ``{key: [figures]}``."""
+    samples: dict[tuple, list[dict]] = {key: [] for key, _ in tasks}
+    for r in range(repeats):
+        for key, function in (tasks if r % 2 == 0 else list(reversed(tasks))):
+            progress.set_postfix_str("/".join(key[1:]) or key[0], refresh=False)
+            try:
+                samples[key].append(function())
+            except BenchmarkError:
+                raise
+            except Exception as exc:
+                raise BenchmarkError(f"{'/'.join(key)}: {type(exc).__name__}: {exc}") from exc
+            progress.update()
+    return samples
+
+
+# --------------------------------------------------------------------------- aggregation
+
+def _median(values: list[float]) -> float:
+    return float(statistics.median(values))
+
+
+def _speed(figures: list[dict], step: float = STEP) -> dict:
+    speeds = [f["simulated_s"] / f["wall_s"] for f in figures]
+    median = _median(speeds)
+    return {"sim_s_per_wall_s": median, "us_per_master_step": 1e6 * step / median,
+            "simulated_s": figures[0]["simulated_s"], "samples_sim_s_per_wall_s": speeds}
+
+
+def _median_tree(figures: list[dict]) -> dict:
+    """Median, field by field, of dicts of numbers (nested dicts alike); other values from the first."""
+    first = figures[0]
+    out = {}
+    for key, value in first.items():
+        if isinstance(value, dict):
+            out[key] = _median_tree([f[key] for f in figures])
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            out[key] = _median([f[key] for f in figures])
+        else:
+            out[key] = value
+    return out
+
+
+def aggregate(samples: dict[tuple, list[dict]]) -> dict:
+    """The result sections from the samples (medians)."""
+    out: dict = {}
+    for key, figures in samples.items():
+        section = key[0]
+        if section in ("speed", "physics_floor", "peers"):
+            value = _speed(figures)
+        elif section == "bridging_floor":
+            value = _median_tree(figures)
+        elif section == "breakdown":
+            value = _median_tree(figures)
+            steps = value["master_steps"]
+            for entry in value["instances"].values():
+                entry["us_per_master_step"] = 1e6 * (entry["set_s"] + entry["do_step_s"] + entry["get_s"]) / steps
+            value["master_us_per_master_step"] = 1e6 * value["master_s"] / steps
+            value["total_us_per_master_step"] = 1e6 * value["total_s"] / steps
+        elif section == "sweep":
+            walls = [f["wall_s"] for f in figures]
+            value = {"wall_s": _median(walls), "runs": figures[0]["runs"], "samples_wall_s": walls}
+        else:
+            value = _median_tree(figures)
+        node = out
+        for part in key[:-1]:
+            node = node.setdefault(part, {})
+        node[key[-1]] = value
+    return out
+
+
+def lookup(results: dict, path) -> float:
+    """The number at ``path`` (a tuple of keys, or a ratio's name under "ratios")."""
+    if path[0] == "ratios":
+        return next(r["value"] for r in results["ratios"] if r["name"] == path[1])
+    node = results
+    for part in path:
+        node = node[part]
+    return node
+
+
+def ratios(results: dict) -> list[dict]:
+    """Every ratio between figures present in ``results``: name, value, numerator, denominator, scale."""
+    found = []
+
+    def add(name, numerator, denominator, scale=1.0):
+        try:
+            a, b = lookup(results, numerator), lookup(results, denominator)
+        except (KeyError, StopIteration, TypeError):
+            return
+        found.append({"name": name, "value": scale * a / b, "numerator": list(numerator),
+                      "denominator": list(denominator), "scale": scale})
+
+    for s in SCENARIOS:
+        for a in ALGORITHMS:
+            add(f"{s} {a}: floor / stepping", ("physics_floor", s, "sim_s_per_wall_s"),
+                ("speed", s, a, "stepping", "sim_s_per_wall_s"))
+        for a in ALGORITHMS:
+            add(f"{s} {a}: whole command / stepping", ("speed", s, a, "whole_command", "sim_s_per_wall_s"),
+                ("speed", s, a, "stepping", "sim_s_per_wall_s"))
+        add(f"{s} stepping: jacobi / gauss-seidel", ("speed", s, "jacobi", "stepping", "sim_s_per_wall_s"),
+            ("speed", s, "gauss-seidel", "stepping", "sim_s_per_wall_s"))
+        for tool in peers.TOOLS:
+            add(f"{s}: orchestrator / {tool}", ("speed", s, "jacobi", "stepping", "sim_s_per_wall_s"),
+                ("peers", s, tool, "sim_s_per_wall_s"))
+        add(f"{s}: master's share of the stepping", ("breakdown", s, "master_s"), ("breakdown", s, "total_s"))
+    add("bridging: doStep, quadfmu / pythonfmu", ("bridging_floor", "quadfmu", "do_step_us"),
+        ("bridging_floor", "pythonfmu", "do_step_us"))
+    add("sweep: parallel efficiency t1 / (2 t2)", ("sweep", "workers_1", "wall_s"),
+        ("sweep", "workers_2", "wall_s"), 0.5)
+    return found
+
+
+def targets(results: dict) -> list[dict]:
+    out = []
+    for label, path, sense, target in TARGETS:
+        try:
+            value = lookup(results, path)
+        except (KeyError, StopIteration, TypeError):
+            continue
+        met = value >= target if sense == "min" else value <= target
+        out.append({"figure": label, "target": f"{'>=' if sense == 'min' else '<='} {target:g}",
+                    "measured": value, "met": bool(met)})
+    return out
+
+
+# --------------------------------------------------------------------------- report
+
+def _fmt(value: float) -> str:
+    return f"{value:.4g}"
+
+
+def report(results: dict) -> str:
+    """The printed table."""
+    lines = []
+    m = results["machine"]
+    st = results["settings"]
+    lines.append(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, fmpy {m['fmpy']}, "
+                 f"pythonfmu {m['pythonfmu']}, {m['date']}, load {m['load_average_1min']}, commit {m['commit']}")
+    lines.append(f"settings: {st['sim_time_s']:g} s flights at a {st['step_s']:g} s step, sweep flights "
+                 f"{st['sweep_flight_s']:g} s, median of {st['repeats']} interleaved round(s)")
+    if "speed" in results or "physics_floor" in results:
+        lines += ["", "simulated s per wall s (us per master step)",
+                  f"  {'system':<22}{'algorithm':<14}{'stepping':>20}{'whole command':>22}"]
+        for s in SCENARIOS:
+            for a in ALGORITHMS:
+                row = results.get("speed", {}).get(s, {}).get(a)
+                if not row:
+                    continue
+                cells = []
+                for kind in ("stepping", "whole_command"):
+                    f = row.get(kind)
+                    cells.append(f"{_fmt(f['sim_s_per_wall_s'])} ({f['us_per_master_step']:.0f} us)" if f else "-")
+                lines.append(f"  {s:<22}{a:<14}{cells[0]:>20}{cells[1]:>22}")
+            f = results.get("physics_floor", {}).get(s)
+            if f:
+                cell = f"{_fmt(f['sim_s_per_wall_s'])} ({f['us_per_master_step']:.0f} us)"
+                lines.append(f"  {s:<22}{'physics floor':<14}{cell:>20}")
+    if "bridging_floor" in results:
+        lines += ["", "bridging floor, us per call (master's ctypes call path, minimal FMU)",
+                  f"  {'FMU':<12}{'doStep':>9}" + "".join(f"{'set(' + n + ')':>10}" for n in map(str, bridging.COUNTS))
+                  + "".join(f"{'get(' + n + ')':>10}" for n in map(str, bridging.COUNTS)) + f"{'master step':>13}"]
+        for kind, f in results["bridging_floor"].items():
+            lines.append(f"  {kind:<12}{f['do_step_us']:>9.2f}"
+                         + "".join(f"{f['set_real_us'][str(n)]:>10.2f}" for n in bridging.COUNTS)
+                         + "".join(f"{f['get_real_us'][str(n)]:>10.2f}" for n in bridging.COUNTS)
+                         + f"{f['master_step_us']:>13.2f}")
+    for s, b in results.get("breakdown", {}).items():
+        lines += ["", f"breakdown {s}, Gauss-Seidel, us per master step ({b['source']})",
+                  f"  {'instance':<14}{'set':>9}{'doStep':>9}{'get':>9}{'total':>9}{'share':>8}"]
+        steps, total = b["master_steps"], b["total_s"]
+        for name, e in b["instances"].items():
+            lines.append(f"  {name:<14}{1e6 * e['set_s'] / steps:>9.1f}{1e6 * e['do_step_s'] / steps:>9.1f}"
+                         f"{1e6 * e['get_s'] / steps:>9.1f}{e['us_per_master_step']:>9.1f}"
+                         f"{100 * e['us_per_master_step'] * 1e-6 * steps / total:>7.1f}%")
+        lines.append(f"  {'master':<14}{'':>27}{b['master_us_per_master_step']:>9.1f}"
+                     f"{100 * b['master_s'] / total:>7.1f}%")
+        lines.append(f"  {'total':<14}{'':>27}{b['total_us_per_master_step']:>9.1f}")
+    if "peers" in results:
+        lines += ["", "peers stepping the exported SSP alone, simulated s per wall s"]
+        for s, tools in results["peers"].items():
+            for tool, f in tools.items():
+                lines.append(f"  {s:<22}{tool:<14}{_fmt(f['sim_s_per_wall_s']):>10}")
+    if "sweep" in results:
+        sw = results["sweep"]
+        lines += ["", f"sweep of {sw['workers_1']['runs']} runs of {sw['flight_s']:g} s, wall s"]
+        for w in (1, 2):
+            lines.append(f"  {w} worker(s){_fmt(sw[f'workers_{w}']['wall_s']):>14}")
+    if "main_job" in results:
+        mj = results["main_job"]
+        lines += ["", f"main job (python -m orchestrator run paper-ideal, {mj['simulated_s']:g} s, figures): "
+                      f"{_fmt(mj['wall_s'])} s wall, {_fmt(mj['stepping_wall_s'])} s stepping"]
+    if results["ratios"]:
+        lines += ["", "ratios (of the medians above)"]
+        width = max(len(r["name"]) for r in results["ratios"]) + 2
+        for r in results["ratios"]:
+            lines.append(f"  {r['name']:<{width}}{_fmt(r['value']):>10}")
+    if results["targets"]:
+        lines += ["", "issue 8 targets"]
+        width = max(len(t["figure"]) for t in results["targets"]) + 2
+        for t in results["targets"]:
+            lines.append(f"  {t['figure']:<{width}}{t['target']:>9}{_fmt(t['measured']):>10}  "
+                         f"{'met' if t['met'] else 'not met'}")
+    if results["notes"]:
+        lines += ["", "notes"] + [f"  {n}" for n in results["notes"]]
+    return "\n".join(lines)
+
+
+def write_json(results: dict, path: Path) -> None:
+    """Write ``results`` to ``path`` atomically (a temporary file renamed over it)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(results, indent=1, allow_nan=False) + "\n")
+    os.replace(tmp, path)
+
+
+# --------------------------------------------------------------------------- command line
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
+    return value
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python benchmarks/run.py",
+        description="Benchmark the co-simulation (issue 8): speed of the ideal and practical systems "
+                    "(stepping and whole command, Gauss-Seidel and Jacobi), physics floor, bridging floor, "
+                    "per-instance breakdown, libcosim and ecos, sweep on 1 and 2 workers; prints absolute "
+                    "figures and ratios and writes them to a JSON file. See benchmarks/README.md.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="short flights (2 s; sweep flights 2 s)")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="FILE.json", help="where to write the results")
+    p.add_argument("--sim-time", type=_positive, metavar="S",
+                   help="simulated seconds per measurement (default 10, 2 with --quick)")
+    p.add_argument("--sweep-time", type=_positive, metavar="S",
+                   help="flight of each sweep run, s (default 8, 2 with --quick)")
+    p.add_argument("--repeats", type=_count, default=3, metavar="N",
+                   help="interleaved rounds; every figure is the median over them")
+    p.add_argument("--only", action="append", choices=SECTIONS, metavar="SECTION",
+                   help=f"measure only this section (repeatable): {', '.join(SECTIONS)}")
+    p.add_argument("--skip-peers", action="store_true", help="do not run libcosim and ecos")
+    p.add_argument("--main-job", action="store_true",
+                   help="also time the Quick start's main job (python -m orchestrator run paper-ideal: "
+                        "300 s flight with figures; long); not with --quick")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    if args.main_job and args.quick:
+        parser().error("--main-job cannot be combined with --quick (the main job is the full 300 s flight)")
+    args.sim_time = args.sim_time or (2.0 if args.quick else 10.0)
+    args.sweep_time = args.sweep_time or (2.0 if args.quick else 8.0)
+    n_steps = args.sim_time / STEP
+    if abs(n_steps - round(n_steps)) > 1e-6 * n_steps:
+        parser().error(f"--sim-time {args.sim_time:g} is not a whole number of {STEP:g} s steps")
+    logging.basicConfig(level=logging.ERROR, format="%(levelname)s: %(message)s")
+    from tqdm import tqdm
+
+    floor._importable()
+    import build_fmus
+
+    build_fmus.ensure_built()
+    notes: list[str] = []
+    results: dict = {"machine": machine(),
+                     "settings": {"sim_time_s": args.sim_time, "sweep_flight_s": args.sweep_time, "step_s": STEP,
+                                  "repeats": args.repeats, "quick": args.quick,
+                                  "sections": list(args.only or SECTIONS)}}
+    sections = set(args.only or SECTIONS)
+    with tempfile.TemporaryDirectory(prefix="quadrotor-fmi-bench-") as tmp:
+        work = Path(tmp)
+        try:
+            tasks = plan(args, work, notes)
+            main_job_wanted = "main_job" in sections and args.main_job
+            total = len(tasks) * args.repeats + (1 if main_job_wanted else 0)
+            with tqdm(total=total, unit="measurement", desc="benchmark", dynamic_ncols=True) as progress:
+                samples = measure_all(tasks, args.repeats, progress)
+                if main_job_wanted:
+                    progress.set_postfix_str("main job", refresh=False)
+                    samples[("main_job", "run")] = [main_job(work)]
+                    progress.update()
+        except BenchmarkError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        except KeyboardInterrupt:
+            print("error: interrupted; nothing written", file=sys.stderr)
+            return 130
+    if "main_job" in sections and not args.main_job:
+        notes.append("main job: not run (give --main-job, without --quick)")
+    results.update(aggregate(samples))
+    if "main_job" in results:
+        results["main_job"] = results["main_job"]["run"]
+    if "sweep" in results:
+        results["sweep"]["flight_s"] = args.sweep_time
+        results["sweep"]["grid"] = {k: list(v) for k, v in SWEEP_GRID.items()}
+    results["machine"]["load_average_1min_end"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    results["notes"] = notes
+    results["ratios"] = ratios(results)
+    results["targets"] = targets(results)
+    print(report(results))
+    write_json(results, args.out)
+    print(f"\nwritten: {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,158 @@
+"""benchmarks/run.py and its parts: every section is produced, the ratios are those of the
+absolute figures, and the physics floor runs exactly the co-simulation's arithmetic.
+
+No wall-clock limit anywhere: the figures are only checked to be finite and positive.
+"""
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks import peers  # noqa: E402
+from benchmarks.floor import PlainLoop  # noqa: E402
+
+TINY = ["--quick", "--sim-time", "0.2", "--sweep-time", "0.2", "--repeats", "1"]
+BREAKDOWN_MAY_BE_ZERO = {"set_s", "get_s"}     # an instance without inputs makes no setReal call
+
+
+def run_benchmark(tmp_path, *options):
+    out = tmp_path / "bench.json"
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "run.py"), *options, "--out", str(out)],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(out.read_text()), done.stdout
+
+
+def numbers(node, path=()):
+    """(path, value) of every number in a JSON tree."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield from numbers(value, path + (key,))
+    elif isinstance(node, list):
+        for i, value in enumerate(node):
+            yield from numbers(value, path + (i,))
+    elif isinstance(node, (int, float)) and not isinstance(node, bool):
+        yield path, node
+
+
+def at(results, path):
+    node = results
+    for key in path:
+        node = node[key]
+    return node
+
+
+def printed_ratios(stdout):
+    """{name: value} of the 'ratios' block of the printed table."""
+    lines = stdout.split("ratios (of the medians above)\n", 1)[1].split("\n\n", 1)[0].splitlines()
+    return {line.rsplit(None, 1)[0].strip(): float(line.rsplit(None, 1)[1]) for line in lines}
+
+
+def check_ratios(results, stdout):
+    shown = printed_ratios(stdout)
+    assert len(shown) == len(results["ratios"])
+    for ratio in results["ratios"]:
+        expected = ratio["scale"] * at(results, ratio["numerator"]) / at(results, ratio["denominator"])
+        assert ratio["value"] == pytest.approx(expected, rel=1e-12), ratio["name"]
+        assert shown[ratio["name"]] == pytest.approx(expected, rel=6e-4), ratio["name"]   # printed to 4 digits
+
+
+def test_quick_run_has_every_section_with_finite_positive_figures(tmp_path):
+    results, stdout = run_benchmark(tmp_path, *TINY, "--skip-peers")
+    for section in ("machine", "settings", "speed", "physics_floor", "bridging_floor", "breakdown", "sweep",
+                    "ratios", "targets", "notes"):
+        assert section in results, section
+    assert "peers" not in results and "peers: skipped (--skip-peers)" in results["notes"]
+    for scenario in ("paper-ideal", "practical-nonoise-rf"):
+        for algorithm in ("gauss-seidel", "jacobi"):
+            for kind in ("stepping", "whole_command"):
+                figure = results["speed"][scenario][algorithm][kind]
+                assert figure["simulated_s"] == pytest.approx(0.2)
+                assert figure["us_per_master_step"] == pytest.approx(1e3 / figure["sim_s_per_wall_s"])
+        assert results["physics_floor"][scenario]["simulated_s"] == pytest.approx(0.2)
+        b = results["breakdown"][scenario]
+        assert b["master_steps"] == 200
+        assert set(b["instances"]) == ({"trajectory", "controller", "plant"} if scenario == "paper-ideal"
+                                       else {"trajectory", "controller", "saturation", "lag", "wind", "plant",
+                                             "sensor"})
+        inside = sum(e["set_s"] + e["do_step_s"] + e["get_s"] for e in b["instances"].values())
+        assert inside + b["master_s"] == pytest.approx(b["total_s"], rel=1e-6)
+        for e in b["instances"].values():
+            assert e["calls"] >= 200          # at least one doStep per master step
+    for kind in ("pythonfmu", "quadfmu"):
+        f = results["bridging_floor"][kind]
+        assert set(f["set_real_us"]) == set(f["get_real_us"]) == {"1", "12", "30"}
+    assert results["sweep"]["workers_1"]["runs"] == results["sweep"]["workers_2"]["runs"] == 8
+    assert results["machine"]["cores"] >= 1 and results["machine"]["python"] == ".".join(
+        map(str, sys.version_info[:3]))
+    for path, value in numbers({k: results[k] for k in ("speed", "physics_floor", "bridging_floor", "breakdown",
+                                                         "sweep", "ratios")}):
+        assert math.isfinite(value), path
+        if path[-1] in BREAKDOWN_MAY_BE_ZERO and path[0] == "breakdown":
+            assert value >= 0, path
+        else:
+            assert value > 0, path
+    names = {r["name"] for r in results["ratios"]}
+    assert {"paper-ideal gauss-seidel: floor / stepping", "practical-nonoise-rf jacobi: whole command / stepping",
+            "sweep: parallel efficiency t1 / (2 t2)", "bridging: doStep, quadfmu / pythonfmu"} <= names
+    check_ratios(results, stdout)
+    for target in results["targets"]:
+        assert isinstance(target["met"], bool)
+
+
+@pytest.mark.skipif(any(peers.available(t) for t in peers.TOOLS), reason="libcosimpy or ecospy not loadable")
+def test_peers_section_compares_with_the_orchestrators_jacobi_stepping(tmp_path):
+    results, stdout = run_benchmark(tmp_path, *TINY, "--only", "peers")
+    assert set(results) >= {"peers", "speed", "ratios"} and "physics_floor" not in results
+    for scenario in ("paper-ideal", "practical-nonoise-rf"):
+        assert set(results["speed"][scenario]) == {"jacobi"}
+        for tool in ("libcosim", "ecos"):
+            figure = results["peers"][scenario][tool]
+            # the first step is not timed; ecos accumulates its time and may stop one step short
+            assert 0.2 - 2.5e-3 < figure["simulated_s"] <= 0.2
+            assert math.isfinite(figure["sim_s_per_wall_s"]) and figure["sim_s_per_wall_s"] > 0
+    assert {r["name"] for r in results["ratios"]} == {f"{s}: orchestrator / {t}" for s in
+                                                      ("paper-ideal", "practical-nonoise-rf")
+                                                      for t in ("libcosim", "ecos")}
+    check_ratios(results, stdout)
+
+
+@pytest.mark.parametrize("scenario", ["paper-ideal", "practical-nonoise-rf"])
+def test_physics_floor_runs_the_cosimulations_arithmetic_bit_for_bit(real_fmus, scenario):
+    """The floor calls the blocks' own hooks in the master's Gauss-Seidel order, so its state after
+    n steps equals a Gauss-Seidel co-simulation's exactly (any skipped or extra call would show)."""
+    from orchestrator import load_system, run
+
+    fmu_dirs = sorted({p.parent for p in real_fmus.values()})
+    system = load_system(scenario, stop_time=0.1, step=1e-3, algorithm="gauss-seidel", fmu_dirs=fmu_dirs)
+    loop = PlainLoop(system)
+    loop.run(100)
+    results = run(system)
+    columns = [c for c in system.recorded if c.split(".")[0] in ("plant", "lag", "trajectory")]
+    assert columns
+    assert loop.t == pytest.approx(0.1)
+    assert [loop.value(c) for c in columns] == [results[c][-1] for c in columns]
+    # and the plant has moved (the comparison is not between two initial states)
+    assert loop.value("plant.z") != results["plant.z"][0]
+
+
+@pytest.mark.parametrize("options, culprit", [
+    (["--sim-time", "-1"], "--sim-time"),
+    (["--sim-time", "0.0005"], "--sim-time"),
+    (["--repeats", "0"], "--repeats"),
+    (["--quick", "--main-job"], "--main-job"),
+    (["--only", "everything"], "--only"),
+])
+def test_bad_options_give_one_error_line_naming_the_option(tmp_path, options, culprit):
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "run.py"), *options,
+                           "--out", str(tmp_path / "x.json")], capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 2
+    error = [line for line in done.stderr.splitlines() if line.startswith("python benchmarks/run.py: error:")]
+    assert len(error) == 1 and culprit in error[0], done.stderr
+    assert "Traceback" not in done.stderr and not (tmp_path / "x.json").exists()
