@@ -6,16 +6,23 @@ which puts into ``results.metrics["profile"]``::
     {"instances": {name: {"set_s": float, "do_step_s": float, "get_s": float, "calls": int}},
      "master_s": float, "total_s": float}
 
-Where the installed master has no ``profile`` argument, the fallback is cProfile over
-``Master.run`` (the stepping loop only): the FMUs' Python code runs in this interpreter
-(pythonfmu's wrapper calls into it), so cProfile sees the functions the C wrapper calls
-(``do_step``, ``get_real``, ``set_real`` of the block class), in files named
-``qfmi_<FMU>_<hash>_*`` inside each extracted FMU. Their cumulative times, summed per FMU and
-by kind (names with "set", with "get", the rest as do_step), are the instances' times;
-``master_s`` is the rest of the profiled stepping time. That leaves the C side of every call
-(ctypes, pythonfmu's wrapper and its conversion of the value arrays) in the master's share,
-and cProfile's own overhead inflates every Python function, so the fallback's shares are
-indicative only (the result's ``note`` says so).
+Where the installed master has no ``profile`` argument, two fallbacks, each printed with a note:
+
+ctypes timers   after ``Master.__enter__``, each instance's ``fmi2SetReal``/``fmi2DoStep``/
+                ``fmi2GetReal`` (the shared library's ctypes functions, which ``Master.run``
+                fetches from ``slave.fmu.dll`` when it starts) are replaced by a wrapper that
+                adds its wall time to the instance; ``master_s`` is the rest of ``Master.run``.
+                This times the whole call (ctypes, pythonfmu's C wrapper, the FMU's Python code);
+                the wrappers' own cost (a fraction of a µs per call) lands in the master's share.
+                Used when the wrappers see the calls (the master still fetches the functions so).
+cProfile        otherwise: cProfile over ``Master.run``. The FMUs' Python code runs in this
+                interpreter (pythonfmu's wrapper calls into it), so cProfile sees the functions
+                the C wrapper calls (``do_step``, ``get_real``, ``set_real`` of the block class), in
+                files named ``qfmi_<FMU>_<hash>_*`` inside each extracted FMU. Their cumulative
+                times, summed per FMU and by kind (names with "set", with "get", the rest as
+                do_step), are the instances' times; ``master_s`` is the rest. The C side of each
+                call then counts to the master, and cProfile's per-call overhead inflates the
+                FMUs' Python code several times over, so these shares are indicative only.
 """
 from __future__ import annotations
 
@@ -25,9 +32,11 @@ import pstats
 import re
 import time as _time
 
-FALLBACK_NOTE = ("cProfile fallback (orchestrator.master.run has no profile=True yet): instance times are "
-                 "the FMUs' Python entry points only; the C side of each call (ctypes, pythonfmu's wrapper) "
-                 "counts to the master, and profiling overhead inflates everything")
+FALLBACK_NOTE = ("orchestrator.master.run has no profile=True yet: breakdown from timers wrapped around each "
+                 "instance's ctypes FMI functions (their own cost, under 1 us per call, counts to the master)")
+CPROFILE_NOTE = ("cProfile fallback (no profile=True, and the master's calls bypass slave.fmu.dll): instance "
+                 "times are the FMUs' Python entry points only; the C side of each call counts to the master, "
+                 "and profiling overhead inflates everything")
 
 
 def master_has_profile() -> bool:
@@ -52,12 +61,47 @@ def measure(system) -> dict:
         profile["source"] = "orchestrator.master profile"
         profile["master_steps"] = results.metrics["master_steps"]
         return profile
-    return _cprofile(system)
+    return _ctypes_timers(system) or _cprofile(system)
 
 
 def _check_completed(results, system) -> None:
     if results.metrics.get("status") != "completed":
         raise RuntimeError(f"{system.name}: run {results.metrics.get('status')}: {results.metrics.get('error')}")
+
+
+def _timed(function, entry: dict, key: str, count: bool):
+    clock = _time.perf_counter
+
+    def timed(*args):
+        start = clock()
+        status = function(*args)
+        entry[key] += clock() - start
+        if count:
+            entry["calls"] += 1
+        return status
+    return timed
+
+
+def _ctypes_timers(system) -> dict | None:
+    """The breakdown from timers around the instances' ctypes functions; None if they saw no call."""
+    from orchestrator.master import Master
+
+    instances = {name: {"set_s": 0.0, "do_step_s": 0.0, "get_s": 0.0, "calls": 0} for name in system.instances}
+    with Master(system) as m:
+        for name, slave in m.slaves.items():
+            dll, api = slave.fmu.dll, slave.api
+            for function, key in ((api.set_real, "set_s"), (api.do_step, "do_step_s"), (api.get_real, "get_s")):
+                setattr(dll, function, _timed(getattr(dll, function), instances[name], key, key == "do_step_s"))
+        wall0 = _time.perf_counter()
+        results = m.run()
+        total = _time.perf_counter() - wall0
+    _check_completed(results, system)
+    if any(e["calls"] == 0 for e in instances.values()):
+        return None
+    inside = sum(e["set_s"] + e["do_step_s"] + e["get_s"] for e in instances.values())
+    return {"source": "ctypes timers", "note": FALLBACK_NOTE, "instances": instances,
+            "master_s": max(0.0, total - inside), "total_s": total,
+            "master_steps": results.metrics["master_steps"]}
 
 
 def _cprofile(system) -> dict:
@@ -96,6 +140,6 @@ def _cprofile(system) -> dict:
             if kind == "do_step_s":
                 entry["calls"] += nc
     inside = sum(e["set_s"] + e["do_step_s"] + e["get_s"] for e in instances.values())
-    return {"source": "cProfile", "note": FALLBACK_NOTE, "instances": instances,
+    return {"source": "cProfile", "note": CPROFILE_NOTE, "instances": instances,
             "master_s": max(0.0, total - inside), "total_s": total,
             "master_steps": results.metrics["master_steps"]}

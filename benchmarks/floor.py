@@ -148,6 +148,29 @@ class PlainLoop:
         self.k += n_steps
         return wall
 
+    def run_timed(self, n_steps: int) -> dict[str, float]:
+        """As ``run``, with every block's calls timed: ``{instance: wall s in its step and
+        compute_outputs}`` (the timers add a little to each; for the shares, not the total)."""
+        plan = [(name, *self._plan[name]) for name in self.step_order]
+        spent = dict.fromkeys(self.blocks, 0.0)
+        clock, t0, h = _time.perf_counter, self.t0, self.h
+        for k in range(self.k, self.k + n_steps):
+            if self._propagate_each_step and k > 0:
+                self._propagate()           # not attributed to the blocks
+            t, t_next = t0 + k * h, t0 + (k + 1) * h
+            for name, block, d, pairs, feedthrough in plan:
+                for source, output, input_name in pairs:
+                    d[input_name] = source[output]
+                start = clock()
+                block.time = t
+                block.step(t, h)
+                block.time = t_next
+                if feedthrough:
+                    block.compute_outputs()
+                spent[name] += clock() - start
+        self.k += n_steps
+        return spent
+
     def value(self, column: str) -> float:
         """The current value of ``<instance>.<variable>``."""
         instance, variable = column.split(".", 1)
@@ -155,8 +178,10 @@ class PlainLoop:
 
 
 def measure(system, sim_time: float) -> dict:
-    """Simulated seconds per wall second of the plain loop over ``sim_time`` s (after setup)."""
+    """The plain loop over ``sim_time`` s (after setup): ``{"simulated_s", "wall_s", "blocks":
+    {instance: s}}``, the blocks' times from a second, instrumented flight of the same length."""
     loop = PlainLoop(system)
     n = max(1, round(sim_time / loop.h))
     wall = loop.run(n)
-    return {"simulated_s": n * loop.h, "wall_s": wall}
+    blocks = PlainLoop(system).run_timed(n)
+    return {"simulated_s": n * loop.h, "wall_s": wall, "blocks": blocks}

@@ -244,8 +244,6 @@ def plan(args, work: Path, notes: list[str]) -> list[tuple[tuple, callable]]:
         for kind, path in fmus.items():
             tasks.append((("bridging_floor", kind), lambda path=path: bridging.measure(path, n_calls, S)))
     if "breakdown" in sections:
-        if not breakdown.master_has_profile():
-            notes.append("breakdown: " + breakdown.FALLBACK_NOTE)
         for s in SCENARIOS:
             system = _load(s, S, "gauss-seidel")
             tasks.append((("breakdown", s), lambda system=system: breakdown.measure(system)))
@@ -319,8 +317,13 @@ def aggregate(samples: dict[tuple, list[dict]]) -> dict:
     out: dict = {}
     for key, figures in samples.items():
         section = key[0]
-        if section in ("speed", "physics_floor", "peers"):
+        if section in ("speed", "peers"):
             value = _speed(figures)
+        elif section == "physics_floor":
+            value = _speed(figures)
+            steps = round(figures[0]["simulated_s"] / STEP)
+            value["blocks_us_per_master_step"] = {
+                name: 1e6 * _median([f["blocks"][name] for f in figures]) / steps for name in figures[0]["blocks"]}
         elif section == "bridging_floor":
             value = _median_tree(figures)
         elif section == "breakdown":
@@ -439,13 +442,16 @@ def report(results: dict) -> str:
                          + "".join(f"{f['get_real_us'][str(n)]:>10.2f}" for n in bridging.COUNTS)
                          + f"{f['master_step_us']:>13.2f}")
     for s, b in results.get("breakdown", {}).items():
-        lines += ["", f"breakdown {s}, Gauss-Seidel, us per master step ({b['source']})",
-                  f"  {'instance':<14}{'set':>9}{'doStep':>9}{'get':>9}{'total':>9}{'share':>8}"]
+        floor_blocks = results.get("physics_floor", {}).get(s, {}).get("blocks_us_per_master_step", {})
+        lines += ["", f"breakdown {s}, Gauss-Seidel, us per master step ({b['source']}; "
+                      "floor: the same block in the physics floor)",
+                  f"  {'instance':<14}{'set':>9}{'doStep':>9}{'get':>9}{'total':>9}{'share':>8}{'floor':>9}"]
         steps, total = b["master_steps"], b["total_s"]
         for name, e in b["instances"].items():
+            in_floor = f"{floor_blocks[name]:>9.1f}" if name in floor_blocks else ""
             lines.append(f"  {name:<14}{1e6 * e['set_s'] / steps:>9.1f}{1e6 * e['do_step_s'] / steps:>9.1f}"
                          f"{1e6 * e['get_s'] / steps:>9.1f}{e['us_per_master_step']:>9.1f}"
-                         f"{100 * e['us_per_master_step'] * 1e-6 * steps / total:>7.1f}%")
+                         f"{100 * e['us_per_master_step'] * 1e-6 * steps / total:>7.1f}%{in_floor}")
         lines.append(f"  {'master':<14}{'':>27}{b['master_us_per_master_step']:>9.1f}"
                      f"{100 * b['master_s'] / total:>7.1f}%")
         lines.append(f"  {'total':<14}{'':>27}{b['total_us_per_master_step']:>9.1f}")
@@ -583,6 +589,8 @@ def main(argv: list[str] | None = None) -> int:
         results["sweep"]["flight_s"] = args.sweep_time
         results["sweep"]["grid"] = {k: list(v) for k, v in SWEEP_GRID.items()}
     results["machine"]["load_average_1min_end"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    for note in dict.fromkeys(b["note"] for b in results.get("breakdown", {}).values() if b.get("note")):
+        notes.append(f"breakdown: {note}")
     results["notes"] = notes
     results["ratios"] = ratios(results)
     results["targets"] = targets(results)

@@ -85,6 +85,8 @@ def test_quick_run_has_every_section_with_finite_positive_figures(tmp_path):
         assert inside + b["master_s"] == pytest.approx(b["total_s"], rel=1e-6)
         for e in b["instances"].values():
             assert e["calls"] >= 200          # at least one doStep per master step
+            if b["source"] == "ctypes timers":
+                assert e["calls"] == 200      # the timers saw every doStep, and only those of the stepping
     for kind in ("pythonfmu", "quadfmu"):
         f = results["bridging_floor"][kind]
         assert set(f["set_real_us"]) == set(f["get_real_us"]) == {"1", "12", "30"}
