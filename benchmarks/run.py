@@ -199,10 +199,13 @@ def sweep(workers: int, flight: float, work: Path) -> dict:
     return {"runs": len(rows), "wall_s": wall}
 
 
-def main_job(work: Path) -> dict:
-    """Wall time of the Quick start's main job (paper-ideal, 300 s, figures), in a child process."""
+def main_job(work: Path, stop_time: float | None = None) -> dict:
+    """Wall time of the Quick start's main job (paper-ideal, 300 s, figures), in a child process
+    (``stop_time``: a shorter flight, for the tests)."""
     out = Path(tempfile.mkdtemp(prefix="main-job-", dir=work))
     command = [sys.executable, "-m", "orchestrator", "-q", "run", "paper-ideal", "--out", str(out)]
+    if stop_time is not None:
+        command += ["--stop-time", repr(stop_time)]
     try:
         wall0 = _time.perf_counter()
         done = subprocess.run(command, capture_output=True, text=True, cwd=REPO_ROOT)
@@ -210,10 +213,13 @@ def main_job(work: Path) -> dict:
         if done.returncode != 0:
             raise BenchmarkError(f"the main job exited with {done.returncode}: {done.stderr.strip()[-500:]}")
         metrics = json.loads((out / "metrics.json").read_text())
+        figures = len(list((out / "figures").glob("*.png")))
     finally:
         shutil.rmtree(out, ignore_errors=True)
+    if not figures:
+        raise BenchmarkError(f"the main job drew no figures: {done.stderr.strip()[-500:]}")
     return {"wall_s": wall, "simulated_s": metrics["simulated_time_s"],
-            "stepping_wall_s": metrics["stepping_wall_time_s"]}
+            "stepping_wall_s": metrics["stepping_wall_time_s"], "figures": figures}
 
 
 # --------------------------------------------------------------------------- plan
@@ -467,7 +473,8 @@ def report(results: dict) -> str:
             lines.append(f"  {w} worker(s){_fmt(sw[f'workers_{w}']['wall_s']):>14}")
     if "main_job" in results:
         mj = results["main_job"]
-        lines += ["", f"main job (python -m orchestrator run paper-ideal, {mj['simulated_s']:g} s, figures): "
+        lines += ["", f"main job (python -m orchestrator run paper-ideal, {mj['simulated_s']:g} s, "
+                      f"{mj['figures']:g} figures): "
                       f"{_fmt(mj['wall_s'])} s wall, {_fmt(mj['stepping_wall_s'])} s stepping"]
     if results["ratios"]:
         lines += ["", "ratios (of the medians above)"]
@@ -549,19 +556,29 @@ def main(argv: list[str] | None = None) -> int:
     n_steps = args.sim_time / STEP
     if abs(n_steps - round(n_steps)) > 1e-6 * n_steps:
         parser().error(f"--sim-time {args.sim_time:g} is not a whole number of {STEP:g} s steps")
+    try:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        parser().error(f"--out {args.out}: cannot create its folder ({exc.strerror or exc})")
     logging.basicConfig(level=logging.ERROR, format="%(levelname)s: %(message)s")
     from tqdm import tqdm
+
+    from orchestrator.system import ConfigurationError
 
     floor._importable()
     import build_fmus
 
-    build_fmus.ensure_built()
+    try:
+        build_fmus.ensure_built()
+    except build_fmus.BuildError as exc:
+        print(f"error: building the FMUs failed: {exc}", file=sys.stderr)
+        return 1
     notes: list[str] = []
+    sections = set(args.only or SECTIONS) | ({"main_job"} if args.main_job else set())
     results: dict = {"machine": machine(),
                      "settings": {"sim_time_s": args.sim_time, "sweep_flight_s": args.sweep_time, "step_s": STEP,
                                   "repeats": args.repeats, "quick": args.quick,
-                                  "sections": list(args.only or SECTIONS)}}
-    sections = set(args.only or SECTIONS)
+                                  "sections": [s for s in SECTIONS if s in sections]}}
     with tempfile.TemporaryDirectory(prefix="quadrotor-fmi-bench-") as tmp:
         work = Path(tmp)
         try:
@@ -574,7 +591,7 @@ def main(argv: list[str] | None = None) -> int:
                     progress.set_postfix_str("main job", refresh=False)
                     samples[("main_job", "run")] = [main_job(work)]
                     progress.update()
-        except BenchmarkError as exc:
+        except (RuntimeError, ConfigurationError) as exc:     # BenchmarkError included
             print(f"error: {exc}", file=sys.stderr)
             return 1
         except KeyboardInterrupt:
@@ -595,7 +612,11 @@ def main(argv: list[str] | None = None) -> int:
     results["ratios"] = ratios(results)
     results["targets"] = targets(results)
     print(report(results))
-    write_json(results, args.out)
+    try:
+        write_json(results, args.out)
+    except OSError as exc:
+        print(f"error: cannot write {args.out}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
     print(f"\nwritten: {args.out}")
     return 0
 

@@ -158,3 +158,14 @@ def test_bad_options_give_one_error_line_naming_the_option(tmp_path, options, cu
     error = [line for line in done.stderr.splitlines() if line.startswith("python benchmarks/run.py: error:")]
     assert len(error) == 1 and culprit in error[0], done.stderr
     assert "Traceback" not in done.stderr and not (tmp_path / "x.json").exists()
+
+
+def test_main_job_times_the_quick_start_command_with_its_figures(tmp_path):
+    """The main-job measurement on a short flight (the real one is the 300 s flight)."""
+    from benchmarks import run
+
+    figure = run.main_job(tmp_path, stop_time=0.2)
+    assert figure["simulated_s"] == pytest.approx(0.2)
+    assert 0 < figure["stepping_wall_s"] < figure["wall_s"] and math.isfinite(figure["wall_s"])
+    assert figure["figures"] >= 5                  # Figs. 3-7 of the paper
+    assert list(tmp_path.iterdir()) == []          # its output folder is removed
