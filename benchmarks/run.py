@@ -528,16 +528,15 @@ def parser() -> argparse.ArgumentParser:
         description="Benchmark the co-simulation (issue 8): speed of the ideal and practical systems "
                     "(stepping and whole command, Gauss-Seidel and Jacobi), physics floor, bridging floor, "
                     "per-instance breakdown, libcosim and ecos, sweep on 1 and 2 workers; prints absolute "
-                    "figures and ratios and writes them to a JSON file. See benchmarks/README.md.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                    "figures and ratios and writes them to a JSON file. See benchmarks/README.md.")
     p.add_argument("--quick", action="store_true", help="short flights (2 s; sweep flights 2 s)")
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="FILE.json", help="where to write the results")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="FILE.json", help="where to write the results (default: benchmarks/results/latest.json)")
     p.add_argument("--sim-time", type=_positive, metavar="S",
                    help="simulated seconds per measurement (default 10, 2 with --quick)")
     p.add_argument("--sweep-time", type=_positive, metavar="S",
                    help="flight of each sweep run, s (default 8, 2 with --quick)")
     p.add_argument("--repeats", type=_count, default=3, metavar="N",
-                   help="interleaved rounds; every figure is the median over them")
+                   help="interleaved rounds; every figure is the median over them (default: 3)")
     p.add_argument("--only", action="append", choices=SECTIONS, metavar="SECTION",
                    help=f"measure only this section (repeatable): {', '.join(SECTIONS)}")
     p.add_argument("--skip-peers", action="store_true", help="do not run libcosim and ecos")
