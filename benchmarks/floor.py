@@ -9,10 +9,12 @@ scenario's parameters and start values through ``set_real``/``set_integer``,
 hooks only:
 
 - per master step, for each instance in the master's Gauss-Seidel stepping order
-  (``orchestrator.master.plan_schedule``): copy its connected inputs from the source
+  (``orchestrator.plan_schedule``): copy its connected inputs from the source
   blocks' output attributes (plain attribute assignments), set ``time = t``, call its
   ``step(t, h)`` hook, set ``time = t + h`` and, for a direct-feedthrough block, call its
-  ``compute_outputs()`` hook (what the master's getReal after the doStep triggers);
+  ``compute_outputs()`` hook (what the master's getReal after the doStep triggers); an
+  instance with a step multiplier m > 1 (multi-rate, ``Instance.multiplier``) only at the
+  master steps that end on its grid, over [t + h - m h, t + h], as the master steps it;
 - at the start time (and, where the schedule needs it, at every communication point), the
   propagation through the feedthrough blocks as the master does it (inputs copied,
   ``compute_outputs()``).
@@ -77,7 +79,7 @@ class PlainLoop:
     """
 
     def __init__(self, system):
-        from orchestrator.master import plan_schedule
+        from orchestrator import plan_schedule
 
         self.system = system
         exp = system.experiment
@@ -103,20 +105,22 @@ class PlainLoop:
             self.blocks[name] = block
         schedule = plan_schedule(system, "gauss-seidel")
         self.step_order = list(schedule.step_order)
-        # per instance: (block, its __dict__, [(source __dict__, output name, input name)], feedthrough)
+        # per instance: (block, its __dict__, [(source __dict__, output name, input name)], feedthrough,
+        # step multiplier)
         self._plan = {}
-        for name in system.instances:
+        for name, inst in system.instances.items():
             pairs = [(self.blocks[c.source].__dict__, c.source_variable, c.target_variable)
                      for c in system.connections if c.target == name]
             block = self.blocks[name]
-            self._plan[name] = (block, block.__dict__, pairs, bool(block.DIRECT_FEEDTHROUGH))
+            self._plan[name] = (block, block.__dict__, pairs, bool(block.DIRECT_FEEDTHROUGH),
+                                int(getattr(inst, "multiplier", 1)))
         self._propagation = [self._plan[name] for name in schedule.propagation_order] \
             * max(1, schedule.propagation_passes)
         self._propagate_each_step = bool(schedule.propagate_each_step)
         self._propagate()
 
     def _propagate(self) -> None:
-        for block, d, pairs, _ in self._propagation:
+        for block, d, pairs, _, _ in self._propagation:
             for source, output, input_name in pairs:
                 d[input_name] = source[output]
             block.compute_outputs()
@@ -136,11 +140,17 @@ class PlainLoop:
                 propagate()
             t = t0 + k * h
             t_next = t0 + (k + 1) * h
-            for block, d, pairs, feedthrough in plan:
+            for block, d, pairs, feedthrough, m in plan:
+                if m == 1:
+                    ts, hs = t, h
+                elif (k + 1) % m:
+                    continue
+                else:
+                    ts, hs = t0 + (k + 1 - m) * h, m * h
                 for source, output, input_name in pairs:
                     d[input_name] = source[output]
-                block.time = t
-                block.step(t, h)
+                block.time = ts
+                block.step(ts, hs)
                 block.time = t_next
                 if feedthrough:
                     block.compute_outputs()
@@ -158,12 +168,18 @@ class PlainLoop:
             if self._propagate_each_step and k > 0:
                 self._propagate()           # not attributed to the blocks
             t, t_next = t0 + k * h, t0 + (k + 1) * h
-            for name, block, d, pairs, feedthrough in plan:
+            for name, block, d, pairs, feedthrough, m in plan:
+                if m == 1:
+                    ts, hs = t, h
+                elif (k + 1) % m:
+                    continue
+                else:
+                    ts, hs = t0 + (k + 1 - m) * h, m * h
                 for source, output, input_name in pairs:
                     d[input_name] = source[output]
                 start = clock()
-                block.time = t
-                block.step(t, h)
+                block.time = ts
+                block.step(ts, hs)
                 block.time = t_next
                 if feedthrough:
                     block.compute_outputs()

@@ -144,6 +144,27 @@ def test_physics_floor_runs_the_cosimulations_arithmetic_bit_for_bit(real_fmus, 
     assert loop.value("plant.z") != results["plant.z"][0]
 
 
+def test_physics_floor_steps_a_multirate_instance_as_the_master_does(real_fmus, tmp_path):
+    """The Sensor stepped every 10 master steps (step_multiplier): still bit for bit."""
+    from orchestrator import load_system, run
+
+    scenario = tmp_path / "multirate.toml"
+    scenario.write_text('base = "practical-nonoise-rf"\n\n[[instance]]\nname = "sensor"\nstep_multiplier = 10\n')
+    fmu_dirs = sorted({p.parent for p in real_fmus.values()})
+    system = load_system(scenario, stop_time=0.1, step=1e-3, algorithm="gauss-seidel", fmu_dirs=fmu_dirs)
+    assert system.instances["sensor"].multiplier == 10
+    loop = PlainLoop(system)
+    sensor, calls = loop.blocks["sensor"], []
+    step = sensor.step
+    sensor.step = lambda t, h: (calls.append((t, h)), step(t, h))
+    loop.run(100)
+    assert [t for t, _ in calls] == pytest.approx([0.01 * j for j in range(10)])
+    assert [h for _, h in calls] == pytest.approx([0.01] * 10)
+    results = run(system)
+    columns = [c for c in system.recorded if c.split(".")[0] in ("plant", "lag")]
+    assert [loop.value(c) for c in columns] == [results[c][-1] for c in columns]
+
+
 @pytest.mark.parametrize("options, culprit", [
     (["--sim-time", "-1"], "--sim-time"),
     (["--sim-time", "0.0005"], "--sim-time"),
