@@ -14,9 +14,10 @@ instantiate, initialize, and at the end terminate and free: the master's own lif
 Then the shared library's own ``fmi2DoStep``, ``fmi2SetReal`` and ``fmi2GetReal`` (the ctypes
 functions, with fmpy's argtypes, that the master's stepping loop calls) are timed in a tight
 loop with preallocated ctypes arguments, as the master passes them, for n = 1, 12 and 30
-values. Finally ``Master.run`` steps the same one-instance system (inputs unconnected, so
-per master step: doStep and getReal(30), plus the master's loop and recording): the
-cost of one master step of the thinnest possible system.
+values. Finally ``Master.run`` steps the same one-instance system, nothing connected, its
+outputs recorded every 10 ms: per master step one doStep, plus whatever reads the master
+makes (it may read unconnected outputs only at the recording instants) and its own loop
+and recording; the cost of one master step of the thinnest possible system.
 """
 from __future__ import annotations
 
@@ -117,5 +118,6 @@ def measure(fmu: Path, n_calls: int, sim_time: float) -> dict:
         results = master.run()
     steps = results.metrics["master_steps"]
     result["master_step_us"] = 1e6 * results.metrics["stepping_wall_time_s"] / steps
-    result["master_step_calls"] = f"doStep + getReal({len(outputs)}) + the master's loop, {steps} steps"
+    result["master_step_calls"] = (f"one doStep per master step, nothing connected, {len(outputs)} outputs recorded "
+                                   f"every 10 ms; {steps} steps")
     return result

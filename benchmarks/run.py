@@ -32,8 +32,9 @@ bridging        the bridging floor (``benchmarks/bridging.py``): µs per fmi2DoS
                 pythonfmu, and one on this project's base class) through the ctypes functions the
                 master calls, and µs per master step of a system of that one FMU.
 breakdown       per instance, the time inside its setReal, doStep and getReal calls, and the
-                master's own share (``benchmarks/breakdown.py``: the master's ``profile=True``
-                where it exists, else a cProfile fallback, with a note).
+                master's own share, next to the same block's time in the physics floor
+                (``benchmarks/breakdown.py``: the master's ``profile=True``, or, with a master
+                without it, timers around the ctypes FMI functions or cProfile, with a note).
 peers           libcosim (``simulate_until``) and ecos (``step_until``) stepping the SSP archive
                 of ``python -m orchestrator export-ssp`` alone, recording off
                 (``benchmarks/peers.py``); compared with the orchestrator's Jacobi stepping.
