@@ -496,8 +496,9 @@ def report(results: dict) -> str:
 def write_json(results: dict, path: Path) -> None:
     """Write ``results`` to ``path`` atomically (a temporary file renamed over it)."""
     path.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(results, indent=1, allow_nan=False) + "\n"     # raises before anything is written
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(results, indent=1, allow_nan=False) + "\n")
+    tmp.write_text(text)
     os.replace(tmp, path)
 
 
@@ -616,6 +617,9 @@ def main(argv: list[str] | None = None) -> int:
         write_json(results, args.out)
     except OSError as exc:
         print(f"error: cannot write {args.out}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
+    except ValueError as exc:          # allow_nan=False: a non-finite figure
+        print(f"error: not written, a figure is not finite ({exc})", file=sys.stderr)
         return 1
     print(f"\nwritten: {args.out}")
     return 0
