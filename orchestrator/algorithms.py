@@ -67,11 +67,14 @@ class Coupling:
     ``(slave, setReal, its arguments, getReal, its arguments (connected outputs), doStep,
     component, doStep's arguments after (component, t, h), n_in, input buffer, input sources,
     n_connected, terminateSimulation flag, multiplier)``; the functions are the dll's own, on
-    which fmpy has set argtypes and restype.
+    which fmpy has set argtypes and restype. ``read_all_outputs``: read every output after every
+    step instead of the connected ones only (a check that the lean path changes nothing).
     """
 
-    def __init__(self, slaves: dict, y: np.ndarray, check, check_step, schedule, t0: float):
+    def __init__(self, slaves: dict, y: np.ndarray, check, check_step, schedule, t0: float,
+                 read_all_outputs: bool = False):
         self.slaves = slaves
+        self.read_all_outputs = read_all_outputs
         self.y = y
         self.check = check
         self.check_step = check_step
@@ -83,15 +86,21 @@ class Coupling:
         for n in names:
             s = self.slaves[n]
             dll, api = s.fmu.dll, s.api
+            every = self.read_all_outputs
             ops.append((s, getattr(dll, api.set_real), s.set_args, getattr(dll, api.get_real),
-                        s.get_connected_args, getattr(dll, api.do_step), s.fmu.component, s.step_tail,
-                        s.n_in, s.in_np, s.in_src, s.n_connected, s.terminate_requested, s.multiplier))
+                        s.get_args if every else s.get_connected_args, getattr(dll, api.do_step),
+                        s.fmu.component, s.step_tail, s.n_in, s.in_np, s.in_src,
+                        s.n_out if every else s.n_connected, s.terminate_requested, s.multiplier))
         return ops
 
-    def propagate(self, ops) -> None:
-        """Set inputs and read outputs of the feedthrough instances (``ops``: the propagation order)."""
+    def propagate(self, ops, k: int | None = None) -> None:
+        """Set inputs and read outputs of the feedthrough instances (``ops``: the propagation order) at
+        the communication point t_k; an instance with a step multiplier m only where k is a multiple
+        of m (elsewhere it is between its own communication points and keeps its outputs)."""
         y, take, check = self.y, np.take, self.check
-        for s, set_real, set_args, get_real, get_args, _, _, _, n_in, in_np, in_src, n_out, _, _ in ops:
+        for s, set_real, set_args, get_real, get_args, _, _, _, n_in, in_np, in_src, n_out, _, m in ops:
+            if m != 1 and k is not None and k % m:
+                continue
             if n_in:
                 take(y, in_src, out=in_np, mode="clip")
                 status = set_real(*set_args)

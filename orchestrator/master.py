@@ -85,7 +85,7 @@ class Master:
     """
 
     def __init__(self, system: System, *, progress: Callable[[float], None] | None = None,
-                 schedule: Schedule | None = None, profile: bool = False,
+                 schedule: Schedule | None = None, profile: bool = False, read_all_outputs: bool = False,
                  on_step: Callable[[float, "Master"], None] | None = None):
         self.system = system
         self.experiment = system.experiment
@@ -93,6 +93,7 @@ class Master:
         self.progress = progress
         self.on_step = on_step          # called with (t, self) at every communication point, after recording
         self.profile = profile
+        self.read_all_outputs = read_all_outputs
         self.k = 0                      # current master step (the communication point t_k)
         self._adaptive_time: float | None = None    # the communication point, under step-size control
         self.steps_done = 0
@@ -314,7 +315,8 @@ class Master:
     def _make_algorithm(self):
         exp = self.experiment
         name = self.schedule.algorithm
-        coupling = Coupling(self.slaves, self.y_np, self._check, self._check_step, self.schedule, exp.start_time)
+        coupling = Coupling(self.slaves, self.y_np, self._check, self._check_step, self.schedule, exp.start_time,
+                            read_all_outputs=self.read_all_outputs)
         if self.profile:
             coupling = _profiled(coupling, self)
         if name == "predictor-corrector":
@@ -372,7 +374,7 @@ class Master:
             self.k = k
             t = t0 + k * h
             if k == 0 or propagate_each:
-                propagate(propagation)
+                propagate(propagation, k)
             if k % every == 0 or k == n_steps:
                 read_recorded()
                 record(t)
@@ -588,7 +590,7 @@ class _profiled(Coupling):
 
     def __init__(self, coupling: Coupling, master: Master):
         super().__init__(coupling.slaves, coupling.y, coupling.check, coupling.check_step,
-                         coupling.schedule, coupling.t0)
+                         coupling.schedule, coupling.t0, coupling.read_all_outputs)
         self.cells = {name: [0.0, 0.0, 0.0, 0] for name in coupling.slaves}
         self._ops_of = {}
         master._timed_cells = self.cells

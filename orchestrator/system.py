@@ -701,8 +701,17 @@ def load_system(scenario: str | os.PathLike, *,
     if experiment is not None:
         for ri in raw.instances:
             if ri.rate and ri.name in instances:
-                instances[ri.name].multiplier = _step_multiplier(ri.rate, experiment.step,
-                                                                 lambda m, r=ri: problem(m, r.name, file=r.file))
+                inst = instances[ri.name]
+                inst.multiplier = _step_multiplier(ri.rate, experiment.step,
+                                                   lambda m, r=ri: problem(m, r.name, file=r.file))
+                rate = inst.parameters.get("sample_rate", _start_of(inst, "sample_rate"))
+                period = inst.multiplier * experiment.step
+                if inst.multiplier > 1 and isinstance(rate, (int, float)) and rate > 0:
+                    ratio = 1.0 / (rate * period)
+                    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+                        problem(f"its communication step ({period:g} s) does not divide its sample period "
+                                f"(sample_rate = {rate:g} Hz): stepping it there would miss sample instants",
+                                ri.name, "sample_rate", ri.file)
 
     sweep = _check_sweep(raw.sweep.get("grid"), instances, known_names, problem)
     sweep_cases = _check_sweep_cases(raw.sweep.get("cases"), instances, known_names, problem)
@@ -888,6 +897,17 @@ def _build_experiment(raw: dict, stop_time, step, algorithm, output_interval, re
     return Experiment(stop_time=stop, start_time=start, step=h, algorithm=alg, output_interval=dt, record=rec,
                       tolerance=control_values["tolerance"], min_step=lo, max_step=hi,
                       corrector_iterations=iterations, predictor=predictor)
+
+
+def _start_of(inst: "Instance", name: str):
+    """The modelDescription start value of a variable (converted), or None."""
+    var = inst.variables.get(name)
+    if var is None or var.start is None:
+        return None
+    try:
+        return float(var.start)
+    except (TypeError, ValueError):
+        return None
 
 
 def _step_multiplier(rate: dict, step: float, problem) -> int:

@@ -332,3 +332,55 @@ def test_yaw_reference():
         plus, minus, now = trajectory.yaw_desired(t + h), trajectory.yaw_desired(t - h), trajectory.yaw_desired(t)
         assert now[1] == pytest.approx((plus[0] - minus[0]) / (2 * h), abs=1e-8)
         assert now[2] == pytest.approx((plus[1] - minus[1]) / (2 * h), abs=1e-7)
+
+
+# ---------------------------------------------------------------------------- optimised paths
+
+def test_state_rates_equal_the_law_bit_for_bit():
+    """Controller.state_rates (the RK4 stages inside the Controller FMU) does once per step what
+    does not depend on the controller state; its rates equal evaluate(full=False) exactly, and it
+    raises the same errors, over random states, inputs and eps."""
+    import random
+
+    from quadmodel.errors import ModelError
+    rng = random.Random(7)
+    for eps in ((1.0, 0.5), (0.1, 4.5), (0.7, 1.5)):
+        law = Controller(eps1=eps[0], eps2=eps[1])
+        for _ in range(3000):
+            c = [rng.uniform(-1, 1) for _ in range(9)]
+            s = ([rng.uniform(-2, 2) for _ in range(6)] + [rng.uniform(-1.6, 1.6) for _ in range(3)]
+                 + [rng.uniform(-3, 3) for _ in range(3)])
+            d = [rng.uniform(-3, 3) for _ in range(18)]
+            outcome = []
+            for f in (lambda: law.evaluate(c, s, d, False, 2.0), lambda: law.state_rates(s, d, 2.0)(c)):
+                try:
+                    outcome.append(("ok", f()))
+                except ModelError as error:
+                    outcome.append(("error", str(error), error.condition))
+            assert outcome[0] == outcome[1]
+
+
+def test_dense_trajectory_output_equals_the_exact_desired_signals():
+    """The Trajectory's dense output (Taylor order 10, expanded every 10 ms) against rf_desired
+    at the RF state advanced step by step with the order-7 Taylor integrator: 1e-12 relative
+    over 20 s of 1 ms steps, every 37th step compared."""
+    from quadmodel.parameters import TRAJECTORY
+    p = {k: v[0] for k, v in TRAJECTORY.items()}
+    rf = (p["sigma_o"], p["gamma"], p["alpha"])
+    r, coefficients = [p["xr0"], p["yr0"], p["zr0"]], None
+    coefficients10 = trajectory.rf_taylor_coefficients(*r, *rf, trajectory.RF_DENSE_ORDER)
+    polynomials, t_expansion, r_expansion = trajectory.rf_dense_polynomials(*coefficients10, p["a_o"]), 0.0, r
+    h = 1e-3
+    for k in range(1, 20001):
+        r, coefficients = trajectory.rf_advance(r, h, *rf, coefficients)
+        t = k * h
+        if t - t_expansion > trajectory.RF_DENSE_INTERVAL * (1 + 1e-9):
+            r_expansion = trajectory.rf_taylor_sum(*coefficients10, (k - 1) * h - t_expansion)
+            coefficients10 = trajectory.rf_taylor_coefficients(*r_expansion, *rf, trajectory.RF_DENSE_ORDER)
+            polynomials, t_expansion = trajectory.rf_dense_polynomials(*coefficients10, p["a_o"]), (k - 1) * h
+        if k % 37 == 0:
+            dense = trajectory.rf_dense_desired(polynomials, t - t_expansion, p["a_o"])
+            exact = trajectory.rf_desired(*r, *rf, p["a_o"])
+            for j in range(0, 15, 3):
+                scale = max(abs(v) for v in exact[j:j + 3])
+                assert max(abs(a - b) for a, b in zip(dense[j:j + 3], exact[j:j + 3])) <= 1e-12 * scale
