@@ -229,15 +229,19 @@ def build_fmu(script: str | Path, out: str | Path, *, model_name: str | None = N
         resources[entry_module + ".py"] = _fmi3_entry(script_module, _model_class_name(script), model_name)
         script_module = entry_module
     resources["slavemodule.txt"] = script_module.encode()
-    package_dir = Path(package.__file__).parent
+    package_dir = _installed_package_dir(package)
     for path in sorted(package_dir.glob("*.py")):
         resources[f"{flavour.package}/{path.name}"] = path.read_bytes()
 
     instance = _instantiate(resources, prefix, script_module, model_name, script, flavour)
     entries = {f"resources/{name}": data for name, data in resources.items()}
-    for path in sorted((package_dir / "resources" / "binaries").rglob("*")):
-        if path.suffix in (".so", ".dll", ".dylib"):
-            entries[f"binaries/{path.parent.name}/{model_name}{path.suffix}"] = path.read_bytes()
+    binaries = [path for path in sorted((package_dir / "resources" / "binaries").rglob("*"))
+                if path.suffix in (".so", ".dll", ".dylib")]
+    if not binaries:
+        raise BuildError(f"{flavour.package} at {package_dir} has no binaries under resources/binaries: "
+                         "reinstall it (pip install --force-reinstall -e .)")
+    for path in binaries:
+        entries[f"binaries/{path.parent.name}/{model_name}{path.suffix}"] = path.read_bytes()
     if fmi == 3:
         root = _model_description3(instance, model_name, script)
         token = "instantiationToken"
@@ -858,6 +862,23 @@ def _require_package(flavour: _Flavour):
         raise BuildError(f"pythonfmu3 {pythonfmu3.__version__} is installed, but the FMI 3.0 FMUs need pythonfmu3 "
                          f"{PYTHONFMU3_SERIES}x (its wrapper's status handling is what fmu_support3 relies on)")
     return pythonfmu3
+
+
+def _installed_package_dir(package) -> Path:
+    """The installed folder of pythonfmu / pythonfmu3, with its binaries.
+
+    Not ``package.__file__``: in a process that has run one of these FMUs, the imported module
+    may be the copy an FMU ships in its resources/ (pythonfmu puts that folder first on
+    sys.path), which has no binaries; an FMU built from it would not load.
+    """
+    from importlib import metadata
+    try:
+        folder = Path(metadata.distribution(package.__name__).locate_file(package.__name__))
+        if (folder / "__init__.py").exists():
+            return folder
+    except metadata.PackageNotFoundError:
+        pass
+    return Path(package.__file__).parent
 
 
 def _require_pythonfmu():

@@ -417,3 +417,19 @@ def test_cli_builds_and_validates(tmp_path):
         assert (f"built " in result.stdout and name in result.stdout) if name in REAL else \
             f"skipped {name}" in result.stdout
     assert "problem" not in result.stdout
+
+
+def test_an_fmu_built_after_running_fmus_in_the_same_process_has_its_binaries(tmp_path):
+    """After a run, ``import pythonfmu`` may give the copy an FMU ships in its resources/ (no
+    binaries): the build still takes the installed package's binaries, and the FMU loads."""
+    import fmpy
+
+    from orchestrator.master import run
+    from orchestrator.system import load_system
+
+    run(load_system("paper-ideal", stop_time=0.01))
+    path = build_fmus.build(["Wind"], out=tmp_path)[0]
+    names = zipfile.ZipFile(path).namelist()
+    assert any(n.startswith("binaries/linux64/") and n.endswith(".so") for n in names)
+    result = fmpy.simulate_fmu(str(path), stop_time=0.01, step_size=0.005, fmi_call_logger=None)
+    assert len(result) >= 2
