@@ -74,7 +74,7 @@ if str(REPO_ROOT) not in sys.path:          # run as a script: the checkout's pa
 from benchmarks import bridging, breakdown, floor, peers  # noqa: E402
 
 SCENARIOS = ("paper-ideal", "practical-nonoise-rf")
-ALGORITHMS = ("gauss-seidel", "jacobi")
+ALGORITHMS = ("gauss-seidel", "jacobi", "predictor-corrector")
 SECTIONS = ("speed", "floor", "bridging", "breakdown", "peers", "sweep", "main_job")
 STEP = 1e-3
 WARM_UP = 0.05                              # s, one untimed flight of each system before the rounds
@@ -98,6 +98,8 @@ TARGETS = (
      "min", 3.0),
     ("practical chain: orchestrator / ecos", ("ratios", "practical-nonoise-rf: orchestrator / ecos"), "min", 3.0),
     ("sweep parallel efficiency on 2 workers", ("ratios", "sweep: parallel efficiency t1 / (2 t2)"), "min", 0.85),
+    ("ideal loop: predictor-corrector / Gauss-Seidel wall per step (issue 9)",
+     ("ratios", "paper-ideal wall per step: predictor-corrector / gauss-seidel"), "max", 2.5),
     ("main job (300 s flight, figures) [wall s]", ("main_job", "wall_s"), "max", 40.0),
 )
 
@@ -383,6 +385,9 @@ def ratios(results: dict) -> list[dict]:
                 ("speed", s, a, "stepping", "sim_s_per_wall_s"))
         add(f"{s} stepping: jacobi / gauss-seidel", ("speed", s, "jacobi", "stepping", "sim_s_per_wall_s"),
             ("speed", s, "gauss-seidel", "stepping", "sim_s_per_wall_s"))
+        add(f"{s} wall per step: predictor-corrector / gauss-seidel",
+            ("speed", s, "gauss-seidel", "stepping", "sim_s_per_wall_s"),
+            ("speed", s, "predictor-corrector", "stepping", "sim_s_per_wall_s"))
         for tool in peers.TOOLS:
             add(f"{s}: orchestrator / {tool}", ("speed", s, "jacobi", "stepping", "sim_s_per_wall_s"),
                 ("peers", s, tool, "sim_s_per_wall_s"))
@@ -424,7 +429,7 @@ def report(results: dict) -> str:
                  f"{st['sweep_flight_s']:g} s, median of {st['repeats']} interleaved round(s)")
     if "speed" in results or "physics_floor" in results:
         lines += ["", "simulated s per wall s (us per master step)",
-                  f"  {'system':<22}{'algorithm':<14}{'stepping':>20}{'whole command':>22}"]
+                  f"  {'system':<22}{'algorithm':<21}{'stepping':>20}{'whole command':>22}"]
         for s in SCENARIOS:
             for a in ALGORITHMS:
                 row = results.get("speed", {}).get(s, {}).get(a)
@@ -434,7 +439,7 @@ def report(results: dict) -> str:
                 for kind in ("stepping", "whole_command"):
                     f = row.get(kind)
                     cells.append(f"{_fmt(f['sim_s_per_wall_s'])} ({f['us_per_master_step']:.0f} us)" if f else "-")
-                lines.append(f"  {s:<22}{a:<14}{cells[0]:>20}{cells[1]:>22}")
+                lines.append(f"  {s:<22}{a:<21}{cells[0]:>20}{cells[1]:>22}")
             f = results.get("physics_floor", {}).get(s)
             if f:
                 cell = f"{_fmt(f['sim_s_per_wall_s'])} ({f['us_per_master_step']:.0f} us)"

@@ -5,7 +5,7 @@ For each case (an ideal scenario with its parameters), the monolithic reference
 (``orchestrator.reference``, solve_ivp at rtol 1e-10) is integrated once; then every method
 flies the same case and is scored by
 
-    error = max over the recorded instants of ||p - p_ref|| (m),
+    error = max over the recorded instants (every 20 ms) of ||p - p_ref|| (m),
     work  = the master's stepping wall time (s), the median of ``--repeats`` runs.
 
 Methods: Gauss-Seidel and Jacobi (first order) at several fixed steps, the predictor-corrector
@@ -69,11 +69,12 @@ def measure(case: str, parameters: dict, stop_time: float, repeats: int, quick: 
     from orchestrator.reference import run_reference
     from orchestrator.system import load_system
 
-    reference = run_reference(load_system("paper-ideal", stop_time=stop_time, parameters=parameters))
+    reference = run_reference(load_system("paper-ideal", stop_time=stop_time, parameters=parameters,
+                                          output_interval=0.02))
     p_ref = _positions(reference)
     rows = []
     for label, settings in methods(quick):
-        system = load_system("paper-ideal", stop_time=stop_time, parameters=parameters, output_interval=0.01,
+        system = load_system("paper-ideal", stop_time=stop_time, parameters=parameters, output_interval=0.02,
                              **settings)
         walls, error, note = [], None, None
         for _ in range(repeats):
@@ -84,6 +85,8 @@ def measure(case: str, parameters: dict, stop_time: float, repeats: int, quick: 
                 break
             walls.append(results.metrics["stepping_wall_time_s"])
             n = min(len(results.time), len(reference.time))
+            if not np.allclose(results.time[:n], reference.time[:n], rtol=0, atol=1e-9):
+                raise RuntimeError(f"{case}, {label}: recording instants differ from the reference's")
             error = float(np.max(np.linalg.norm(_positions(results)[:n] - p_ref[:n], axis=1)))
             steps = results.metrics["master_steps"]
         bar.update(1)

@@ -83,8 +83,9 @@ def test_quick_run_has_every_section_with_finite_positive_figures(tmp_path):
                                              "sensor"})
         inside = sum(e["set_s"] + e["do_step_s"] + e["get_s"] for e in b["instances"].values())
         assert inside + b["master_s"] == pytest.approx(b["total_s"], rel=1e-6)
-        for e in b["instances"].values():
-            assert e["calls"] >= 200          # at least one doStep per master step
+        for name, e in b["instances"].items():
+            # at least one doStep per master step, the sensor one per 10 (communication_step 10 ms)
+            assert e["calls"] >= (200 // 10 if name == "sensor" else 200)
             if b["source"] == "ctypes timers":
                 assert e["calls"] == 200      # the timers saw every doStep, and only those of the stepping
     for kind in ("pythonfmu", "quadfmu"):
