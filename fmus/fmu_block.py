@@ -96,6 +96,7 @@ class FmuBlock(ABC):
         self._settable_integers: dict[int, str] = {}
         self._touches: dict[int, int] = {}             # vr -> _INPUT or _PARAMETER
         self._output_vrs: set[int] = set()
+        self._input_vrs: set[int] = set()
         self._output_names: list[str] = []             # Real and Integer outputs, in vr order
         self._variable_names: list[str] = []           # the block's variables, in vr order
         # getters of the output and variable values from self.__dict__, as tuples (C speed)
@@ -125,6 +126,8 @@ class FmuBlock(ABC):
         if causality in ("input", "parameter"):
             (self._settable_reals if is_real else self._settable_integers)[vr] = name
             self._touches[vr] = _INPUT if causality == "input" else _PARAMETER
+            if causality == "input":
+                self._input_vrs.add(vr)
             if causality == "parameter":
                 self._parameter_names.append(name)
                 self._parameter_values = _values_getter(self._parameter_names)
@@ -191,10 +194,10 @@ class FmuBlock(ABC):
     def _get_reals(self, vrs: list[int]) -> list[float]:
         if self._outputs_stale and not self._output_vrs.isdisjoint(vrs):
             self._refresh_outputs()
-        d = self.__dict__
         names = self._real_names
         try:
-            return [d[names[vr]] for vr in vrs]
+            # map, not a comprehension: the look-ups run in C (this is called every step)
+            return list(map(self.__dict__.__getitem__, map(names.__getitem__, vrs)))
         except KeyError:
             return self._get_invalid(vrs, names, self._REAL_TYPE, 0.0)
 
@@ -209,18 +212,23 @@ class FmuBlock(ABC):
             return self._get_invalid(vrs, names, self._INTEGER_TYPE, 0)
 
     def _set_reals(self, vrs: list[int], values: list[float]) -> None:
-        d = self.__dict__
         names = self._settable_reals
-        touches = self._touches
-        touched = 0
         try:
-            for vr, value in zip(vrs, values):
-                d[names[vr]] = value
-                touched |= touches[vr]
+            keys = list(map(names.__getitem__, vrs))
         except KeyError:
             touched = self._set_invalid(vrs, values, names, self._REAL_TYPE)
+        else:
+            self.__dict__.update(zip(keys, values))
+            # the common call sets inputs only: one C-level subset test instead of a loop
+            touched = _INPUT if self._input_vrs.issuperset(vrs) else self._touched(vrs)
         if touched:
             self._after_set(touched)
+
+    def _touched(self, vrs) -> int:
+        touched = 0
+        for vr in vrs:
+            touched |= self._touches[vr]
+        return touched
 
     def _set_integers(self, vrs: list[int], values: list[int]) -> None:
         d = self.__dict__
