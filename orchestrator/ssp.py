@@ -322,6 +322,14 @@ def system_structure(system, *, parameter_values: str = "inline") -> tuple[etree
         attrib["outputInterval"] = _xml_double(exp.output_interval)
     if exp.record is not None:
         attrib["record"] = " ".join(exp.record)
+    # the predictor-corrector's settings and step-size control (when not the defaults)
+    for key, attribute in (("tolerance", "tolerance"), ("min_step", "minStep"), ("max_step", "maxStep")):
+        if getattr(exp, key, None) is not None:
+            attrib[attribute] = _xml_double(getattr(exp, key))
+    if getattr(exp, "corrector_iterations", 1) != 1:
+        attrib["correctorIterations"] = str(exp.corrector_iterations)
+    if getattr(exp, "predictor", "extrapolated") != "extrapolated":
+        attrib["predictor"] = exp.predictor
     etree.SubElement(ours, f"{{{NS['qf']}}}Experiment", attrib)
     return root, external
 
@@ -595,6 +603,16 @@ def read_ssp(path: str | os.PathLike):
                 raw.experiment["algorithm"] = ours.get("algorithm")
             if ours.get("record") is not None:
                 raw.experiment["record"] = ours.get("record").split()
+            for attribute, key in (("tolerance", "tolerance"), ("minStep", "min_step"), ("maxStep", "max_step")):
+                if ours.get(attribute) is not None:
+                    raw.experiment[key] = _number(ours, attribute, problem)
+            if ours.get("correctorIterations") is not None:
+                try:
+                    raw.experiment["corrector_iterations"] = int(ours.get("correctorIterations"))
+                except ValueError:
+                    problem(ours, f"correctorIterations = {ours.get('correctorIterations')!r} is not a whole number")
+            if ours.get("predictor") is not None:
+                raw.experiment["predictor"] = ours.get("predictor")
         raw.experiment = {k: v for k, v in raw.experiment.items() if v is not None}
     return raw
 

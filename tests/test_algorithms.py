@@ -32,6 +32,10 @@ def _max_position_error(results, reference):
 
 
 def _run(scenario, **settings):
+    """Run a scenario; the predictor-corrector with one corrector sweep unless told otherwise
+    (paper-ideal itself ships with corrector_iterations = 0)."""
+    if settings.get("algorithm") == "predictor-corrector":
+        settings.setdefault("corrector_iterations", 1)
     system = load_system(scenario, **settings)
     with Master(system) as master:
         return master.run()
@@ -138,7 +142,7 @@ def test_extrapolated_predictor_alone_is_second_order(ideal_reference):
     e2 = _max_position_error(_run("paper-ideal", stop_time=5.0, step=2e-3, algorithm="predictor-corrector",
                                   corrector_iterations=0), ideal_reference)
     assert 3.0 < e2 / e1 < 5.0
-    gs = _max_position_error(_run("paper-ideal", stop_time=5.0), ideal_reference)
+    gs = _max_position_error(_run("paper-ideal", stop_time=5.0, algorithm="gauss-seidel"), ideal_reference)
     assert gs > 20 * e1
 
 
@@ -151,7 +155,8 @@ def test_extrapolated_predictor_alone_is_second_order(ideal_reference):
 def test_predictor_corrector_gain_holds_on_other_variants(parameters, stop_time):
     """Other trajectories, eps and masses: still at least 20x closer than Gauss-Seidel at 1 ms."""
     reference = run_reference(load_system("paper-ideal", stop_time=stop_time, parameters=parameters))
-    gs = _max_position_error(_run("paper-ideal", stop_time=stop_time, parameters=parameters), reference)
+    gs = _max_position_error(_run("paper-ideal", stop_time=stop_time, parameters=parameters,
+                                  algorithm="gauss-seidel"), reference)
     pc = _max_position_error(_run("paper-ideal", stop_time=stop_time, parameters=parameters,
                                   algorithm="predictor-corrector"), reference)
     assert gs > 20 * pc, (gs, pc)
@@ -213,7 +218,8 @@ def test_step_size_control_lands_on_recording_instants_and_keeps_the_estimate(tm
     lists them, and a tighter tolerance takes more steps and comes closer to the reference."""
     out = tmp_path / "adaptive"
     assert main(["-q", "run", "paper-ideal", "--stop-time", "2", "--algorithm", "predictor-corrector",
-                 "--tolerance", "1e-6", "--no-plot", "--no-build", "--out", str(out)]) == 0
+                 "--corrector-iterations", "1", "--tolerance", "1e-6", "--no-plot", "--no-build",
+                 "--out", str(out)]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     control = metrics["step_size_control"]
     steps = np.loadtxt(out / "steps.csv", delimiter=",", skiprows=1)
@@ -256,12 +262,12 @@ def test_step_size_control_lands_on_sample_instants():
 
 
 @pytest.mark.parametrize("args, problem", [
-    (["--tolerance", "1e-4"], "needs algorithm = \"predictor-corrector\""),
+    (["--algorithm", "gauss-seidel", "--tolerance", "1e-4"], "needs algorithm = \"predictor-corrector\""),
     (["--algorithm", "predictor-corrector", "--tolerance", "1e-4", "--corrector-iterations", "0"],
      "corrector_iterations >= 1"),
     (["--algorithm", "predictor-corrector", "--tolerance", "-1"], "tolerance must be a positive"),
-    (["--algorithm", "predictor-corrector", "--min-step", "0.01", "--max-step", "0.001", "--tolerance", "1"],
-     "larger than max_step"),
+    (["--algorithm", "predictor-corrector", "--min-step", "0.01", "--max-step", "0.001", "--tolerance", "1",
+      "--corrector-iterations", "1"], "larger than max_step"),
 ])
 def test_bad_step_size_control_settings_are_configuration_errors(capsys, args, problem):
     assert main(["run", "paper-ideal", "--no-build", "--no-plot", *args]) == 2

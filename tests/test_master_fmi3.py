@@ -117,7 +117,7 @@ fmu = "{(fmi3_dir / 'Trajectory.fmu').as_posix()}"
 name = "controller"
 fmu = "{(fmi3_dir / 'Controller.fmu').as_posix()}"
 ''')
-    results = run(load_system(scenario, stop_time=STOP, fmu_dirs=[fmi2_dir]))
+    results = run(load_system(scenario, stop_time=STOP, fmu_dirs=[fmi2_dir], algorithm="gauss-seidel"))
     assert results.metrics["fmi_versions"] == {"trajectory": "3.0", "controller": "3.0", "plant": "2.0"}
     assert_identical(results, fmi2_runs("gauss-seidel"))
     assert not any(folder.exists() for folder in extracted)

@@ -86,7 +86,8 @@ def test_archive_content(archive, ideal):
     experiment = root.find("ssd:DefaultExperiment", NS)
     assert (experiment.get("startTime"), experiment.get("stopTime")) == ("0.0", "1.0")
     ours = experiment.find(".//{urn:quadrotor-fmi:ssp:experiment:1}Experiment")
-    assert ours.get("step") == "0.001" and ours.get("algorithm") == "gauss-seidel"
+    assert ours.get("step") == "0.001" and ours.get("algorithm") == "predictor-corrector"
+    assert ours.get("correctorIterations") == "0" and ours.get("predictor") is None   # the default predictor
     osp = experiment.find(".//{http://opensimulationplatform.com/SSP/OSPAnnotations}FixedStepAlgorithm")
     assert osp.get("baseStepSize") == "0.001"
 
