@@ -258,6 +258,8 @@ class PredictorCorrector(GaussSeidel):
         self.corrector_plan = [entry(op, "restored" if op[SLAVE].name in corrected else "refresh")
                                for op in self.step_ops
                                if op[SLAVE].name in corrected or (op[N_IN] and op[SLAVE].instance.feedthrough)]
+        self.predictor_plan = _without_unread_means(self.predictor_plan)
+        self.corrector_plan = _without_unread_means(self.corrector_plan)
         y = coupling.y
         self.y0, self.yp, self.mean = np.empty_like(y), np.empty_like(y), np.empty_like(y)
         self.y_previous = np.empty_like(y)       # outputs at t_k-1 (extrapolation)
@@ -386,9 +388,10 @@ class PredictorCorrector(GaussSeidel):
                 status = get_real(*get_args)
                 if status:
                     check(status, s, s.api.get_real)
-                part = mean[segment]      # later instances hold the mean with these end values
-                np.add(y0[segment], y[segment], out=part)
-                part *= 0.5
+                if segment is not None:
+                    part = mean[segment]      # later instances hold the mean with these end values
+                    np.add(y0[segment], y[segment], out=part)
+                    part *= 0.5
 
     def _estimate(self) -> None:
         """The error estimate of the step just taken, per instance (``last_errors``) and overall."""
@@ -416,6 +419,18 @@ class PredictorCorrector(GaussSeidel):
         n = max(1, self.error_steps)
         return {name: {"max": float(self.error_max[j]), "rms": float((self.error_sq[j] / n) ** 0.5)}
                 for j, name in enumerate(self.names)}
+
+
+def _without_unread_means(plan: list) -> list:
+    """``plan`` with the output slice set to None where no later entry holds a mean of those outputs
+    (the mean of an instance's end values is only needed by instances after it in the sweep)."""
+    out = []
+    for i, (op, kind, feedthrough, segment) in enumerate(plan):
+        positions = set(range(segment.start, segment.stop))
+        later = any(k in ("held", "restored") and positions.intersection(o[IN_SRC].tolist())
+                    for o, k, _, _ in plan[i + 1:])
+        out.append((op, kind, feedthrough, segment if later else None))
+    return out
 
 
 ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi, "predictor-corrector": PredictorCorrector}
