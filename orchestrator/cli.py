@@ -25,6 +25,7 @@ EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
 ALGORITHM_CHOICES = ("gauss-seidel", "jacobi", "predictor-corrector")
 RUNS_DIR = Path("runs")
 FORMATS = ("png", "svg", "pdf")
+RESULTS_FORMATS = ("csv", "parquet")
 
 
 def _error(message: str) -> None:
@@ -60,6 +61,10 @@ def _add_experiment_options(p: argparse.ArgumentParser) -> None:
                         "in --fmu-dir run as the version they are, so FMI 2.0 and 3.0 FMUs can be mixed")
     p.add_argument("--no-plot", action="store_true", help="do not draw figures after the run")
     p.add_argument("--format", choices=FORMATS, default="png", help="figure format (default: png)")
+    p.add_argument("--results-format", choices=RESULTS_FORMATS, metavar="{csv,parquet}",
+                   help="file of each run's time series: results.csv or results.parquet (full float64, "
+                        "several times smaller and faster; docs/results-store.md). Default: csv for a single "
+                        "run, parquet for the runs of a sweep")
 
 
 def _add_control_options(p: argparse.ArgumentParser) -> None:
@@ -123,8 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     p = sub.add_parser("run", help="run one scenario",
-                       description="Run one scenario and write results.csv, metrics.json and figures/ "
-                                   "into the output folder.")
+                       description="Run one scenario and write results.csv (or results.parquet, "
+                                   "--results-format), metrics.json and figures/ into the output folder.")
     _add_experiment_options(p)
     p.add_argument("--realtime", action="store_true",
                    help="pace the stepping to real time (times --speed) on a monotonic clock; late steps "
@@ -389,6 +394,7 @@ def cmd_run(args) -> int:
     from tqdm.contrib.logging import logging_redirect_tqdm
 
     from .master import SimulationError, run
+    from .store import use_format
 
     fmu_dirs = _fmu_dirs(args)
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_dirs, **_experiment(args))
@@ -404,7 +410,7 @@ def cmd_run(args) -> int:
         bar.update(t - exp.start_time - bar.n)
 
     try:
-        with logging_redirect_tqdm():
+        with logging_redirect_tqdm(), use_format(args.results_format or "csv"):
             results = run(system, out_dir=out, progress=progress, **({"on_step": on_step} if on_step else {}))
     except SimulationError as exc:
         bar.close()
@@ -445,6 +451,7 @@ def cmd_run(args) -> int:
 
 def cmd_reference(args) -> int:
     from .reference import run_reference
+    from .store import use_format
 
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=_fmu_dirs(args), **_experiment(args))
     out = args.out or RUNS_DIR / f"{system.name}-reference"
@@ -452,8 +459,9 @@ def cmd_reference(args) -> int:
     bar = _progress_bar(exp.stop_time - exp.start_time, args.quiet, unit="s", desc=f"{system.name} (reference)",
                         bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]")
     try:
-        results = run_reference(system, out, rtol=args.rtol, atol=args.atol,
-                                progress=lambda t: bar.update(t - exp.start_time - bar.n))
+        with use_format(args.results_format or "csv"):
+            results = run_reference(system, out, rtol=args.rtol, atol=args.atol,
+                                    progress=lambda t: bar.update(t - exp.start_time - bar.n))
     except OSError as exc:
         bar.close()
         _error(f"cannot write the results to {out}: {exc.strerror or exc}")
@@ -553,9 +561,12 @@ def cmd_robustness(args) -> int:
 
 def cmd_plot(args) -> int:
     folder = args.results_dir
+    from .store import results_file
+
     is_sweep = (folder / "summary.json").is_file()
-    if not is_sweep and not (folder / "results.csv").is_file():
-        _error(f"{folder} holds neither results.csv nor summary.json; give a folder written by 'run' or 'sweep'")
+    if not is_sweep and results_file(folder) is None:
+        _error(f"{folder} holds neither results.csv nor summary.json (nor results.parquet); give a folder"
+               " written by 'run' or 'sweep'")
         return EXIT_FAILED
     name = "plot_sweep" if is_sweep else "plot_run"
     try:

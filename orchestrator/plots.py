@@ -9,7 +9,8 @@ keeps every spike and extreme (3-D paths are thinned by stride).
 
 Run folder (read by ``plot_run``), as the interface spec says::
 
-    <run>/results.csv      "time" then "<instance>.<variable>" columns (header line, comma separated)
+    <run>/results.csv      "time" then "<instance>.<variable>" columns (header line, comma separated),
+                           or results.parquet with the same columns (orchestrator.store)
     <run>/metrics.json     optional; its "scenario" key (if any) names the run in the titles
     <run>/figures/         written here: fig3_path, fig4_errors, fig5_fast_states,
                            fig6_time_scales, fig7_thrust_torques, and for practical runs (a
@@ -21,7 +22,8 @@ Run folder (read by ``plot_run``), as the interface spec says::
 Sweep folder (read by ``plot_sweep``)::
 
     <sweep>/summary.json or summary.csv    optional (see below)
-    <sweep>/<point>/results.csv            one subfolder per grid point (any folder name)
+    <sweep>/<point>/results.csv            one subfolder per grid point (any folder name); or
+                                           results.parquet
     <sweep>/<point>/parameters.json        {"controller.eps1": 0.4, "controller.eps2": 1.5, ...}
     <sweep>/<point>/metrics.json           compute() output; may hold "parameters": {...} instead
     <sweep>/figures/                       written here
@@ -59,6 +61,8 @@ from matplotlib.lines import Line2D
 from matplotlib import colormaps
 
 from quadmodel.parameters import GRAVITY, MASS
+
+from .store import results_file
 
 FORMATS = ("png", "svg", "pdf")
 MAX_POINTS = 20_000
@@ -99,23 +103,18 @@ class Results:
 
 
 def read_results(path, columns=None) -> Results:
-    """Read a results.csv (or the one in folder ``path``); ``columns`` keeps only those (and time).
+    """Read a results.csv or results.parquet (or the one in folder ``path``); ``columns`` keeps
+    only those (and time).
 
     Unknown names in ``columns`` are ignored (callers check with ``in``).
     """
+    from .store import read_results as read_store, results_file
+
     path = Path(path)
     if path.is_dir():
-        path = path / "results.csv"
-    with open(path, newline="") as stream:
-        header = [name.strip() for name in stream.readline().strip().split(",")]
-    if not header or header[0] != "time":
-        raise ValueError(f"{path}: the first column must be 'time', found {header[:1]}")
-    use = list(range(len(header)))
-    if columns is not None:
-        wanted = set(columns)
-        use = [0] + [k for k, name in enumerate(header) if k and name in wanted]
-    data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=use, ndmin=2)
-    return Results([header[k] for k in use], data, path)
+        path = results_file(path) or path / "results.csv"
+    time, names, data = read_store(path, columns)
+    return Results(["time", *names], np.column_stack([time, data]), path)
 
 
 # ---------------------------------------------------------------- helpers
@@ -424,7 +423,7 @@ def plot_run(results_dir, fmt: str = "png", *, title: str | None = None, results
     """
     fmt = _check_format(fmt)
     folder = Path(results_dir)
-    res = results if results is not None else read_results(folder / "results.csv")
+    res = results if results is not None else read_results(folder)
     if not hasattr(res, "instances"):
         res = Results(["time"] + list(res.columns), np.column_stack([res.time] + [res[c] for c in res.columns]))
     name = title if title is not None else _scenario_name(folder)
@@ -494,7 +493,7 @@ def discover_points(sweep_dir) -> list[dict]:
     sweep = Path(sweep_dir)
     summary = _summary_parameters(sweep)
     points = []
-    for folder in sorted(p for p in sweep.iterdir() if (p / "results.csv").is_file()):
+    for folder in sorted(p for p in sweep.iterdir() if results_file(p) is not None):
         metrics = _read_json(folder / "metrics.json")
         parameters = _read_json(folder / "parameters.json")
         if not isinstance(parameters, dict) or not parameters:
@@ -702,12 +701,12 @@ def plot_sweep(sweep_dir, fmt: str = "png") -> list[Path]:
     if not points:
         written = []
         for sub in sorted(p for p in sweep.iterdir() if p.is_dir() and p.name != "figures"):
-            if any(sub.glob("*/results.csv")):
+            if any(results_file(p) is not None for p in sub.iterdir() if p.is_dir()):
                 written += plot_sweep(sub, fmt)
         return written
     name = _scenario_name(sweep)
     colour_by = varied_parameters(points)[:2]
-    runs = [(p["parameters"], read_results(p["dir"] / "results.csv", _SWEEP_COLUMNS)) for p in points]
+    runs = [(p["parameters"], read_results(p["dir"], _SWEEP_COLUMNS)) for p in points]
     out = sweep / "figures"
     practical = any(_is_practical(res) for _, res in runs)
     smooth = PRACTICAL_SMOOTHING if practical else None

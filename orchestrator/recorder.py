@@ -1,7 +1,7 @@
 """Recording of outputs into preallocated numpy arrays; Results; results.csv and metrics.json.
 
-``results.csv``: a ``time`` column (s), then one ``<instance>.<variable>`` column per
-recorded output, full double precision. ``metrics.json``: the generic run metrics of the
+``results.csv`` (or ``results.parquet``, see ``orchestrator.store``): a ``time`` column (s),
+then one ``<instance>.<variable>`` column per recorded output, full double precision. ``metrics.json``: the generic run metrics of the
 master (status, error, wall time, master steps, simulated seconds per wall second, ...)
 plus whatever the ``metrics_hooks`` add (domain metrics such as position errors).
 """
@@ -65,34 +65,38 @@ class Results:
 
     # ------------------------------------------------------------------ files
 
-    def write(self, out_dir: str | Path) -> Path:
-        """Write results.csv and metrics.json into ``out_dir`` (created); returns the folder."""
+    def write(self, out_dir: str | Path, results_format: str | None = None) -> Path:
+        """Write the results file and metrics.json into ``out_dir`` (created); returns the folder.
+
+        results_format  ``"csv"`` (results.csv) or ``"parquet"`` (results.parquet); default
+                        ``store.current_format()`` (csv unless inside ``store.use_format``)
+        """
+        from .store import write_results
+
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        self.write_csv(out / "results.csv")
+        write_results(out, self.time, self.columns, self.data, results_format)
         with open(out / "metrics.json", "w") as f:
             json.dump(_jsonable(self.metrics), f, indent=2)
             f.write("\n")
         return out
 
     def write_csv(self, path: str | Path) -> None:
+        """Write the table as CSV to ``path`` (any file name)."""
         table = np.column_stack([self.time, self.data]) if len(self.time) else np.zeros((0, 1 + len(self.columns)))
         np.savetxt(path, table, delimiter=",", fmt="%.17g", header=",".join(["time"] + self.columns), comments="")
 
     @classmethod
     def read(cls, run_dir: str | Path) -> "Results":
-        """Results from a run folder (results.csv, and metrics.json if present)."""
+        """Results from a run folder (results.parquet or results.csv, and metrics.json if present)."""
+        from .store import read_results
+
         run = Path(run_dir)
-        with open(run / "results.csv") as f:
-            header = f.readline().strip().split(",")
-        if header[0] != "time":
-            raise ValueError(f"{run / 'results.csv'}: first column must be 'time'")
-        table = np.loadtxt(run / "results.csv", delimiter=",", skiprows=1, ndmin=2)
-        table = table.reshape(-1, len(header))
+        time, columns, data = read_results(run)
         metrics = {}
         if (run / "metrics.json").is_file():
             metrics = json.loads((run / "metrics.json").read_text())
-        return cls(table[:, 0], header[1:], table[:, 1:], metrics)
+        return cls(time, columns, data, metrics)
 
 
 def _jsonable(value):

@@ -1,0 +1,207 @@
+"""Results store: a run's time series as CSV or Parquet, and a sweep's summary table.
+
+Run results (one file per run folder)::
+
+    results.csv       "time" then "<instance>.<variable>" columns, comma separated, %.17g
+                      (exact for float64; what libcosim and OMSimulator users exchange)
+    results.parquet   the same columns in the same order, float64, Apache Parquet (pyarrow),
+                      zstd-compressed with the BYTE_STREAM_SPLIT encoding (measured the best
+                      size/speed trade-off, docs/results-store.md); bit-for-bit the recorded
+                      doubles, NaN and infinities included
+
+``write_results`` writes one of them (to a temporary file renamed into place, so a reader
+never sees a half-written file) and removes the other format's file from the folder, so a
+folder never holds two disagreeing copies. ``read_results`` reads whichever the folder has.
+The format ``Results.write`` uses when not told is ``current_format()``: ``"csv"`` unless a
+``use_format(...)`` block says otherwise (the sweep workers run inside one, so the master's
+own ``run(system, out_dir=...)`` writes the sweep's format without knowing about it).
+
+Sweep summary: ``write_table`` writes one table (a list of columns and a list of rows) as
+both ``summary.parquet`` and ``summary.csv``, with the same columns; a column is stored as
+int64, float64, bool or string, whichever holds all its values (None -> null).
+"""
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import csv
+import io
+import math
+import os
+import warnings
+from pathlib import Path
+from typing import Any, Iterable, Iterator, Sequence
+
+import numpy as np
+
+FORMATS = ("csv", "parquet")
+FILES = {"csv": "results.csv", "parquet": "results.parquet"}
+PARQUET_OPTIONS = dict(compression="zstd", compression_level=3, use_dictionary=False,
+                       use_byte_stream_split=True, write_statistics=False)
+
+_format: contextvars.ContextVar[str] = contextvars.ContextVar("results_format", default="csv")
+
+
+def check_format(results_format: str) -> str:
+    if results_format not in FORMATS:
+        raise ValueError(f"results format must be one of {', '.join(FORMATS)}, got {results_format!r}")
+    return results_format
+
+
+def current_format() -> str:
+    """The format ``Results.write`` uses when it is not given one (default ``"csv"``)."""
+    return _format.get()
+
+
+@contextlib.contextmanager
+def use_format(results_format: str) -> Iterator[None]:
+    """``with use_format("parquet"): run(system, out_dir=...)`` writes results.parquet."""
+    token = _format.set(check_format(results_format))
+    try:
+        yield
+    finally:
+        _format.reset(token)
+
+
+def results_file(folder: str | os.PathLike) -> Path | None:
+    """The results file of a run folder (results.parquet, else results.csv), or None."""
+    folder = Path(folder)
+    for name in (FILES["parquet"], FILES["csv"]):
+        if (folder / name).is_file():
+            return folder / name
+    return None
+
+
+def _replace_atomically(path: Path, write) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def results_table(time: np.ndarray, columns: Sequence[str], data: np.ndarray):
+    """A pyarrow Table: ``time`` then the columns, float64 (no copy of contiguous columns)."""
+    import pyarrow as pa
+
+    arrays = [pa.array(np.ascontiguousarray(time, dtype=np.float64))]
+    arrays += [pa.array(np.ascontiguousarray(data[:, j], dtype=np.float64)) for j in range(len(columns))]
+    return pa.Table.from_arrays(arrays, names=["time", *columns])
+
+
+def parquet_bytes(time: np.ndarray, columns: Sequence[str], data: np.ndarray) -> bytes:
+    """The results as the bytes of a results.parquet file."""
+    import pyarrow.parquet as pq
+
+    sink = io.BytesIO()
+    pq.write_table(results_table(time, columns, data), sink, **PARQUET_OPTIONS)
+    return sink.getvalue()
+
+
+def write_results(folder: str | os.PathLike, time: np.ndarray, columns: Sequence[str], data: np.ndarray,
+                  results_format: str | None = None) -> Path:
+    """Write results.csv or results.parquet into ``folder`` (which must exist); returns the file."""
+    results_format = check_format(results_format or current_format())
+    folder = Path(folder)
+    path = folder / FILES[results_format]
+    if results_format == "parquet":
+        import pyarrow.parquet as pq
+
+        table = results_table(time, columns, data)
+        _replace_atomically(path, lambda tmp: pq.write_table(table, tmp, **PARQUET_OPTIONS))
+    else:
+        table = np.column_stack([time, data]) if len(time) else np.zeros((0, 1 + len(columns)))
+        _replace_atomically(path, lambda tmp: np.savetxt(tmp, table, delimiter=",", fmt="%.17g",
+                                                         header=",".join(["time", *columns]), comments=""))
+    for other, name in FILES.items():
+        if other != results_format and (folder / name).is_file():
+            (folder / name).unlink()
+    return path
+
+
+def read_results(path: str | os.PathLike, columns: Iterable[str] | None = None
+                 ) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """``(time, columns, data)`` from a run folder or a results.csv / results.parquet file.
+
+    ``columns`` keeps only those (in the file's order; unknown names are ignored). Raises
+    FileNotFoundError for a folder without results, ValueError if the first column is not time.
+    """
+    path = Path(path)
+    if path.is_dir():
+        found = results_file(path)
+        if found is None:
+            raise FileNotFoundError(f"{path}: neither {FILES['parquet']} nor {FILES['csv']}")
+        path = found
+    wanted = None if columns is None else set(columns)
+    if path.suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        names = pq.read_schema(path).names
+        if not names or names[0] != "time":
+            raise ValueError(f"{path}: the first column must be 'time', found {names[:1]}")
+        keep = names if wanted is None else ["time"] + [n for n in names[1:] if n in wanted]
+        table = pq.read_table(path, columns=keep, use_threads=False)
+        time = table.column(0).to_numpy()
+        data = np.empty((table.num_rows, len(keep) - 1))
+        for j in range(1, len(keep)):
+            data[:, j - 1] = table.column(j).to_numpy()
+        return np.asarray(time, dtype=float), keep[1:], data
+    with open(path, newline="") as stream:
+        header = [name.strip() for name in stream.readline().strip().split(",")]
+    if not header or header[0] != "time":
+        raise ValueError(f"{path}: the first column must be 'time', found {header[:1]}")
+    use = list(range(len(header)))
+    if wanted is not None:
+        use = [0] + [k for k, name in enumerate(header) if k and name in wanted]
+    with warnings.catch_warnings():     # an empty table (a run that failed at once) is not worth a warning
+        warnings.filterwarnings("ignore", "loadtxt: input contained no data")
+        table = np.loadtxt(path, delimiter=",", skiprows=1, usecols=use, ndmin=2).reshape(-1, len(use))
+    return table[:, 0].copy(), [header[k] for k in use[1:]], table[:, 1:].copy()
+
+
+# --------------------------------------------------------------------------- summary tables
+
+def _column_array(values: list):
+    """A pyarrow array for one summary column: int64, float64, bool or string (None -> null)."""
+    import pyarrow as pa
+
+    present = [v for v in values if v is not None]
+    if all(isinstance(v, (bool, np.bool_)) for v in present):
+        return pa.array([None if v is None else bool(v) for v in values], type=pa.bool_())
+    numeric = all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+                  for v in present)
+    if numeric and all(isinstance(v, (int, np.integer)) for v in present):
+        return pa.array([None if v is None else int(v) for v in values], type=pa.int64())
+    if numeric:
+        return pa.array([None if v is None else float(v) for v in values], type=pa.float64())
+    return pa.array([None if v is None else str(v) for v in values], type=pa.string())
+
+
+def _csv_cell(value) -> Any:
+    if value is None:
+        return ""
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value)) if math.isfinite(value) else ""
+    return value
+
+
+def write_table(out: str | os.PathLike, stem: str, columns: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
+    """Write ``<stem>.parquet`` and ``<stem>.csv`` (same columns, one line per row) into ``out``."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    out = Path(out)
+    table = pa.Table.from_arrays([_column_array([row[j] for row in rows]) for j in range(len(columns))],
+                                 names=list(columns))
+    _replace_atomically(out / f"{stem}.parquet", lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+
+    def write_csv(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(list(columns))
+            for row in rows:
+                writer.writerow([_csv_cell(v) for v in row])
+
+    _replace_atomically(out / f"{stem}.csv", write_csv)
