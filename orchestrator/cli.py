@@ -104,6 +104,21 @@ def _add_system_options(p: argparse.ArgumentParser, algorithm: bool = True) -> N
                    help="do not call build_fmus.ensure_built() first")
 
 
+def _add_executor_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--executor", choices=("process", "dask"), default="process",
+                   help="where the runs execute: worker processes of this machine (default) or a Dask cluster "
+                        "(a LocalCluster of --workers processes, or the one of --scheduler; the FMUs and the "
+                        "scenario are shipped to the workers, see docs/distributed.md)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="join the running dask.distributed cluster of this scheduler, e.g. tcp://10.0.0.5:8786 "
+                        "(implies --executor dask)")
+
+
+def _executor(args) -> dict:
+    executor = "dask" if args.scheduler else args.executor
+    return dict(executor=executor, scheduler=args.scheduler, results_format=args.results_format or "parquet")
+
+
 def _float_list(text: str) -> list[float]:
     try:
         return [float(v) for v in text.split(",") if v.strip()]
@@ -143,8 +158,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="run a scenario over a parameter grid",
                        description="Run a scenario once per point of a parameter grid (the scenario's "
-                                   "[sweep] grid and/or --grid options), in parallel worker processes; "
-                                   "one subfolder per point plus summary.csv and summary.json.")
+                                   "[sweep] grid and/or --grid options), in parallel worker processes "
+                                   "or on a Dask cluster (--executor dask); one subfolder per point (its "
+                                   "results.parquet, or results.csv with --results-format csv, and metrics.json) "
+                                   "plus summary.parquet, summary.csv and summary.json.")
     _add_experiment_options(p)
     p.add_argument("--grid", action="append", default=[], metavar="INSTANCE.PARAM=V1,V2,...",
                    help="values of one parameter (repeatable; replaces the scenario's values for that key)")
@@ -152,6 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reference", action="store_true",
                    help="run the monolithic reference (see 'reference') at each point instead of the "
                         "co-simulation; ideal scenarios only")
+    _add_executor_options(p)
     _add_seed_options(p, required=False)
     p.set_defaults(handler=cmd_sweep)
 
@@ -169,6 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eps1", metavar="E1,E2,...", type=_float_list,
                    help="values of controller.eps1 (default: the scenario's)")
     p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: number of CPUs)")
+    _add_executor_options(p)
     _add_seed_options(p, required=True)
     p.set_defaults(handler=cmd_robustness)
 
@@ -508,7 +527,8 @@ def cmd_sweep(args) -> int:
     try:
         rows = run_sweep(args.scenario, grid, out_dir=out, workers=args.workers, parameters=args.overrides,
                          fmu_dirs=fmu_dirs, seeds=args.seeds, seed_start=args.seed_start,
-                         reference=args.reference, on_start=start, progress=progress, **_sweep_experiment(args))
+                         reference=args.reference, on_start=start, progress=progress, **_executor(args),
+                         **_sweep_experiment(args))
     except KeyboardInterrupt:
         bar.close()
         _error(f"interrupted; finished points and the summary so far written to {out}/")
@@ -546,7 +566,7 @@ def cmd_robustness(args) -> int:
                                 eps1=args.eps1, out_dir=out, workers=args.workers, parameters=args.overrides,
                                 fmu_dirs=fmu_dirs, fmt=None if args.no_plot else args.format,
                                 on_start=lambda n: bar.reset(total=n), progress=lambda row: bar.update(1),
-                                **experiment)
+                                **_executor(args), **experiment)
     except KeyboardInterrupt:
         bar.close()
         _error(f"interrupted; finished runs written to {out}/")

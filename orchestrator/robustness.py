@@ -167,6 +167,7 @@ def run_robustness(scenario: str | os.PathLike, *, scales: Iterable[float], seed
                    stop_time: float | None = None, step: float | None = None, algorithm: str | None = None,
                    output_interval: float | None = OUTPUT_INTERVAL, record: list[str] | None = None,
                    fmu_dirs: Iterable[os.PathLike] | None = None, fmt: str | None = "png",
+                   results_format: str = "parquet", executor: str = "process", scheduler: str | None = None,
                    on_start: Callable[[int], None] | None = None,
                    progress: Callable[[dict], None] | None = None) -> dict:
     """Fly ``scenario`` for every scale, eps1 and seed; write and return the map.
@@ -177,6 +178,7 @@ def run_robustness(scenario: str | os.PathLike, *, scales: Iterable[float], seed
     parameters   overrides for every run (``--set``); stop_time, step, algorithm: experiment overrides
     output_interval, record: what each run records (default: 20 Hz, the columns in RECORD)
     fmt          figure format, or None for no figures
+    results_format, executor, scheduler: as for ``sweep.run_sweep``
     Returns ``{"scenario", "stop_time_s", "scales", "eps1", "seeds", "cells", "files"}``.
     """
     scales = [float(s) for s in scales]
@@ -198,7 +200,8 @@ def run_robustness(scenario: str | os.PathLike, *, scales: Iterable[float], seed
     rows = run_sweep(scenario, out_dir=out, workers=workers, parameters=parameters, stop_time=stop_time,
                      step=step, algorithm=algorithm, output_interval=output_interval, record=record,
                      fmu_dirs=fmu_dirs,
-                     seeds=seeds, points=robustness_points(scales, eps1), on_start=on_start, progress=progress)
+                     seeds=seeds, points=robustness_points(scales, eps1), results_format=results_format,
+                     executor=executor, scheduler=scheduler, on_start=on_start, progress=progress)
     cells = robustness_map(rows, scales, eps1)
     stop = base.experiment.stop_time
     window = next((r["metrics"].get("rms_window") for r in rows if r["metrics"].get("rms_window")), None)

@@ -163,11 +163,29 @@ def read_results(path: str | os.PathLike, columns: Iterable[str] | None = None
 
 # --------------------------------------------------------------------------- summary tables
 
+def _number_from_text(text: str):
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
 def _column_array(values: list):
-    """A pyarrow array for one summary column: int64, float64, bool or string (None -> null)."""
+    """A pyarrow array for one summary column: int64, float64, bool or string (None -> null).
+
+    A column of numbers given as text (``--grid controller.eps1=0.1,0.4``) is stored as numbers.
+    """
     import pyarrow as pa
 
     present = [v for v in values if v is not None]
+    if not present:
+        return pa.array([None] * len(values), type=pa.string())
+    if all(isinstance(v, str) for v in present):
+        try:
+            values = [None if v is None else _number_from_text(v) for v in values]
+        except ValueError:
+            return pa.array(values, type=pa.string())
+        present = [v for v in values if v is not None]
     if all(isinstance(v, (bool, np.bool_)) for v in present):
         return pa.array([None if v is None else bool(v) for v in values], type=pa.bool_())
     numeric = all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))

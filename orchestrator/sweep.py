@@ -1,9 +1,11 @@
-"""Parameter sweeps: one run per point of a grid, in parallel worker processes.
+"""Parameter sweeps: one run per point of a grid, in parallel worker processes or on Dask.
 
 Each worker process loads its own FMUs (an FMU instance cannot be shared between
-processes, and pythonfmu FMUs hold the GIL, so threads would gain nothing). Every point
-writes its own folder ``<out>/<NNN>_<instance.parameter=value>_...``; the sweep writes
-``summary.csv`` and ``summary.json`` with the parameters, status and metrics of every point.
+processes, and pythonfmu FMUs hold the GIL, so threads would gain nothing); with
+``executor="dask"`` the runs go to a Dask cluster instead (``orchestrator.executors``). Every
+point writes its own folder ``<out>/<NNN>_<instance.parameter=value>_...`` (results.parquet
+or results.csv, metrics.json); the sweep writes ``summary.parquet``, ``summary.csv`` (the
+same columns) and ``summary.json`` with the parameters, status and metrics of every point.
 
 Cases: a scenario whose ``[sweep]`` names ``cases`` (named parameter sets, see
 ``system``) runs the grid once per case, into ``<out>/<case>/`` (each with its own summary),
@@ -30,8 +32,10 @@ from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
+from .executors import check_executor, run_on_dask
 from .failure import breakdown
 from .recorder import _jsonable
+from .store import check_format, use_format, write_table
 from .system import ConfigurationError, Problem, load_system, parse_assignment
 
 log = logging.getLogger(__name__)
@@ -102,15 +106,16 @@ def _run_point(task: dict) -> dict:
     try:
         system = load_system(task["scenario"], parameters=task["overrides"],
                              fmu_dirs=task["fmu_dirs"], **task["experiment"])
-        if task.get("reference"):
-            from .reference import run_reference
+        with use_format(task.get("results_format", "parquet")):     # what Results.write writes
+            if task.get("reference"):
+                from .reference import run_reference
 
-            results = run_reference(system, task["out_dir"])
-            if results.metrics["status"] != "completed":
-                raise RuntimeError(f"reference stopped at t = {results.metrics['failure_time']} s: "
-                                   f"{results.metrics['error']}")
-        else:
-            results = run(system, out_dir=task["out_dir"])
+                results = run_reference(system, task["out_dir"])
+                if results.metrics["status"] != "completed":
+                    raise RuntimeError(f"reference stopped at t = {results.metrics['failure_time']} s: "
+                                       f"{results.metrics['error']}")
+            else:
+                results = run(system, out_dir=task["out_dir"])
         row.update(status="completed", error=None, metrics=results.metrics)
     except SimulationError as exc:
         metrics = exc.results.metrics if exc.results is not None else {}
@@ -128,6 +133,7 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
               fmu_dirs: Iterable[os.PathLike] | None = None,
               seeds: int | Iterable[int] | None = None, seed_start: int = 1,
               points: list[Mapping[str, Any]] | None = None, reference: bool = False,
+              results_format: str = "parquet", executor: str = "process", scheduler: str | None = None,
               on_start: Callable[[int], None] | None = None,
               progress: Callable[[dict], None] | None = None,
               control: Mapping[str, Any] | None = None) -> list[dict]:
@@ -143,6 +149,9 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
                  ``corrector_iterations`` (see ``system.load_system``)
     reference    run the monolithic reference (orchestrator.reference) at each point instead of the
                  co-simulation (ideal scenarios only)
+    results_format  each point's time series: "parquet" (results.parquet, default) or "csv"
+    executor     "process" (worker processes of this machine, default) or "dask" (a Dask cluster:
+                 ``scheduler``'s, else a LocalCluster of ``workers`` processes; orchestrator.executors)
     seeds        Monte Carlo: a number N (the seeds seed_start .. seed_start + N - 1) or a list
                  of seeds; adds the grid axis ``sensor.seed`` (varying fastest) and the
                  ``statistics`` of the summary (see ``seed_statistics``)
@@ -215,14 +224,19 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
             tasks.append(dict(index=len(tasks), folder=folder, point=point, case=case, scenario=str(base.file),
                               overrides={**case_parameters, **parameters, **point}, experiment=experiment,
                               fmu_dirs=fmu_dirs, out_dir=str(out / folder), log_level=level,
-                              reference=reference))
+                              reference=reference, results_format=check_format(results_format)))
 
     if on_start:
         on_start(len(tasks))
     rows: list[dict] = []
     workers = max(1, min(workers or os.cpu_count() or 1, len(tasks)))
     try:
-        if workers == 1:
+        if check_executor(executor) == "dask":
+            for row in run_on_dask(tasks, base, workers=workers, scheduler=scheduler):
+                rows.append(row)
+                if progress:
+                    progress(row)
+        elif workers == 1:
             for task in tasks:
                 rows.append(_run_point(task))
                 if progress:
@@ -380,8 +394,10 @@ def _write_decay_table(out: Path, grid: Mapping[str, list], rows: list[dict]) ->
 def write_summary(out: Path, scenario: str, grid: Mapping[str, list], rows: list[dict], *,
                   case: str | None = None, case_parameters: Mapping[str, Any] | None = None,
                   cases: Mapping[str, Mapping[str, Any]] | None = None) -> None:
-    """summary.json (everything) and summary.csv (one line per point, scalar metrics); with a
-    seed axis also the ``statistics`` (summary.json) and statistics.csv."""
+    """summary.json (everything), summary.parquet and summary.csv (one line per point: index,
+    folder, case, the grid parameters, status, error and the scalar metrics; the same columns in
+    both, see ``store.write_table``); with a seed axis also the ``statistics`` (summary.json) and
+    statistics.csv."""
     out.mkdir(parents=True, exist_ok=True)
     summary: dict[str, Any] = {"scenario": scenario, "grid": dict(grid)}
     if case is not None:
@@ -402,14 +418,9 @@ def write_summary(out: Path, scenario: str, grid: Mapping[str, list], rows: list
                     value is None or isinstance(value, (int, float, bool, str))):
                 metric_keys.append(key)
     _write_decay_table(out, grid, rows)
-    with open(out / "summary.csv", "w", newline="") as f:
-        writer = csv.writer(f)
-        with_case = any(row.get("case") is not None for row in rows) and case is None
-        writer.writerow(["index", "folder", *(["case"] if with_case else []), *grid, "status", "error",
-                         *metric_keys])
-        for row in rows:
-            values = [row["parameters"].get(k) for k in grid]
-            metrics = _jsonable(row["metrics"])
-            writer.writerow([row["index"], row["folder"], *([row.get("case")] if with_case else []), *values,
-                             row["status"], row["error"] or "",
-                             *["" if metrics.get(k) is None else metrics.get(k) for k in metric_keys]])
+    with_case = any(row.get("case") is not None for row in rows) and case is None
+    columns = ["index", "folder", *(["case"] if with_case else []), *grid, "status", "error", *metric_keys]
+    table = [[row["index"], row["folder"], *([row.get("case")] if with_case else []),
+              *[row["parameters"].get(k) for k in grid], row["status"], row["error"] or None,
+              *[row["metrics"].get(k) for k in metric_keys]] for row in rows]
+    write_table(out, "summary", columns, table)
