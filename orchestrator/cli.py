@@ -1,4 +1,4 @@
-"""Command line: ``python -m orchestrator {run,sweep,robustness,reference,plot,animate,list} ...``
+"""Command line: ``python -m orchestrator {run,sweep,robustness,reference,paper,plot,animate,list} ...``
 (``--help`` on each).
 
 A thin shell over the library: ``system.load_system``, ``master.run``, ``sweep.run_sweep``,
@@ -254,6 +254,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--to", type=float, dest="t_to", metavar="T", help="last simulated time, s (default: end)")
     p.add_argument("--size", default="640x480", metavar="WxH", help="frame size in pixels (default: 640x480)")
     p.set_defaults(handler=cmd_animate)
+
+    p = sub.add_parser("paper", help="run the paper's Sections 5 and 6 and write one report",
+                       description="Run Section 5 (the ideal flight paper-ideal with its monolithic reference, "
+                                   "the eps grid paper-ideal-sweep through the reference and co-simulated) and "
+                                   "Section 6 (practical-rf and practical-helix, the practical grid "
+                                   "practical-sweep, the printed noise of paper-practical-rf/-helix over several "
+                                   "seeds, a small robustness map) on the chosen executor, and write every "
+                                   "figure and table and report.md (measured numbers and timings) into one "
+                                   "folder (default: runs/paper/, runs/paper-quick/ with --quick).")
+    p.add_argument("--quick", action="store_true",
+                   help="the minutes-long version: 2 s flights and 2 x 2 grids (checks the pipeline; not the "
+                        "paper's numbers)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="report folder")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: number of CPUs)")
+    _add_executor_options(p)
+    p.add_argument("--fmu-dir", action="append", type=Path, default=[], metavar="DIR",
+                   help="also look for FMUs here (before the build folder; repeatable)")
+    p.add_argument("--no-build", action="store_true", help="do not call build_fmus.ensure_built() first")
+    p.add_argument("--format", choices=FORMATS, default="png", help="figure format (default: png)")
+    p.set_defaults(handler=cmd_paper, results_format=None)
 
     p = sub.add_parser("list", help="list the shipped scenarios",
                        description="List the scenarios shipped with the package, with their descriptions.")
@@ -576,6 +596,30 @@ def cmd_robustness(args) -> int:
     if not args.quiet:
         print(result["table"])
         print(f"written: {', '.join(result['files'])}")
+    return EXIT_OK
+
+
+def cmd_paper(args) -> int:
+    from .paper import run_paper
+
+    if args.workers is not None and args.workers < 1:
+        raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
+    out = args.out or RUNS_DIR / ("paper-quick" if args.quick else "paper")
+    bar = _progress_bar(None, args.quiet, unit="run", desc="paper")
+    options = _executor(args)
+    options.pop("results_format")
+    try:
+        report = run_paper(out, quick=args.quick, workers=args.workers, fmu_dirs=_fmu_dirs(args), fmt=args.format,
+                           on_start=lambda n: bar.reset(total=n), on_stage=bar.set_description,
+                           progress=lambda row: bar.update(1), **options)
+    except KeyboardInterrupt:
+        bar.close()
+        _error(f"interrupted; the stages finished so far are in {out}/ (no report.md)")
+        return EXIT_INTERRUPTED
+    finally:
+        bar.close()
+    if not args.quiet:
+        print(f"report: {report}")
     return EXIT_OK
 
 

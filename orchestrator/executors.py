@@ -97,6 +97,9 @@ def _announce(text: str) -> None:
     tqdm.write(text, file=sys.stderr)
 
 
+_ANNOUNCED: set[str] = set()     # schedulers announced already (a LocalCluster is announced every time)
+
+
 def run_on_dask(tasks: list[dict], system, *, workers: int, scheduler: str | None = None,
                 announce: Callable[[str], None] | None = _announce) -> Iterator[dict]:
     """Run the sweep's ``tasks`` on a Dask cluster; yield each point's row as it finishes.
@@ -130,7 +133,9 @@ def run_on_dask(tasks: list[dict], system, *, workers: int, scheduler: str | Non
         client = Client(cluster)
     try:
         n = len(client.scheduler_info(n_workers=-1)["workers"]) if scheduler else workers
-        if announce:
+        if announce and scheduler not in _ANNOUNCED:
+            if scheduler:
+                _ANNOUNCED.add(scheduler)
             announce(f"dask: {'scheduler ' + scheduler if scheduler else 'LocalCluster'} with {n} workers; "
                      f"dashboard {client.dashboard_link}")
         shipped = client.scatter(files, broadcast=True, hash=False)
