@@ -97,6 +97,14 @@ def _announce(text: str) -> None:
     tqdm.write(text, file=sys.stderr)
 
 
+def _worker_count(client) -> int:
+    try:
+        info = client.scheduler_info(n_workers=-1)      # distributed >= 2025 lists only a few by default
+    except TypeError:
+        info = client.scheduler_info()
+    return len(info["workers"])
+
+
 _ANNOUNCED: set[str] = set()     # schedulers announced already (a LocalCluster is announced every time)
 
 
@@ -132,7 +140,7 @@ def run_on_dask(tasks: list[dict], system, *, workers: int, scheduler: str | Non
                                dashboard_address=":0", silence_logs=logging.ERROR)
         client = Client(cluster)
     try:
-        n = len(client.scheduler_info(n_workers=-1)["workers"]) if scheduler else workers
+        n = _worker_count(client) if scheduler else workers
         if announce and scheduler not in _ANNOUNCED:
             if scheduler:
                 _ANNOUNCED.add(scheduler)

@@ -7,7 +7,8 @@ import pandas as pd
 import pytest
 
 from orchestrator.cli import main as cli_main
-from orchestrator.executors import _digest, _run_remote, bundle, scenario_files
+from orchestrator.executors import _digest, _run_remote, bundle, run_on_dask, scenario_files
+from orchestrator.robustness import run_robustness
 from orchestrator.recorder import Results
 from orchestrator.sweep import SEED_PARAMETER, run_sweep
 from orchestrator.system import load_system, shipped_scenarios
@@ -134,3 +135,24 @@ def test_a_task_runs_from_the_shipped_copies_alone(fmu_dirs, tmp_path):
         {k: v for k, v in expected["metrics"].items() if k not in TIMING}
     here = (tmp_path / "here" / "000_controller.eps1=0.4" / "results.parquet").read_bytes()
     assert written["results.parquet"] == here
+
+
+def test_robustness_on_dask_and_a_task_that_raises_becomes_an_error_row_of_its_point(fmu_dirs, tmp_path, cluster):
+    maps = {}
+    for executor in ("process", "dask"):
+        maps[executor] = run_robustness("practical-rf", scales=[0.0, 1.0], eps1=[1.0], seeds=1, stop_time=0.5,
+                                        out_dir=tmp_path / executor, workers=2, fmu_dirs=fmu_dirs, fmt=None,
+                                        executor=executor, scheduler=cluster.scheduler_address
+                                        if executor == "dask" else None)
+    assert maps["process"]["cells"] == maps["dask"]["cells"]
+    assert [c["survived"] for c in maps["dask"]["cells"]] == [1, 0]      # s = 1 is the printed noise
+    _same_sweep(tmp_path / "process", tmp_path / "dask")
+    # a task that fails on the worker itself (here: no usable FMU folder list) is reported by its point
+    system = load_system("paper-ideal", fmu_dirs=fmu_dirs, stop_time=0.2)
+    task = dict(index=7, folder="007_controller.eps1=0.4", point={"controller.eps1": 0.4}, case=None,
+                scenario=str(system.file), overrides={}, experiment={}, fmu_dirs=42, out_dir=str(tmp_path / "x"),
+                log_level=30, reference=False, results_format="parquet")
+    (row,) = run_on_dask([task], system, workers=1, scheduler=cluster.scheduler_address, announce=None)
+    assert (row["index"], row["folder"], row["parameters"], row["status"]) == \
+        (7, "007_controller.eps1=0.4", {"controller.eps1": 0.4}, "error")
+    assert row["error"].startswith("TypeError on the Dask cluster")
