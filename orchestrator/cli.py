@@ -565,7 +565,8 @@ def cmd_sweep(args) -> int:
                   " std = sample standard deviation:")
             print(statistics_table(seed_statistics(rows)))
         print(f"{name}: {len(rows) - len(failures)} of {len(rows)} runs completed;"
-              f" summary in {out}/summary.csv" + (f", statistics in {out}/statistics.csv" if args.seeds else ""))
+              f" summary in {out}/summary.parquet and summary.csv"
+              + (f", statistics in {out}/statistics.csv" if args.seeds else ""))
     return EXIT_OK if not failures else EXIT_FAILED
 
 

@@ -23,6 +23,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .store import results_file
+
 # (pattern in the FMU's message, condition name); the first match wins
 CONDITIONS = (
     (re.compile(r"mu1\b[^:]*<=\s*0"), "mu1 <= 0"),
@@ -136,7 +138,8 @@ def describe_failure(results, *, scenario: str | None = None, out_dir: str | Pat
         finite = ("every recorded value is finite" if not bad else
                   f"{len(bad)} columns hold non-finite values ({', '.join(bad[:5])}{', ...' if len(bad) > 5 else ''})")
         where = f" to {out_dir}/" if out_dir is not None else ""
-        files = "results.csv, metrics.json" + (", figures/" if figures else "")
+        written = results_file(out_dir) if out_dir is not None else None
+        files = f"{written.name if written else 'results.csv'}, metrics.json" + (", figures/" if figures else "")
         sentences.append(f"The results up to t = {t_last:.6g} s ({n} samples; {finite}) are written{where}"
                          f" ({files}).")
     else:

@@ -134,3 +134,13 @@ def test_run_writes_parquet_on_request_and_plot_reads_it(fmu_dirs, tmp_path):
     assert main(args + ["--results-format", "parquet"]) == 0
     assert main(["plot", str(out)]) == 0
     assert (out / "figures" / "fig3_path.png").is_file()
+
+
+def test_a_failed_run_names_the_file_it_wrote(fmu_dirs, tmp_path, capsys):
+    from orchestrator.cli import main
+
+    out = tmp_path / "broke"
+    assert main(["-q", "run", "paper-practical-rf", "--no-build", "--fmu-dir", str(fmu_dirs[0]), "--stop-time", "0.6",
+                 "--no-plot", "--results-format", "parquet", "--out", str(out)]) == 1
+    assert "(results.parquet, metrics.json)" in capsys.readouterr().err
+    assert Results.read(out).metrics["status"] == "failed" and len(Results.read(out)) > 1
