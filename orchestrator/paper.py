@@ -29,14 +29,14 @@ import datetime as _dt
 import math
 import os
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Callable, Iterable
 
 import numpy as np
 
 from .recorder import Results
-from .sweep import SEED_PARAMETER, run_sweep, seed_statistics
+from .sweep import run_sweep, seed_statistics
 
 EPS = ("controller.eps1", "controller.eps2")
 SPEC_TIMES = (0.0, 1.0, 5.0, 10.0, 30.0, 60.0)      # s, the rows of the spec's §13(a) table
