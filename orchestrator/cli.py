@@ -63,7 +63,7 @@ def _add_experiment_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", choices=FORMATS, default="png", help="figure format (default: png)")
     p.add_argument("--results-format", choices=RESULTS_FORMATS, metavar="{csv,parquet}",
                    help="file of each run's time series: results.csv or results.parquet (full float64, "
-                        "several times smaller and faster; docs/results-store.md). Default: csv for a single "
+                        "about 4x smaller and 25x faster to write; docs/results-store.md). Default: csv for a single "
                         "run, parquet for the runs of a sweep")
 
 
