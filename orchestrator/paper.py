@@ -282,7 +282,7 @@ def _section5(report, out, ideal_rows, ref_rows, grid_ref_rows, grid_rows, plan,
     if n and np.allclose(cosim.time[:n], ref.time[:n], atol=1e-9):
         diff = np.sqrt(sum((cosim[f"plant.{a}"][:n] - ref[f"plant.{a}"][:n]) ** 2 for a in "xyz"))
         k = int(np.argmax(diff))
-        report.add("", f"Co-simulation error (input hold over the {m.get('step_s', 0) * 1e3:g} ms master step): "
+        report.add("", f"Co-simulation error ({_scheme(ideal_rows)}): "
                        f"max ‖p_cosim − p_ref‖ = {diff[k]:.4g} m at t = {cosim.time[k]:.3g} s.")
     report.add("")
     report.figures_of(plots.plot_run(cosim_dir, fmt), "paper-ideal (co-simulation)")
@@ -294,9 +294,17 @@ def _section5(report, out, ideal_rows, ref_rows, grid_ref_rows, grid_rows, plan,
                "time after which the norm stays below 1 % of its peak (spec §13(b)).", "",
                "Monolithic reference (`sweep paper-ideal-sweep --reference`):", "")
     report.add(_read(out / "s5-grid-reference" / "decay_table.md"), "",
-               "Co-simulation (`sweep paper-ideal-sweep`, Gauss-Seidel, 0.5 ms):", "",
+               f"Co-simulation (`sweep paper-ideal-sweep`, {_scheme(grid_rows)}):", "",
                _read(out / "s5-grid" / "decay_table.md"), "")
     report.figures_of(plots.plot_sweep(out / "s5-grid", fmt), "paper-ideal-sweep (co-simulation)")
+
+
+def _scheme(rows: list[dict]) -> str:
+    """The master algorithm and step of the runs, as their metrics say (e.g. "gauss-seidel, 0.5 ms")."""
+    m = next((r["metrics"] for r in rows if r.get("metrics")), {})
+    step = m.get("step_s")
+    return f"{m.get('algorithm', 'the scenario algorithm')}, " + (f"{step * 1e3:g} ms master step" if step else
+                                                                 "the scenario's master step")
 
 
 def _read(path: Path) -> str:
