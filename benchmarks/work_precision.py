@@ -51,12 +51,13 @@ def methods(quick: bool) -> list[tuple[str, dict]]:
         out.append(("gauss-seidel", {"step": h, "algorithm": "gauss-seidel"}))
         out.append(("jacobi", {"step": h, "algorithm": "jacobi"}))
     for h in pc_steps:
-        out.append(("predictor-corrector", {"step": h, "algorithm": "predictor-corrector"}))
+        out.append(("predictor-corrector", {"step": h, "algorithm": "predictor-corrector",
+                                             "corrector_iterations": 1}))
         out.append(("extrapolated (0 corrector sweeps)", {"step": h, "algorithm": "predictor-corrector",
                                                           "corrector_iterations": 0}))
     for tol in tolerances:
         out.append(("predictor-corrector, step-size control",
-                    {"algorithm": "predictor-corrector", "tolerance": tol}))
+                    {"algorithm": "predictor-corrector", "corrector_iterations": 1, "tolerance": tol}))
     return out
 
 
@@ -90,7 +91,8 @@ def measure(case: str, parameters: dict, stop_time: float, repeats: int, quick: 
             error = float(np.max(np.linalg.norm(_positions(results)[:n] - p_ref[:n], axis=1)))
             steps = results.metrics["master_steps"]
         bar.update(1)
-        row = {"case": case, "method": label, **{k: v for k, v in settings.items() if k != "algorithm"}}
+        row = {"case": case, "method": label,
+               **{k: v for k, v in settings.items() if k not in ("algorithm", "corrector_iterations")}}
         if note:
             row.update(error_m=None, wall_s=None, note=note[:200])
         else:
