@@ -52,6 +52,7 @@ import contextlib
 import datetime
 import hashlib
 import importlib
+import importlib.util
 import inspect
 import io
 import json
@@ -623,9 +624,14 @@ def _model_description(instance, model_name: str, script: Path) -> ET.Element:
             attrib = {}
             if name in units:
                 attrib["unit"] = units[name]
+            if causality == "parameter":
+                attrib.update(_bounds(model_name, name, real=True))
             if "start" in real.attrib:
                 attrib["start"] = repr(float(getattr(instance, name)))
             real.attrib = attrib
+        integer = scalar.find("Integer")
+        if integer is not None and causality == "parameter":
+            integer.attrib = {**_bounds(model_name, name, real=False), **integer.attrib}
     unknown_units = set(units) - set(index_of)
     if unknown_units:
         raise BuildError(f"{_show(script)}: units recorded for undeclared variables {sorted(unknown_units)}")
@@ -699,10 +705,15 @@ def _model_description3(instance, model_name: str, script: Path) -> ET.Element:
         if variable.tag == "Float64":
             if name in units:
                 attrib["unit"] = units[name]
+            if causality == "parameter":
+                attrib.update(_bounds(model_name, name, real=True))
             if variable.get("start") is not None:
                 attrib["start"] = repr(float(getattr(instance, name)))
-        elif variable.get("start") is not None:
-            attrib["start"] = str(int(getattr(instance, name)))
+        else:
+            if causality == "parameter" and variable.tag == "Int32":
+                attrib.update(_bounds(model_name, name, real=False))
+            if variable.get("start") is not None:
+                attrib["start"] = str(int(getattr(instance, name)))
         variable.attrib = attrib
     unknown_units = set(units) - declared
     if unknown_units:
@@ -725,6 +736,37 @@ def _model_description3(instance, model_name: str, script: Path) -> ET.Element:
         # No dependencies attribute: an initial unknown may depend on every known.
         ET.SubElement(structure, "InitialUnknown", {"valueReference": vr})
     return root
+
+
+def _domains() -> dict:
+    """``quadmodel.parameters`` (DOMAINS, fmi_bounds), loaded from fmus/quadmodel by path."""
+    global _PARAMETERS
+    if _PARAMETERS is None:
+        spec = importlib.util.spec_from_file_location("_quadrotor_fmi_parameters", QUADMODEL_DIR / "parameters.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        _PARAMETERS = module
+    return _PARAMETERS
+
+
+_PARAMETERS = None
+
+
+def _bounds(model_name: str, name: str, real: bool) -> dict[str, str]:
+    """The ``min`` / ``max`` attributes of parameter ``name`` of FMU ``model_name`` from
+    ``quadmodel.parameters.DOMAINS`` (none for an FMU or parameter it does not list)."""
+    parameters = _domains()
+    domain = parameters.DOMAINS.get(model_name, {}).get(name)
+    if domain is None:
+        return {}
+    low, high = parameters.fmi_bounds(domain)
+    text = (lambda v: repr(float(v))) if real else (lambda v: str(int(v)))
+    bounds = {}
+    if low is not None:
+        bounds["min"] = text(low)
+    if high is not None:
+        bounds["max"] = text(high)
+    return bounds
 
 
 def _output_dependencies(instance, outputs: list[str], inputs: list[str], script: Path) -> dict[str, list[str]]:

@@ -33,7 +33,10 @@ class Quadrotor(QuadFmuSlave):
         self._state = [0.0] * 12
 
     def apply_parameters(self):
-        self._plant.set_parameters(self.m, self.l, self.Ixx, self.Iyy, self.Izz, self.kappa, self.g)
+        try:
+            self._plant.set_parameters(self.m, self.l, self.Ixx, self.Iyy, self.Izz, self.kappa, self.g)
+        except ValueError as error:
+            raise self.parameter_error(str(error)) from None
 
     def initialize(self):
         self._state = [getattr(self, name + "0") for name in STATE_NAMES]

@@ -60,6 +60,8 @@ from typing import Any, Iterable, Mapping
 
 from fmpy import read_model_description
 
+from . import domains
+
 log = logging.getLogger(__name__)
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
@@ -137,6 +139,8 @@ class Variable:
     unit: str | None
     start: Any
     description: str | None
+    min: float | None = None        # FMI min / max (of the variable, else of its declared type)
+    max: float | None = None
 
 
 @dataclass
@@ -312,6 +316,7 @@ class _RawInstance:
     parameters: dict[str, Any]
     start: dict[str, Any]
     rate: dict[str, Any] = field(default_factory=dict)    # step_multiplier / communication_step, as written
+    text_values: bool = False   # values given as text to parse; a TOML file's and an SSP's are typed
 
 
 @dataclass
@@ -460,7 +465,7 @@ def read_interface(fmu: Path):
             unit = getattr(v.declaredType, "unit", None)
         kind = FMI3_TYPES.get(v.type, v.type) if md.fmiVersion.startswith("3.") else v.type
         variables[v.name] = Variable(v.name, v.valueReference, kind, v.causality, v.variability,
-                                     unit, v.start, v.description)
+                                     unit, v.start, v.description, *domains.bounds_of(v))
     inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
     dependencies = {}
     declared = {u.variable.name: u for u in md.outputs}
@@ -504,14 +509,23 @@ def _resolve_fmu(text: str, folder: Path, fmu_dirs: list[Path]) -> tuple[Path | 
 
 # --------------------------------------------------------------------------- values
 
-def convert_value(variable: Variable, value: Any) -> Any:
+def convert_value(variable: Variable, value: Any, text: bool = True) -> Any:
     """A scenario value (TOML value or --set text) -> the Python value for the variable's type.
 
-    Raises ValueError with a user-facing message.
+    text    True: a string is parsed by the variable's type (``--set``, ``--grid``: text is
+            all a command line has); False: a string is refused for every type but String
+            (a scenario file says ``eps1 = 0.4``; ``eps1 = "0.4"`` is refused, like
+            ``stop_time = "300"``)
+
+    Raises ValueError with a user-facing message. Range checks are ``domains.check_value``'s.
     """
     kind = variable.type
     if kind not in ("Real", "Integer", "Enumeration", "Boolean", "String"):
         raise ValueError(f"has type {kind}, which cannot be set from a scenario")
+    if isinstance(value, str) and not text and kind != "String":
+        article = "an" if kind[0] in "IE" else "a"
+        raise ValueError(f"expects {article} {kind}{' number' if kind == 'Real' else ''}, got the string "
+                         f"{value!r} (write the value without quotes)")
     if isinstance(value, str):
         text = value.strip()
         if kind == "Real":
@@ -618,6 +632,7 @@ def load_system(scenario: str | os.PathLike, *,
 
     # instances
     instances: dict[str, Instance] = {}
+    origins: dict[str, dict[str, tuple]] = {}       # instance -> variable -> (file, override label)
     for ri in raw.instances:
         if ri.fmu is None:
             continue
@@ -640,8 +655,11 @@ def load_system(scenario: str | os.PathLike, *,
             continue
         inst = Instance(ri.name, fmu, {}, {}, md, variables, dependencies)
         instances[ri.name] = inst
+        origins[ri.name] = {}
         for var_name, value in ri.parameters.items():
-            _set_parameter(inst, var_name, value, lambda m, v=var_name, f=ri.file: problem(m, inst.name, v, f))
+            if _set_parameter(inst, var_name, value, lambda m, v=var_name, f=ri.file: problem(m, inst.name, v, f),
+                              text=ri.text_values):
+                origins[ri.name][var_name] = (ri.file, None)
         for var_name, value in ri.start.items():
             var = variables.get(var_name)
             if var is None:
@@ -652,7 +670,8 @@ def load_system(scenario: str | os.PathLike, *,
                         ri.name, var_name, ri.file)
             else:
                 try:
-                    inst.start_values[var_name] = convert_value(var, value)
+                    inst.start_values[var_name] = convert_value(var, value, text=ri.text_values)
+                    origins[ri.name][var_name] = (ri.file, None)
                 except ValueError as exc:
                     problem(f"start value {exc}", ri.name, var_name, ri.file)
     known_names = {ri.name for ri in raw.instances}
@@ -663,7 +682,11 @@ def load_system(scenario: str | os.PathLike, *,
                 problem(f"unknown instance{_suggest(inst_name, known_names)} [{label}]", inst_name, var_name, None)
             continue
         inst = instances[inst_name]
-        _set_parameter(inst, var_name, value, lambda m, v=var_name, lb=label: problem(f"{m} [{lb}]", inst_name, v, None))
+        if _set_parameter(inst, var_name, value,
+                          lambda m, v=var_name, lb=label: problem(f"{m} [{lb}]", inst_name, v, None)):
+            origins[inst_name][var_name] = (None, label)
+    for inst_name, inst in instances.items():
+        _check_domains(inst, origins[inst_name], problem)
 
     # connections
     connections: list[Connection] = []
@@ -747,7 +770,7 @@ def _unknown_variable(inst: Instance, name: str) -> str:
     return f"unknown variable ({inst.fmu.name} has no '{name}'" + (f"; did you mean '{hint[0]}'?)" if hint else ")")
 
 
-def _parameter_value(inst: Instance, name: str, value: Any) -> tuple[Any, str | None]:
+def _parameter_value(inst: Instance, name: str, value: Any, text: bool = True) -> tuple[Any, str | None]:
     """(converted value, None) or (None, problem message) for setting parameter ``name``."""
     var = inst.variables.get(name)
     if var is None:
@@ -758,17 +781,33 @@ def _parameter_value(inst: Instance, name: str, value: Any) -> tuple[Any, str | 
     if var.variability == "constant":
         return None, f"parameter '{name}' is a constant and cannot be set"
     try:
-        return convert_value(var, value), None
+        return convert_value(var, value, text), None
     except ValueError as exc:
         return None, f"parameter {exc}"
 
 
-def _set_parameter(inst: Instance, name: str, value: Any, problem) -> None:
-    converted, message = _parameter_value(inst, name, value)
+def _set_parameter(inst: Instance, name: str, value: Any, problem, text: bool = True) -> bool:
+    converted, message = _parameter_value(inst, name, value, text)
     if message is None:
         inst.parameters[name] = converted
-    else:
-        problem(message)
+        return True
+    problem(message)
+    return False
+
+
+def _check_domains(inst: Instance, origins: Mapping[str, tuple], problem) -> None:
+    """Every parameter and start value of ``inst`` against its type range and FMI min/max, and the
+    relations of the project's blocks (``domains``); ``origins``: variable -> (file, label)."""
+    version = inst.model_description.fmiVersion
+    for kind, values in (("parameter", inst.parameters), ("start value", inst.start_values)):
+        for name, value in values.items():
+            message = domains.check_value(inst.variables[name], value, version)
+            if message is not None:
+                file, label = origins.get(name, (None, None))
+                problem(f"{kind} {message}" + (f" [{label}]" if label else ""), inst.name, name, file)
+    for name, message in domains.relation_problems(inst):
+        file, label = origins.get(name, (None, None))
+        problem(f"parameters {message}" + (f" [{label}]" if label else ""), inst.name, name, file)
 
 
 def _check_connections(instances, known_names, connections, problem) -> None:
@@ -949,7 +988,7 @@ def _check_sweep(grid, instances, known_names, problem) -> dict[str, list]:
             continue
         if inst_name in instances:
             for value in values:
-                message = _parameter_value(instances[inst_name], var_name, value)[1]
+                message = _parameter_value(instances[inst_name], var_name, value, text=False)[1]
                 if message is not None:
                     problem(f"sweep grid: {message}", inst_name, var_name)
                     break
@@ -981,7 +1020,7 @@ def _check_sweep_cases(cases, instances, known_names, problem) -> dict[str, dict
                 continue
             if inst_name not in instances:      # its FMU is already reported
                 continue
-            converted_value, message = _parameter_value(instances[inst_name], var_name, value)
+            converted_value, message = _parameter_value(instances[inst_name], var_name, value, text=False)
             if message is not None:
                 problem(f"sweep case '{name}': {message}", inst_name, var_name)
                 continue

@@ -153,7 +153,10 @@ def test_fmi3_model_error_stops_the_run_naming_instance_and_time(tmp_path, fmi3_
 
 
 def test_fmi3_parameter_error_stops_the_run_at_the_first_step(fmi3_dir, extracted):
-    system = load_system("paper-ideal", stop_time=1.0, fmu_dirs=[fmi3_dir], parameters={"trajectory.kind": 7})
+    """The FMU's own parameter check, for a host that does not validate (load_system refuses
+    kind = 7 by the modelDescription's max; set here behind its back)."""
+    system = load_system("paper-ideal", stop_time=1.0, fmu_dirs=[fmi3_dir])
+    system.instances["trajectory"].parameters["kind"] = 7
     with pytest.raises(SimulationError) as excinfo:
         run(system)
     err = excinfo.value

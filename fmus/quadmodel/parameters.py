@@ -120,3 +120,118 @@ SENSOR_NOISE_GROUPS = {
 def defaults(table: dict) -> dict:
     """Return ``{name: default}`` of a parameter table."""
     return {name: entry[0] for name, entry in table.items()}
+
+
+# --------------------------------------------------------------------------- parameter domains
+# Where each parameter is valid, as data: build_fmus.py writes min/max into every FMU's
+# modelDescription.xml (the FMI way of saying where a model is designed to operate), the
+# orchestrator checks every value against them before any FMU is instantiated, and
+# docs/reliability.md lists them. Every Real parameter must be finite (FMI min/max cannot say
+# that; the orchestrator refuses NaN and infinities for every Real). A strict bound (> 0) is
+# written to the XML as the next double after it (min="5e-324" for > 0), which is exact.
+
+class Domain:
+    """Valid values of one parameter: ``low`` / ``high`` (None: unbounded), strict or not.
+
+    ``low_strict``: the value must be > low (else >= low); ``high_strict`` likewise.
+    """
+
+    __slots__ = ("low", "high", "low_strict", "high_strict")
+
+    def __init__(self, low=None, high=None, low_strict=False, high_strict=False):
+        self.low, self.high, self.low_strict, self.high_strict = low, high, low_strict, high_strict
+
+    def __repr__(self):
+        return f"Domain({self.text()})"
+
+    def contains(self, value) -> bool:
+        """True if ``value`` lies in the domain (NaN never does)."""
+        if value != value:
+            return False
+        if self.low is not None and not (value > self.low if self.low_strict else value >= self.low):
+            return False
+        if self.high is not None and not (value < self.high if self.high_strict else value <= self.high):
+            return False
+        return True
+
+    def text(self) -> str:
+        """``"> 0"``, ``">= 0"``, ``"[1, 3]"``, ``"any finite value"``."""
+        def show(v):
+            return str(v) if isinstance(v, int) else f"{v:g}"
+
+        if self.low is None and self.high is None:
+            return "any finite value"
+        if self.high is None:
+            return f"{'>' if self.low_strict else '>='} {show(self.low)}"
+        if self.low is None:
+            return f"{'<' if self.high_strict else '<='} {show(self.high)}"
+        return (f"{'(' if self.low_strict else '['}{show(self.low)}, {show(self.high)}"
+                f"{')' if self.high_strict else ']'}")
+
+
+POSITIVE = Domain(0.0, low_strict=True)
+NON_NEGATIVE = Domain(0.0)
+FINITE = Domain()
+#: FMI 2.0 Integer / FMI 3.0 Int32: a C int
+INT32_MIN, INT32_MAX = -2**31, 2**31 - 1
+#: random.Random(seed) treats -n as n, so seeds are non-negative; Int32 bounds them above
+SEED_DOMAIN = Domain(0, INT32_MAX)
+
+PLANT_DOMAINS = {"m": POSITIVE, "l": POSITIVE, "Ixx": POSITIVE, "Iyy": POSITIVE, "Izz": POSITIVE,
+                 "kappa": POSITIVE, "g": NON_NEGATIVE}
+#: the Quadrotor's initial state x0 .. wz0 (any finite value)
+PLANT_INITIAL_DOMAINS = {name + "0": FINITE for name in STATE_NAMES}
+CONTROLLER_DOMAINS = {"eps1": POSITIVE, "eps2": POSITIVE}
+for _name in CONTROLLER:
+    if _name.startswith("Kpw_"):
+        CONTROLLER_DOMAINS[_name] = POSITIVE     # y1 uses Kpw^-1 Kiw
+    elif _name[:1] == "K":
+        CONTROLLER_DOMAINS[_name] = NON_NEGATIVE
+CONTROLLER_DOMAINS.update(PLANT_DOMAINS)
+TRAJECTORY_DOMAINS = {name: FINITE for name in TRAJECTORY}
+TRAJECTORY_DOMAINS.update(kind=Domain(min(TRAJECTORY_KINDS), max(TRAJECTORY_KINDS)), sigma_o=POSITIVE,
+                          zr0=POSITIVE, helix_radius=NON_NEGATIVE, yaw_tau1=POSITIVE, yaw_tau2=POSITIVE)
+SATURATION_DOMAINS = {"f_min": FINITE, "f_max": FINITE}
+ACTUATOR_LAG_DOMAINS = {"a": POSITIVE, "f_start": FINITE}
+WIND_DOMAINS = {"amplitude": NON_NEGATIVE, "period": POSITIVE}
+SENSOR_DOMAINS = {"noise_p": NON_NEGATIVE, "noise_v": NON_NEGATIVE, "noise_eta": NON_NEGATIVE,
+                  "noise_w": NON_NEGATIVE, "sample_rate": POSITIVE, "seed": SEED_DOMAIN}
+
+#: FMU name (modelIdentifier) -> {parameter: Domain}; every parameter of every FMU is listed
+DOMAINS = {
+    "Quadrotor": {**PLANT_DOMAINS, **PLANT_INITIAL_DOMAINS},
+    "Controller": CONTROLLER_DOMAINS,
+    "Trajectory": TRAJECTORY_DOMAINS,
+    "Saturation": SATURATION_DOMAINS,
+    "ActuatorLag": ACTUATOR_LAG_DOMAINS,
+    "Wind": WIND_DOMAINS,
+    "Sensor": SENSOR_DOMAINS,
+}
+
+#: FMU name -> relations between its parameters, ``(left, operator, right)`` with operator
+#: "<" or "<="; checked by the orchestrator (and by the FMU itself)
+RELATIONS = {
+    "Saturation": (("f_min", "<=", "f_max"),),
+}
+
+
+def relation_holds(left: float, operator: str, right: float) -> bool:
+    """``left operator right`` for the operators of RELATIONS."""
+    if operator == "<":
+        return left < right
+    if operator == "<=":
+        return left <= right
+    raise ValueError(f"unknown relation operator {operator!r}")
+
+
+def fmi_bounds(domain: Domain) -> tuple[float | None, float | None]:
+    """The FMI ``min`` and ``max`` of a domain (a strict bound: the next double inside)."""
+    import math
+
+    low = domain.low
+    if low is not None and domain.low_strict:
+        low = math.nextafter(float(low), math.inf)
+    high = domain.high
+    if high is not None and domain.high_strict:
+        high = math.nextafter(float(high), -math.inf)
+    return low, high

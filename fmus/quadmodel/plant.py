@@ -3,7 +3,7 @@
 State (12): ``[x, y, z, vx, vy, vz, phi, theta, psi, wx, wy, wz]``; input: the four
 rotor lift forces ``f1..f4`` [N]. Inertial frame z up, gravity ``-g e3``.
 """
-from math import cos, sin, tan
+from math import cos, isfinite, sin, tan
 
 from .parameters import PLANT, defaults
 
@@ -23,9 +23,12 @@ class Plant:
         self.set_parameters(**p)
 
     def set_parameters(self, m, l, Ixx, Iyy, Izz, kappa, g):
-        """Set the Table 1 parameters (SI units)."""
+        """Set the Table 1 parameters (SI units); ValueError names a parameter that is not finite."""
+        for name, value in (("m", m), ("l", l), ("Ixx", Ixx), ("Iyy", Iyy), ("Izz", Izz), ("kappa", kappa), ("g", g)):
+            if not isfinite(value):
+                raise ValueError(f"parameter {name} = {value} must be finite")
         if m <= 0 or Ixx <= 0 or Iyy <= 0 or Izz <= 0:
-            raise ValueError("mass and inertias must be positive")
+            raise ValueError(f"mass and inertias must be positive (m = {m}, Ixx = {Ixx}, Iyy = {Iyy}, Izz = {Izz})")
         self.m, self.l, self.Ixx, self.Iyy, self.Izz, self.kappa, self.g = m, l, Ixx, Iyy, Izz, kappa, g
 
     def thrust_and_torques(self, f1: float, f2: float, f3: float, f4: float) -> tuple:

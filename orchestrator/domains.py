@@ -1,0 +1,155 @@
+"""Parameter domains: every value a scenario sets, checked before any FMU is instantiated.
+
+Three sources, checked in this order for every parameter and input start value an instance
+is given (``System`` validation, ``system.load_system``):
+
+- the variable's type range: a Real must be finite (NaN and infinities are refused; FMI
+  cannot declare that, and a non-finite parameter would only surface as ``null`` in
+  metrics.json), an FMI 2.0 Integer / FMI 3.0 Int32 must fit a C int (the value would
+  otherwise be wrapped modulo 2^32 on its way into the FMU);
+- the FMI ``min`` / ``max`` attributes of the modelDescription (of the variable, else of its
+  declared type), for any FMU, the project's and foreign ones alike;
+- for the project's own FMUs (``generationTool`` "quadrotor-fmi ..."), the relations between
+  parameters declared next to the parameter tables (``quadmodel.parameters.RELATIONS``,
+  e.g. ``f_min <= f_max``), on the values the instance will start with (set or default).
+
+Every violation is one message naming the parameter, its value and the valid range; the
+caller attaches instance and file (``system.Problem``).
+"""
+from __future__ import annotations
+
+import importlib
+import math
+import sys
+from pathlib import Path
+from typing import Any, Iterator
+
+INT32_MIN, INT32_MAX = -2**31, 2**31 - 1
+INT64_MIN, INT64_MAX = -2**63, 2**63 - 1
+_TINY = math.nextafter(0.0, 1.0)       # the FMI min of a strict "> 0" bound (quadmodel.parameters.fmi_bounds)
+PROJECT_TOOL = "quadrotor-fmi"
+
+
+def _bound(text: Any) -> float | None:
+    """An FMI min/max attribute (text, as fmpy gives it) -> a number, or None if absent or unreadable."""
+    if text is None:
+        return None
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        return None
+    return value if not math.isnan(value) else None
+
+
+def bounds_of(model_variable) -> tuple[float | None, float | None]:
+    """``(min, max)`` of an fmpy ModelVariable: its own attributes, else its declared type's."""
+    low, high = _bound(getattr(model_variable, "min", None)), _bound(getattr(model_variable, "max", None))
+    declared = getattr(model_variable, "declaredType", None)
+    if declared is not None:
+        if low is None:
+            low = _bound(getattr(declared, "min", None))
+        if high is None:
+            high = _bound(getattr(declared, "max", None))
+    return low, high
+
+
+def _number(value: float) -> str:
+    if isinstance(value, float) and value.is_integer() and abs(value) < 1e15:
+        return str(int(value))
+    return f"{value:.10g}"
+
+
+def range_text(low: float | None, high: float | None) -> str:
+    """``(5e-324, None)`` -> ``"> 0"``; ``(0, 3)`` -> ``"in [0, 3]"``; ``(None, None)`` -> ``""``."""
+    if low is not None and low == _TINY:
+        lower = "> 0"
+    elif low is not None:
+        lower = f">= {_number(low)}"
+    else:
+        lower = None
+    if high is not None and high == -_TINY:
+        upper = "< 0"
+    elif high is not None:
+        upper = f"<= {_number(high)}"
+    else:
+        upper = None
+    if lower and upper:
+        if lower.startswith(">=") and upper.startswith("<="):
+            return f"in [{_number(low)}, {_number(high)}]"
+        return f"{lower} and {upper}"
+    return lower or upper or ""
+
+
+def _type_range(kind: str, fmi_version: str) -> tuple[int, int] | None:
+    if kind == "Integer":
+        return INT32_MIN, INT32_MAX
+    if kind == "Enumeration":
+        return (INT64_MIN, INT64_MAX) if fmi_version.startswith("3.") else (INT32_MIN, INT32_MAX)
+    return None
+
+
+def check_value(variable, value: Any, fmi_version: str = "2.0") -> str | None:
+    """The problem with setting ``variable`` (system.Variable, with its FMI ``min`` / ``max``) to
+    the converted ``value``, or None. ``fmi_version``: the FMU's (sizes its Enumeration)."""
+    kind = variable.type
+    if kind == "Real":
+        if not math.isfinite(value):
+            return f"{variable.name} = {value!r}: must be a finite number"
+    type_range = _type_range(kind, fmi_version)
+    if type_range is not None and not type_range[0] <= value <= type_range[1]:
+        width = "64" if type_range[1] == INT64_MAX else "32"
+        return (f"{variable.name} = {value!r} does not fit the FMU's {width}-bit {kind} "
+                f"(range [{type_range[0]}, {type_range[1]}])")
+    if kind not in ("Real", "Integer", "Enumeration"):
+        return None
+    low, high = variable.min, variable.max
+    if (low is not None and value < low) or (high is not None and value > high):
+        unit = f" {variable.unit}" if variable.unit else ""
+        return (f"{variable.name} = {value!r}{unit} is out of range: must be {range_text(low, high)}"
+                f" (modelDescription min/max)")
+    return None
+
+
+def _parameters_module():
+    """``quadmodel.parameters`` (fmus/quadmodel of the checkout if the package is not installed)."""
+    try:
+        return importlib.import_module("quadmodel.parameters")
+    except ModuleNotFoundError:
+        folder = Path(__file__).resolve().parents[1] / "fmus"
+        if not (folder / "quadmodel" / "parameters.py").is_file():
+            return None
+        if str(folder) not in sys.path:
+            sys.path.append(str(folder))
+        return importlib.import_module("quadmodel.parameters")
+
+
+def is_project_fmu(model_description) -> bool:
+    """True for an FMU built by this project's build_fmus.py."""
+    return (getattr(model_description, "generationTool", None) or "").startswith(PROJECT_TOOL)
+
+
+def relation_problems(instance) -> Iterator[tuple[str, str]]:
+    """``(variable, message)`` for every relation of ``quadmodel.parameters.RELATIONS`` that the
+    start values of ``instance`` (system.Instance; set or default) break. Project FMUs only."""
+    md = instance.model_description
+    if not is_project_fmu(md):
+        return
+    parameters = _parameters_module()
+    if parameters is None:
+        return
+    relations = parameters.RELATIONS.get(md.coSimulation.modelIdentifier, ())
+    for left, operator, right in relations:
+        if left not in instance.variables or right not in instance.variables:
+            continue
+        values = []
+        for name in (left, right):
+            value = instance.parameters.get(name, instance.variables[name].start)
+            try:
+                values.append(float(value))
+            except (TypeError, ValueError):
+                break
+        else:
+            if not parameters.relation_holds(values[0], operator, values[1]):
+                culprit = left if left in instance.parameters else right
+                yield culprit, (f"{left} = {values[0]!r} and {right} = {values[1]!r} break the relation "
+                                f"{left} {operator} {right}")
