@@ -986,6 +986,15 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _check_out(out: Path | None) -> None:
+    """BuildError if ``--out`` (or a folder above it) is a file."""
+    if out is None:
+        return
+    for folder in (out, *out.parents):
+        if folder.exists() and not folder.is_dir():
+            raise BuildError(f"--out {out}: {folder} is a file, not a folder")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line entry point; returns the exit status (2: bad arguments, 1: build failed)."""
     parser = _parser()
@@ -997,6 +1006,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         _check_fmi(args.fmi)
         _select(args.only, require_sources=False)
+        _check_out(args.out)
     except BuildError as error:
         parser.error(str(error))
     if args.validate:
@@ -1014,6 +1024,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {error}", file=sys.stderr)
         if error.__cause__ is not None:
             traceback.print_exception(error.__cause__, file=sys.stderr)
+        return 1
+    except OSError as error:
+        print(f"error: cannot write the FMUs: {error.strerror or error}"
+              + (f" ({error.filename})" if error.filename else ""), file=sys.stderr)
         return 1
     status = 0
     for path in built:

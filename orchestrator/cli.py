@@ -8,7 +8,9 @@ message and exit non-zero, without a traceback; the results recorded up to a fai
 still written.
 
 Exit status: 0 done, 1 the simulation failed (or nothing to plot), 2 bad configuration or
-usage, 130 interrupted.
+usage (an unusable output folder included), 128 + the signal number when stopped by a signal:
+130 SIGINT (Ctrl-C), 143 SIGTERM, 129 SIGHUP (see docs/reliability.md). ``--debug`` shows
+the traceback of an unexpected error, which is otherwise one line.
 """
 from __future__ import annotations
 
@@ -16,9 +18,12 @@ import argparse
 import importlib
 import importlib.util
 import logging
+import signal
 import sys
 from pathlib import Path
 
+from . import signals
+from .preflight import OutputError, check_output_dir
 from .system import REPO_ROOT, ConfigurationError, default_fmu_dirs, load_system, shipped_scenarios
 
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -134,13 +139,31 @@ def _add_seed_options(p: argparse.ArgumentParser, required: bool) -> None:
                    help="first seed; the seeds are S, S+1, ..., S+N-1 (default: 1)")
 
 
+def _add_global_options(p: argparse.ArgumentParser, default) -> None:
+    """-v, -q and --debug: before the command (defaults) or after it (SUPPRESS: only if given)."""
+    p.add_argument("-v", "--verbose", action="count", default=0 if default else argparse.SUPPRESS,
+                   help="more log output (-vv: FMU debug messages)")
+    p.add_argument("-q", "--quiet", action="store_true", default=False if default else argparse.SUPPRESS,
+                   help="no progress bars, errors only")
+    p.add_argument("--debug", action="store_true", default=False if default else argparse.SUPPRESS,
+                   help="show the traceback of an unexpected error (otherwise one line)")
+
+
+class _Subcommands(argparse._SubParsersAction):
+    """Every subcommand also takes -v, -q and --debug (after the command name)."""
+
+    def add_parser(self, name, **kwargs):
+        parser = super().add_parser(name, **kwargs)
+        _add_global_options(parser, default=False)
+        return parser
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m orchestrator",
         description="Co-simulation of the quadrotor FMUs: run scenarios, sweep parameters, plot results.")
-    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv: FMU debug messages)")
-    parser.add_argument("-q", "--quiet", action="store_true", help="no progress bars, errors only")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    _add_global_options(parser, default=True)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, action=_Subcommands)
 
     p = sub.add_parser("run", help="run one scenario",
                        description="Run one scenario and write results.csv (or results.parquet, "
@@ -154,6 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--live", action="store_true",
                    help="show the flight while it runs (implies --realtime): a matplotlib window where a "
                         "display is available, else a status line in the terminal")
+    p.add_argument("--isolate", action="store_true",
+                   help="fly in a child process, so that an FMU that crashes (segfault) ends in an error "
+                        "message instead of taking this process down (the results it recorded are then lost)")
     p.set_defaults(handler=cmd_run)
 
     p = sub.add_parser("sweep", help="run a scenario over a parameter grid",
@@ -170,6 +196,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run the monolithic reference (see 'reference') at each point instead of the "
                         "co-simulation; ideal scenarios only")
     _add_executor_options(p)
+    p.add_argument("--resume", action="store_true",
+                   help="complete an interrupted sweep in --out: points whose folder holds a finished run "
+                        "(metrics.json status completed or failed, same parameters) are not run again")
+    p.add_argument("--isolate", action="store_true",
+                   help="run every point in its own child process even with --workers 1 (with 2 or more "
+                        "workers they always are)")
     _add_seed_options(p, required=False)
     p.set_defaults(handler=cmd_sweep)
 
@@ -286,14 +318,20 @@ def main(argv: list[str] | None = None) -> int:
     level = logging.ERROR if args.quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s: %(message)s")
     _model_package_importable()
-    try:
-        return args.handler(args)
-    except ConfigurationError as exc:
-        _error(str(exc))
-        return EXIT_CONFIG
-    except KeyboardInterrupt:
-        _error("interrupted")
-        return EXIT_INTERRUPTED
+    with signals.handled():
+        try:
+            return args.handler(args)
+        except (ConfigurationError, OutputError) as exc:
+            _error(str(exc))
+            return EXIT_CONFIG
+        except KeyboardInterrupt as exc:     # SIGINT, SIGTERM, SIGHUP (signals.Interrupted)
+            _error(f"interrupted by {signals.signal_name(exc)}")
+            return signals.exit_code(exc)
+        except Exception as exc:
+            if args.debug:
+                raise
+            _error(f"{args.command} failed: {type(exc).__name__}: {exc} (--debug shows the traceback)")
+            return EXIT_FAILED
 
 
 # --------------------------------------------------------------------------- helpers
@@ -437,7 +475,9 @@ def cmd_run(args) -> int:
 
     fmu_dirs = _fmu_dirs(args)
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_dirs, **_experiment(args))
-    out = args.out or RUNS_DIR / system.name
+    out = check_output_dir(args.out or RUNS_DIR / system.name)
+    if args.isolate:
+        return _run_isolated(args, system, out)
     exp = system.experiment
     on_step, pacer, view = _pacing(args, system)
     bar = _progress_bar(exp.stop_time - exp.start_time, args.quiet or getattr(view, "terminal", False),
@@ -446,6 +486,7 @@ def cmd_run(args) -> int:
                                    "[{elapsed}<{remaining}]")
 
     def progress(t: float) -> None:
+        signals.raise_pending()
         bar.update(t - exp.start_time - bar.n)
 
     try:
@@ -462,11 +503,11 @@ def cmd_run(args) -> int:
         figures = _plot(out, args.format) if not args.no_plot and len(exc.results.time) > 1 else None
         _error(describe_failure(exc.results, scenario=system.name, out_dir=out, figures=figures))
         return EXIT_FAILED
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         bar.close()
         _finish_pacing(out, pacer, view, args.quiet)
-        _error(f"interrupted; results so far written to {out}/")
-        return EXIT_INTERRUPTED
+        _error(f"interrupted by {signals.signal_name(exc)}; results so far written to {out}/")
+        return signals.exit_code(exc)
     except OSError as exc:
         bar.close()
         if view is not None:
@@ -477,6 +518,11 @@ def cmd_run(args) -> int:
     _finish_pacing(out, pacer, view, args.quiet)
     if not args.no_plot:
         _plot(out, args.format)
+    _summary_line(args, system, results, out)
+    return EXIT_OK
+
+
+def _summary_line(args, system, results, out) -> None:
     m = results.metrics
     speed = m.get("sim_seconds_per_wall_second")
     line = (f"{system.name}: {m['simulated_time_s']:g} s simulated in {m['wall_time_s']:.3g} s"
@@ -485,15 +531,53 @@ def cmd_run(args) -> int:
               if isinstance(m.get(key), (int, float))]
     if not args.quiet:
         print(line + (", " + ", ".join(extras) if extras else "") + f"; results in {out}/")
+
+
+def _run_isolated(args, system, out: Path) -> int:
+    """``run --isolate``: the flight in a child process (``isolation.run_in_child``)."""
+    from .isolation import ChildDied, run_in_child
+    from .master import SimulationError
+
+    try:
+        results = run_in_child(system, out)
+    except KeyboardInterrupt as exc:      # passed on to the child, which wrote its results so far
+        _error(f"interrupted by {signals.signal_name(exc)}; results so far written to {out}/")
+        return signals.exit_code(exc)
+    except ChildDied as exc:
+        _error(f"{system.name}: {exc}")
+        return EXIT_FAILED
+    except SimulationError as exc:
+        from .failure import describe_failure
+
+        if exc.results is None:
+            _error(f"simulation stopped: {exc}")
+            return EXIT_FAILED
+        figures = _plot(out, args.format) if not args.no_plot and len(exc.results.time) > 1 else None
+        _error(describe_failure(exc.results, scenario=system.name, out_dir=out, figures=figures))
+        return EXIT_FAILED
+    if results.metrics.get("status") == "interrupted":      # the child alone got the signal
+        name = results.metrics.get("signal", "SIGINT")
+        _error(f"the flight was interrupted by {name}; results so far written to {out}/")
+        return 128 + int(getattr(signal, name, signal.SIGINT))
+    if not args.no_plot:
+        _plot(out, args.format)
+    _summary_line(args, system, results, out)
     return EXIT_OK
+
+
+def _check_tolerance(name: str, value: float) -> None:
+    if not (value > 0 and value < 1 and value == value):
+        raise ConfigurationError(f"{name} must be a number in (0, 1), got {value}")
 
 
 def cmd_reference(args) -> int:
     from .reference import run_reference
     from .store import use_format
 
+    _check_tolerance("--rtol", args.rtol)
+    _check_tolerance("--atol", args.atol)
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=_fmu_dirs(args), **_experiment(args))
-    out = args.out or RUNS_DIR / f"{system.name}-reference"
+    out = check_output_dir(args.out or RUNS_DIR / f"{system.name}-reference")
     exp = system.experiment
     bar = _progress_bar(exp.stop_time - exp.start_time, args.quiet, unit="s", desc=f"{system.name} (reference)",
                         bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]")
@@ -501,6 +585,10 @@ def cmd_reference(args) -> int:
         with use_format(args.results_format or "csv"):
             results = run_reference(system, out, rtol=args.rtol, atol=args.atol,
                                     progress=lambda t: bar.update(t - exp.start_time - bar.n))
+    except KeyboardInterrupt as exc:
+        bar.close()
+        _error(f"interrupted by {signals.signal_name(exc)}")
+        return signals.exit_code(exc)
     except OSError as exc:
         bar.close()
         _error(f"cannot write the results to {out}: {exc.strerror or exc}")
@@ -526,7 +614,7 @@ def cmd_sweep(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
     name = Path(args.scenario).stem
-    out = args.out or RUNS_DIR / name
+    out = check_output_dir(args.out or RUNS_DIR / name)
     bar = _progress_bar(None, args.quiet, unit="run", desc=name)
     failures = []
 
@@ -547,12 +635,13 @@ def cmd_sweep(args) -> int:
     try:
         rows = run_sweep(args.scenario, grid, out_dir=out, workers=args.workers, parameters=args.overrides,
                          fmu_dirs=fmu_dirs, seeds=args.seeds, seed_start=args.seed_start,
-                         reference=args.reference, on_start=start, progress=progress, **_executor(args),
-                         **_sweep_experiment(args))
-    except KeyboardInterrupt:
+                         reference=args.reference, on_start=start, progress=progress, resume=args.resume,
+                         isolate=args.isolate, **_executor(args), **_sweep_experiment(args))
+    except KeyboardInterrupt as exc:
         bar.close()
-        _error(f"interrupted; finished points and the summary so far written to {out}/")
-        return EXIT_INTERRUPTED
+        _error(f"interrupted by {signals.signal_name(exc)}; finished points and the summary so far written to "
+               f"{out}/ (complete it with --resume)")
+        return signals.exit_code(exc)
     finally:
         bar.close()
     if not args.no_plot:
@@ -577,7 +666,7 @@ def cmd_robustness(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
     name = Path(args.scenario).stem
-    out = args.out or RUNS_DIR / f"robustness-{name}"
+    out = check_output_dir(args.out or RUNS_DIR / f"robustness-{name}")
     bar = _progress_bar(None, args.quiet, unit="run", desc=f"robustness {name}")
     experiment = dict(stop_time=args.stop_time, step=args.step, algorithm=args.algorithm)
     if args.output_interval is not None:
@@ -588,10 +677,10 @@ def cmd_robustness(args) -> int:
                                 fmu_dirs=fmu_dirs, fmt=None if args.no_plot else args.format,
                                 on_start=lambda n: bar.reset(total=n), progress=lambda row: bar.update(1),
                                 **_executor(args), **experiment)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         bar.close()
-        _error(f"interrupted; finished runs written to {out}/")
-        return EXIT_INTERRUPTED
+        _error(f"interrupted by {signals.signal_name(exc)}; finished runs written to {out}/")
+        return signals.exit_code(exc)
     finally:
         bar.close()
     if not args.quiet:
@@ -719,6 +808,8 @@ def cmd_cross_check(args) -> int:
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=_fmu_dirs(args),
                          stop_time=args.stop_time, step=args.step, algorithm="jacobi",
                          output_interval=args.output_interval)
+    if args.keep is not None:
+        check_output_dir(args.keep, "--keep")
     tools = TOOLS if args.tool == "all" else (args.tool,)
     status = EXIT_OK
     for tool in tools:

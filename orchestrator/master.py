@@ -551,9 +551,11 @@ def run(system: System, *, out_dir: str | Path | None = None,
         # the same facts as the exception, structured, for sweeps and reports read from metrics.json
         results.metrics["failure"] = {"instance": exc.instance, "call": exc.call, "time_s": exc.time,
                                       "status": exc.status, "fmu_message": exc.fmu_message}
-    except KeyboardInterrupt as exc:
+    except KeyboardInterrupt as exc:     # Ctrl-C, or SIGTERM / SIGHUP as signals.Interrupted
         error = exc
-        results = master.results("interrupted", "interrupted by the user")
+        name = getattr(exc, "signal_name", "SIGINT")
+        results = master.results("interrupted", f"interrupted by {name}")
+        results.metrics["signal"] = name
     results.metrics["wall_time_s"] = _time.perf_counter() - wall0
     add_domain_metrics(results, system)
     if out_dir is not None:

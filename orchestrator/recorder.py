@@ -17,6 +17,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .atomic import open_atomic
+
 log = logging.getLogger(__name__)
 
 
@@ -76,7 +78,7 @@ class Results:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         write_results(out, self.time, self.columns, self.data, results_format)
-        with open(out / "metrics.json", "w") as f:
+        with open_atomic(out / "metrics.json", "w") as f:  # last, atomically
             json.dump(_jsonable(self.metrics), f, indent=2)
             f.write("\n")
         return out
@@ -84,7 +86,8 @@ class Results:
     def write_csv(self, path: str | Path) -> None:
         """Write the table as CSV to ``path`` (any file name)."""
         table = np.column_stack([self.time, self.data]) if len(self.time) else np.zeros((0, 1 + len(self.columns)))
-        np.savetxt(path, table, delimiter=",", fmt="%.17g", header=",".join(["time"] + self.columns), comments="")
+        with open_atomic(path, "w") as f:
+            np.savetxt(f, table, delimiter=",", fmt="%.17g", header=",".join(["time"] + self.columns), comments="")
 
     @classmethod
     def read(cls, run_dir: str | Path) -> "Results":

@@ -24,23 +24,22 @@ import itertools
 import json
 import logging
 import math
-import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
+from .atomic import open_atomic, write_text
 from .executors import check_executor, run_on_dask
 from .failure import breakdown
 from .recorder import _jsonable
-from .store import check_format, use_format, write_table
+from .store import check_format, results_file, use_format, write_table
 from .system import ConfigurationError, Problem, load_system, parse_assignment
 
 log = logging.getLogger(__name__)
 
-_SUMMARY_SKIP = {"parameters", "step_order", "notes", "error", "status", "scenario", "metrics_errors"}
+_SUMMARY_SKIP = {"retried_after", "parameters", "step_order", "notes", "error", "status", "scenario", "metrics_errors"}
 SEED_PARAMETER = "sensor.seed"
 # metrics summarised over the seeds of a group: (key, label, unit)
 STATISTICS_METRICS = (
@@ -136,7 +135,8 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
               results_format: str = "parquet", executor: str = "process", scheduler: str | None = None,
               on_start: Callable[[int], None] | None = None,
               progress: Callable[[dict], None] | None = None,
-              control: Mapping[str, Any] | None = None) -> list[dict]:
+              control: Mapping[str, Any] | None = None,
+              resume: bool = False, isolate: bool = False) -> list[dict]:
     """Run every point of ``grid`` (default: the scenario's ``[sweep] grid``; keys given here
     replace or extend it), once per case of the scenario's ``[sweep] cases`` if it has any, and
     return one summary row per run, in case and grid order.
@@ -159,6 +159,10 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
                  (for axes that move together); the scenario's grid is then not used
     on_start     called with the number of runs once they are validated
     progress     called with each finished row (e.g. to advance a progress bar)
+    resume       keep the points of ``out_dir`` that already hold a finished run of the same
+                 parameters and experiment (``finished_row``), run only the others
+    isolate      run every point in a child process even with one worker (with two or more
+                 they always are, see ``execute``)
 
     Every point is validated before the first one runs (ConfigurationError lists all problems).
     """
@@ -202,11 +206,13 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
                                              " --seeds N or a [sweep] grid in the scenario", base.file))
         points = [{}]
     problems = []
+    expected = []       # the parameter values and experiment of every run, to recognise it on --resume
     for case_parameters in cases.values():
         for point in points:
             try:
-                load_system(base.file, parameters={**case_parameters, **parameters, **point},
-                            fmu_dirs=fmu_dirs, **experiment)
+                system = load_system(base.file, parameters={**case_parameters, **parameters, **point},
+                                     fmu_dirs=fmu_dirs, **experiment)
+                expected.append(_run_identity(system))
             except ConfigurationError as exc:
                 problems += [p for p in exc.problems if p not in problems]
     if problems:
@@ -229,33 +235,34 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
     if on_start:
         on_start(len(tasks))
     rows: list[dict] = []
-    workers = max(1, min(workers or os.cpu_count() or 1, len(tasks)))
-    try:
-        if check_executor(executor) == "dask":
-            for row in run_on_dask(tasks, base, workers=workers, scheduler=scheduler):
+    todo = tasks
+    if resume:
+        todo = []
+        for task, identity in zip(tasks, expected):
+            row = finished_row(task, identity)
+            if row is None:
+                todo.append(task)
+            else:
                 rows.append(row)
                 if progress:
                     progress(row)
-        elif workers == 1:
-            for task in tasks:
-                rows.append(_run_point(task))
-                if progress:
-                    progress(rows[-1])
+        log.info("resume: %d of %d runs already finished in %s", len(rows), len(tasks), out)
+    workers = max(1, min(workers or os.cpu_count() or 1, max(1, len(todo))))
+
+    def finished(row: dict) -> None:
+        rows.append(row)
+        if progress:
+            progress(row)
+
+    try:
+        if check_executor(executor) == "dask":
+            for row in run_on_dask(todo, base, workers=workers, scheduler=scheduler):
+                finished(row)
         else:
-            # spawn: workers start clean, without this process's threads or loaded libraries
-            context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-                futures = [pool.submit(_run_point, task) for task in tasks]
-                try:
-                    for future in as_completed(futures):
-                        rows.append(future.result())
-                        if progress:
-                            progress(rows[-1])
-                except BaseException:
-                    for future in futures:
-                        future.cancel()
-                    raise
+            execute(todo, workers, finished, isolate=isolate)
     finally:
+        done = {r["index"] for r in rows}
+        rows += [_missing_row(task) for task in tasks if task["index"] not in done]
         rows.sort(key=lambda r: r["index"])
         if base.sweep_cases:
             for case, case_parameters in base.sweep_cases.items():
@@ -264,6 +271,95 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
                               case_parameters=case_parameters)
         write_summary(out, base.name, full_grid, rows, cases=base.sweep_cases or None)
     return rows
+
+
+def execute(tasks: list[dict], workers: int, finished: Callable[[dict], None], isolate: bool = False) -> None:
+    """Run the tasks, calling ``finished(row)`` for each as it ends (in any order).
+
+    One worker and not ``isolate``: in this process, one after another. Otherwise each task in
+    its own child process (``pool.run_tasks``), ``workers`` at a time: a child that dies
+    (killed, segfault) fails only its point, which is run once more and then reported with
+    status "crashed"; on an interrupt the queued points are dropped and the running ones
+    stopped (their rows say "interrupted").
+    """
+    if workers == 1 and not isolate:
+        for task in tasks:
+            finished(_run_point(task))
+        return
+    from .pool import Crash, Raised, run_tasks
+
+    retried: dict[int, str] = {}
+
+    def on_result(index: int, answer) -> None:
+        task = tasks[index]
+        if isinstance(answer, Crash):
+            again = " (also when run again)" if answer.attempts > 1 else ""
+            answer = _task_row(task, status="crashed", error=f"{answer.description}{again}")
+        elif isinstance(answer, Raised):
+            status = "interrupted" if answer.kind == "interrupted" else "error"
+            answer = _task_row(task, status=status, error=f"{answer.kind}: {answer.message}"
+                               if status == "error" else answer.message)
+        if index in retried:
+            answer["retried_after"] = retried[index]     # the first attempt's end
+        finished(answer)
+
+    def on_retry(index: int, crash) -> None:
+        retried[index] = crash.description
+        log.warning("%s: %s; running it again", tasks[index]["folder"], crash.description)
+
+    run_tasks(_run_point, tasks, workers=workers, retries=1, on_result=on_result, on_retry=on_retry)
+
+
+def _task_row(task: dict, *, status: str, error: str | None, metrics: dict | None = None) -> dict:
+    row = {"index": task["index"], "folder": task["folder"], "parameters": task["point"]}
+    if task.get("case") is not None:
+        row["case"] = task["case"]
+    row.update(status=status, error=error, metrics=metrics or {})
+    return row
+
+
+def _missing_row(task: dict) -> dict:
+    """The row of a point without an answer when the sweep was interrupted: "interrupted" if its
+    folder holds the results of a run stopped part-way, else "not run"."""
+    try:
+        metrics = json.loads((Path(task["out_dir"]) / "metrics.json").read_text())
+    except (OSError, ValueError):
+        metrics = None
+    if isinstance(metrics, dict) and metrics.get("status") == "interrupted":
+        return _task_row(task, status="interrupted", error=metrics.get("error"))
+    return _task_row(task, status="not run", error="the sweep was interrupted before this point ran")
+
+
+def _run_identity(system) -> dict:
+    """What makes two runs the same run: parameter values and experiment, as metrics.json stores them."""
+    exp = system.experiment
+    return _jsonable({"parameters": system.parameter_values, "start_time_s": exp.start_time,
+                      "stop_time_s": exp.stop_time, "step_s": exp.step})
+
+
+def finished_row(task: dict, identity: Mapping[str, Any]) -> dict | None:
+    """The summary row of a point whose folder already holds a finished run (``--resume``), or None.
+
+    Finished: metrics.json (written last, atomically) says "completed" or "failed" (an FMU
+    failure, not an interruption), and its parameter values, start, stop time and step are
+    those of this point (``identity``); its results file (csv or parquet) is there.
+    """
+    folder = Path(task["out_dir"])
+    try:
+        metrics = json.loads((folder / "metrics.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(metrics, dict) or metrics.get("status") not in ("completed", "failed") \
+            or results_file(folder) is None:
+        return None
+    if any(metrics.get(key) != value for key, value in identity.items()):
+        log.warning("%s: holds a run of other parameters or experiment; running it again", task["folder"])
+        return None
+    if metrics["status"] == "completed":
+        return _task_row(task, status="completed", error=None, metrics=metrics)
+    row = _task_row(task, status="failed", error=metrics.get("error"), metrics=metrics)
+    row["breakdown"] = breakdown(metrics)
+    return row
 
 
 def _group_key(row: dict) -> tuple:
@@ -360,7 +456,7 @@ def _write_statistics_csv(path: Path, statistics: list[dict]) -> None:
     metric_keys = sorted({k for s in statistics for k in s["metrics"]},
                          key=lambda k: [m for m, _, _ in STATISTICS_METRICS].index(k)
                          if k in [m for m, _, _ in STATISTICS_METRICS] else 99)
-    with open(path, "w", newline="") as f:
+    with open_atomic(path, "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["case", *names, "runs", "completed", "breakdown_time_median",
                          *[f"{k}_{s}" for k in metric_keys for s in ("n", "mean", "std", "min", "max")]])
@@ -388,7 +484,7 @@ def _write_decay_table(out: Path, grid: Mapping[str, list], rows: list[dict]) ->
     failed = [f"- {row['folder']}: {row['error']}" for row in rows if row["status"] != "completed"]
     text = decay_table(table) + ("\nRuns that did not complete (their cells are empty):\n\n"
                                  + "\n".join(failed) + "\n" if failed else "")
-    (out / "decay_table.md").write_text(text)
+    write_text(out / "decay_table.md", text)
 
 
 def write_summary(out: Path, scenario: str, grid: Mapping[str, list], rows: list[dict], *,
@@ -405,10 +501,14 @@ def write_summary(out: Path, scenario: str, grid: Mapping[str, list], rows: list
     if cases:
         summary["cases"] = {k: dict(v) for k, v in cases.items()}
     summary["points"] = rows
+    unfinished = [row["folder"] for row in rows if row["status"] in ("not run", "interrupted")]
+    summary["complete"] = not unfinished
+    if unfinished:
+        summary["unfinished"] = unfinished      # run them with --resume
     if SEED_PARAMETER in grid:
         summary["statistics"] = seed_statistics(rows)
         _write_statistics_csv(out / "statistics.csv", summary["statistics"])
-    with open(out / "summary.json", "w") as f:
+    with open_atomic(out / "summary.json", "w") as f:
         json.dump(_jsonable(summary), f, indent=2)
         f.write("\n")
     metric_keys: list[str] = []

@@ -61,6 +61,7 @@ from typing import Any, Iterable, Mapping
 from fmpy import read_model_description
 
 from . import domains
+from .preflight import recording_problem
 
 log = logging.getLogger(__name__)
 
@@ -303,6 +304,9 @@ def _read_toml(path: Path) -> dict:
             return tomllib.load(f)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigurationError(f"invalid TOML: {exc}", path) from None
+    except UnicodeDecodeError:
+        raise ConfigurationError("not a scenario: the file is not UTF-8 text (a TOML file, an .ssp or an .ssd)",
+                                 path) from None
     except OSError as exc:
         raise ConfigurationError(f"cannot read scenario: {exc.strerror}", path) from None
 
@@ -735,6 +739,14 @@ def load_system(scenario: str | os.PathLike, *,
                         problem(f"its communication step ({period:g} s) does not divide its sample period "
                                 f"(sample_rate = {rate:g} Hz): stepping it there would miss sample instants",
                                 ri.name, "sample_rate", ri.file)
+    if experiment is not None and not problems:
+        columns = len(experiment.record) if experiment.record is not None else \
+            sum(len(i.real_outputs) for i in instances.values())
+        refusal, note = recording_problem(experiment.n_steps, experiment.steps_per_output, columns)
+        if refusal is not None:
+            problem(refusal)
+        elif note is not None:
+            log.warning("%s: %s", path.name, note)
 
     sweep = _check_sweep(raw.sweep.get("grid"), instances, known_names, problem)
     sweep_cases = _check_sweep_cases(raw.sweep.get("cases"), instances, known_names, problem)

@@ -1,0 +1,38 @@
+"""Files that are either complete or absent: written under a temporary name, then renamed.
+
+``os.replace`` is atomic on POSIX and Windows within one file system, so a reader (or a run
+that resumes) never sees a half-written results.csv, metrics.json or summary, whatever
+stopped the writer: a full disk, a signal, a crash. The temporary file sits in the target's
+folder (same file system) and is removed if writing fails; an older complete file of the
+same name stays in place until the new one is complete.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+from typing import IO, Iterator
+
+
+@contextlib.contextmanager
+def open_atomic(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator[IO]:
+    """``with open_atomic(path) as f: ...`` writes ``path`` atomically (text mode ``"w"`` or ``"wb"``)."""
+    target = Path(path)
+    fd, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, mode, **kwargs) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(temporary, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(temporary)
+        raise
+
+
+def write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` atomically."""
+    with open_atomic(path, "w") as f:
+        f.write(text)

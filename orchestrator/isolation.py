@@ -1,0 +1,55 @@
+"""One flight in a child process (``run --isolate``), so that a crash inside an FMU is an error message.
+
+A segfault in an FMU's binary kills the process it runs in; no check can rule it out for an
+FMU someone else built. ``run_in_child`` runs ``master.run`` in a child process
+(``pool.run_tasks``: spawn, its own process group, signals passed on, no orphan) and gives
+back what ``master.run`` would have: the Results (written into ``out_dir`` by the child), a
+SimulationError with its results, or :class:`ChildDied` when the process ended without an
+answer (the results it had recorded are then lost: they were in its memory).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from .pool import Crash, Raised, run_tasks
+from .recorder import Results
+
+
+class ChildDied(Exception):
+    """The child process of an isolated flight ended without an answer (killed or crashed)."""
+
+
+def _flight(task: tuple) -> tuple:
+    """In the child: run the flight; SimulationError is returned as its fields (it does not pickle)."""
+    from . import signals
+    from .master import SimulationError, run
+
+    system, out_dir = task
+    try:
+        return "completed", run(system, out_dir=out_dir, progress=lambda t: signals.raise_pending())
+    except SimulationError as exc:
+        return "failed", (exc.instance, exc.call, exc.time, exc.status, exc.fmu_message, exc.results)
+
+
+def run_in_child(system, out_dir: str | Path) -> Results:
+    """``master.run(system, out_dir=out_dir)`` in a child process (see the module docstring).
+
+    Returns the Results (``metrics["status"]`` "completed", or "interrupted" if the child was
+    stopped by a signal, read back from ``out_dir``); raises SimulationError as ``master.run``
+    does, or ChildDied.
+    """
+    from .master import SimulationError
+
+    answer = run_tasks(_flight, [(system, str(out_dir))], workers=1, retries=0)[0]
+    if isinstance(answer, Crash):
+        raise ChildDied(f"{answer.description} during the flight (an FMU crashed?); the results it had "
+                        f"recorded are lost")
+    if isinstance(answer, Raised):
+        if answer.kind == "interrupted" and (Path(out_dir) / "metrics.json").is_file():
+            return Results.read(out_dir)
+        raise ChildDied(f"the flight raised {answer.kind}: {answer.message}")
+    status, value = answer
+    if status == "completed":
+        return value
+    instance, call, time, fmi_status, message, results = value
+    raise SimulationError(instance, call, time, fmi_status, message, results)

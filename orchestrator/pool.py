@@ -1,0 +1,203 @@
+"""Tasks in child processes that may die: one fresh process per task, at most ``workers`` at a time.
+
+Unlike ``concurrent.futures.ProcessPoolExecutor``, whose pool breaks as a whole when one
+worker dies (``BrokenProcessPool``: every pending future fails), a child that is killed
+(SIGKILL, the out-of-memory killer) or crashes (a segfault inside an FMU) fails only its own
+task here. That task is run again up to ``retries`` times; after that it is reported as a
+:class:`Crash` naming how the process ended. The other tasks go on.
+
+Each child is started with the ``spawn`` method (a clean interpreter, without the parent's
+threads or loaded FMU libraries), in its own process group (so a terminal's Ctrl-C reaches
+only the parent, which decides), with :func:`orchestrator.signals.handled` (SIGINT, SIGTERM
+and SIGHUP end its run through the master's interrupt path, which writes the results so far)
+and with a watchdog thread that stops it (SIGTERM to itself) when its parent disappears, so
+no child outlives a parent that was killed.
+
+When the parent is interrupted (:class:`orchestrator.signals.Interrupted` or
+KeyboardInterrupt) while children run, the queued tasks are dropped, the signal is passed on
+to every running child, their answers are collected for ``STOP_GRACE_S`` seconds (a child
+that does not end by then is killed), and the interrupt is raised again.
+"""
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+from multiprocessing.connection import wait
+from typing import Any, Callable, Sequence
+
+from . import signals
+
+STOP_GRACE_S = 20.0
+_WATCHDOG_S = 0.5
+
+
+@dataclass(frozen=True)
+class Crash:
+    """A task whose process ended without an answer (``exitcode``: its exit status, -N for signal N)."""
+
+    description: str
+    exitcode: int | None
+    attempts: int = 1
+
+
+@dataclass(frozen=True)
+class Raised:
+    """A task whose function raised: ``kind`` ("interrupted" or the exception's class name) and text."""
+
+    kind: str
+    message: str
+
+
+def describe_exit(exitcode: int | None) -> str:
+    """``-9`` -> ``"the worker process was killed by SIGKILL"``, ``-11`` -> ``"... crashed (SIGSEGV)"``."""
+    if exitcode is None:
+        return "the worker process did not end"
+    if exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = f"signal {-exitcode}"
+        if name in ("SIGSEGV", "SIGBUS", "SIGILL", "SIGFPE", "SIGABRT"):
+            return f"the worker process crashed ({name})"
+        return f"the worker process was killed by {name}"
+    return f"the worker process exited with status {exitcode} without an answer"
+
+
+def _watchdog(parent: int) -> None:
+    while True:
+        time.sleep(_WATCHDOG_S)
+        if os.getppid() != parent:
+            os.kill(os.getpid(), signal.SIGTERM)
+            return
+
+
+def _child_main(function: Callable, task: Any, connection, parent: int) -> None:
+    if hasattr(os, "setpgrp"):
+        os.setpgrp()
+    threading.Thread(target=_watchdog, args=(parent,), daemon=True).start()
+    with signals.handled():
+        try:
+            answer = ("ok", function(task))
+        except KeyboardInterrupt as exc:
+            answer = ("raised", Raised("interrupted", f"interrupted by {signals.signal_name(exc)}"))
+        except BaseException as exc:      # noqa: BLE001 - reported to the parent, not lost
+            answer = ("raised", Raised(type(exc).__name__, str(exc)))
+        connection.send(answer)
+        connection.close()
+
+
+@dataclass
+class _Running:
+    process: Any
+    reader: Any
+    attempt: int
+
+
+def run_tasks(function: Callable[[Any], Any], tasks: Sequence[Any], *, workers: int, retries: int = 1,
+              on_result: Callable[[int, Any], None] | None = None,
+              on_retry: Callable[[int, Crash], None] | None = None) -> list:
+    """Run ``function(task)`` for every task in its own child process; return the answers in task order.
+
+    function    a module-level function (pickled to the child), its return value picklable
+    workers     children running at the same time (>= 1)
+    retries     how often a task whose process died is run again
+    on_result   called with (index, answer) as each task ends: the function's return value, a
+                :class:`Crash` or a :class:`Raised`
+    on_retry    called with (index, Crash) before a task is run again
+
+    On an interrupt of the parent: see the module docstring.
+    """
+    context = multiprocessing.get_context("spawn")
+    queue = deque((index, 1) for index in range(len(tasks)))
+    running: dict[int, _Running] = {}
+    answers: list = [None] * len(tasks)
+
+    def finish(index: int, answer) -> None:
+        answers[index] = answer
+        if on_result is not None:
+            on_result(index, answer)
+
+    def collect(index: int, job: _Running, final: bool) -> bool:
+        """Take the answer of a child that has one or has ended; False if it is still running."""
+        message = None
+        alive = job.process.exitcode is None      # first: an ended child's answer is in the pipe by now
+        if job.reader.poll():
+            try:
+                message = job.reader.recv()
+            except (EOFError, OSError):
+                message = None
+        elif alive:
+            return False
+        job.process.join(timeout=STOP_GRACE_S)
+        if job.process.exitcode is None:
+            job.process.kill()
+            job.process.join()
+        job.reader.close()
+        del running[index]
+        if message is not None:
+            finish(index, message[1])
+            return True
+        crash = Crash(describe_exit(job.process.exitcode), job.process.exitcode, job.attempt)
+        if job.attempt <= retries and not final:
+            if on_retry is not None:
+                on_retry(index, crash)
+            queue.appendleft((index, job.attempt + 1))
+        else:
+            finish(index, crash)
+        return True
+
+    try:
+        while queue or running:
+            with signals.deferred():           # a signal lands in wait(), never half-way through this
+                while queue and len(running) < max(1, workers):
+                    index, attempt = queue.popleft()
+                    reader, writer = context.Pipe(duplex=False)
+                    process = context.Process(target=_child_main, name=f"task-{index}",
+                                              args=(function, tasks[index], writer, os.getpid()))
+                    process.start()
+                    writer.close()
+                    running[index] = _Running(process, reader, attempt)
+            handles = [job.reader for job in running.values()] + [job.process.sentinel for job in running.values()]
+            wait(handles, timeout=1.0)
+            with signals.deferred():
+                for index, job in list(running.items()):
+                    collect(index, job, final=False)
+    except BaseException as exc:
+        queue.clear()
+        signum = getattr(exc, "signum", signal.SIGINT) if isinstance(exc, KeyboardInterrupt) else signal.SIGTERM
+        _stop(running, signum, lambda index, job: collect(index, job, final=True))
+        raise
+    return answers
+
+
+def _stop(running: dict, signum: int, collect: Callable) -> None:
+    """Pass ``signum`` on to every running child and collect their answers (kill after STOP_GRACE_S)."""
+    for job in running.values():
+        if job.process.exitcode is None:
+            try:
+                os.kill(job.process.pid, signum)
+            except OSError:
+                pass
+    deadline = time.monotonic() + STOP_GRACE_S
+    while running and time.monotonic() < deadline:
+        handles = [job.reader for job in running.values()] + [job.process.sentinel for job in running.values()]
+        try:
+            wait(handles, timeout=0.5)
+        except KeyboardInterrupt:         # a second signal: stop waiting
+            break
+        for index, job in list(running.items()):
+            try:
+                with signals.deferred():
+                    collect(index, job)
+            except KeyboardInterrupt:     # a second signal: stop waiting
+                deadline = 0
+                break
+    for index, job in list(running.items()):
+        job.process.kill()
+        job.process.join()
+        collect(index, job)

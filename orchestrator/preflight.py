@@ -1,0 +1,91 @@
+"""Checks made before a flight starts, so that it is not lost at its end.
+
+- ``check_output_dir``: the output folder can be created and written (not a file, not
+  read-only), before any FMU is loaded.
+- ``recording_problem``: the recording (``rows x columns x 8`` bytes of float64, as the
+  master preallocates it) fits in the memory available; a stop time of 1e12 s is refused
+  with the numbers instead of failing in numpy.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+#: refuse a recording larger than this fraction of the available memory
+MEMORY_FRACTION = 0.5
+#: note a recording (results.csv about 2.5 times as large) above this many bytes
+LARGE_RECORDING = 1 << 30
+
+
+class OutputError(Exception):
+    """The output folder cannot be used; the message names it and says why."""
+
+
+def check_output_dir(path: str | os.PathLike, option: str = "--out") -> Path:
+    """Create ``path`` (with parents) and check that a file can be written in it; returns it.
+
+    Raises OutputError naming ``option`` and the path: it is a file, or it cannot be created or
+    written (permissions, read-only file system, ...).
+    """
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{option} {out} is a file, not a folder")
+    for parent in out.parents:
+        if parent.exists() and not parent.is_dir():
+            raise OutputError(f"{option} {out}: {parent} is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        raise OutputError(f"{option} {out} cannot be written: {exc.strerror or exc}") from None
+    return out
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (MemAvailable of /proc/meminfo), or None."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def recording_rows(n_steps: int, steps_per_output: int) -> int:
+    """Rows the master records: every ``steps_per_output`` steps, the start and the stop time."""
+    return n_steps // steps_per_output + 1 + (1 if n_steps % steps_per_output else 0)
+
+
+def _size(n: float) -> str:
+    for unit, scale in (("TB", 1 << 40), ("GB", 1 << 30), ("MB", 1 << 20)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{n / 1024:.3g} kB"
+
+
+def recording_problem(n_steps: int, steps_per_output: int, columns: int,
+                      memory: int | None = None) -> tuple[str | None, str | None]:
+    """``(problem, note)`` for a recording of ``columns`` outputs (plus time).
+
+    problem   the text of a refusal if ``rows x (columns + 1) x 8`` bytes exceed MEMORY_FRACTION of
+              ``memory`` (default: ``available_memory()``), else None
+    note      a warning text for a recording above LARGE_RECORDING bytes, else None
+    """
+    rows = recording_rows(n_steps, steps_per_output)
+    need = rows * (columns + 1) * 8
+    memory = available_memory() if memory is None else memory
+    what = f"recording {rows:,} rows x {columns + 1} columns needs {_size(need)}"
+    if memory is not None and need > MEMORY_FRACTION * memory:
+        return (f"experiment: {what} of memory, more than {MEMORY_FRACTION:.0%} of the {_size(memory)} "
+                f"available; shorten stop_time, raise output_interval or record fewer outputs "
+                f"(experiment.record)"), None
+    if need > LARGE_RECORDING:
+        return None, f"experiment: {what} of memory (results.csv about {_size(2.6 * need)})"
+    return None, None
