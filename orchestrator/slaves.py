@@ -24,7 +24,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback
 
-from . import fmi_logging
+from . import fmi_logging, fmu_check
 
 log = logging.getLogger(__name__)
 
@@ -157,9 +157,11 @@ class Slave:
     def load(self) -> None:
         """Extract the FMU and load its shared library (raises what fmpy raises)."""
         md = self.instance.model_description
+        fmu_check.check_before_load(self.instance.fmu, md)      # GUID, binary, pythonfmu resources
         self.unzipdir = fmpy.extract(str(self.instance.fmu))
-        self.fmu = self.api.slave_class(guid=md.guid, unzipDirectory=self.unzipdir,
-                                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
+        with fmu_check.kept_working_directory():                 # fmpy does not chdir back on failure
+            self.fmu = self.api.slave_class(guid=md.guid, unzipDirectory=self.unzipdir,
+                                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
 
     def instantiate(self) -> None:
         """Instantiate with logging on, through the process-wide callbacks of ``fmi_logging``;

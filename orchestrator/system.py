@@ -60,7 +60,7 @@ from typing import Any, Iterable, Mapping
 
 from fmpy import read_model_description
 
-from . import domains
+from . import domains, fmu_check
 from .preflight import recording_problem
 
 log = logging.getLogger(__name__)
@@ -656,6 +656,11 @@ def load_system(scenario: str | os.PathLike, *,
             continue
         if md.coSimulation is None:
             problem(f"'{fmu.name}' has no Co-Simulation interface", ri.name, file=ri.file)
+            continue
+        broken = fmu_check.archive_problems(fmu, md)
+        if broken:
+            for message in broken:
+                problem(message, ri.name, file=ri.file)
             continue
         inst = Instance(ri.name, fmu, {}, {}, md, variables, dependencies)
         instances[ri.name] = inst
