@@ -214,3 +214,41 @@ def test_the_fmu_itself_refuses_an_infinite_mass(real_fmus):
     with pytest.raises(SimulationError) as excinfo:
         run(system)
     assert "Traceback" not in excinfo.value.fmu_message and "finite" in excinfo.value.fmu_message
+
+
+# --------------------------------------------------------------------------- property test
+
+from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+
+_VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-2**70, 2**70),
+                    st.text(max_size=8), st.booleans(), st.none(), st.lists(st.integers(), max_size=2),
+                    st.sampled_from(["inf", "-inf", "nan", "1e400", "0.4", "-1", " "]))
+_PARAMETERS = st.sampled_from(["plant.m", "plant.x0", "controller.eps1", "controller.eps2", "trajectory.kind",
+                               "controller.nope", "ghost.m", "plant", "controller.x", "plant.x"])
+_SIGNALS = st.sampled_from(["trajectory.x_d", "controller.f1", "plant.x", "plant.f1", "controller.x_d",
+                            "ghost.y", "plant", "controller.m"])
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(overrides=st.dictionaries(_PARAMETERS, _VALUES, max_size=4),
+       connections=st.one_of(st.none(), st.lists(st.tuples(_SIGNALS, _SIGNALS), max_size=4)))
+def test_the_validator_never_raises_anything_but_a_configuration_error(overrides, connections, real_fmus, tmp_path):
+    """Random values (inf, nan, huge, negative, wrong types) and random connection lists: either a
+    valid System or a ConfigurationError whose every problem is one line; never another exception."""
+    scenario = "paper-ideal"
+    if connections is not None:
+        path = tmp_path / "random.toml"
+        lines = ", ".join(f'"{a} -> {b}"' for a, b in connections)
+        path.write_text(f'base = "paper-ideal"\nconnections = [{lines}]\n')
+        scenario = path
+    try:
+        load_system(scenario, parameters=overrides, fmu_dirs=[real_fmus["Quadrotor"].parent])
+    except ConfigurationError as exc:
+        assert exc.problems and all("\n" not in p.message and "Traceback" not in p.message for p in exc.problems)
+
+
+def test_the_documentation_table_is_the_data():
+    text = (ROOT / "docs" / "reliability.md").read_text()
+    rows = re.findall(r"^\| (\w+) \| (\w+) \| ([^|]+) \|$", text, flags=re.M)
+    documented = {(fmu, name): values.strip() for fmu, name, values in rows if fmu in P.DOMAINS}
+    assert documented == {(fmu, name): d.text() for fmu, table in P.DOMAINS.items() for name, d in table.items()}
