@@ -30,6 +30,7 @@ import numpy as np
 
 from .failure import breakdown
 from .recorder import _jsonable
+from .atomic import open_atomic, write_text
 from .sweep import SEED_PARAMETER, describe_values, run_sweep, seed_list
 from .system import ConfigurationError, load_system
 
@@ -211,12 +212,12 @@ def run_robustness(scenario: str | os.PathLike, *, scales: Iterable[float], seed
               "cells": cells}
     out.mkdir(parents=True, exist_ok=True)
     table = markdown_table(cells, scenario=base.name, stop_time=stop, window=window)
-    (out / "robustness.md").write_text(table)
+    write_text(out / "robustness.md", table)
     files = [out / "robustness.json", out / "robustness.md"]
     if fmt:
         files += plot_map(cells, out / "figures", fmt, base.name)
     result["files"] = [str(f) for f in files]
-    with open(out / "robustness.json", "w") as f:
+    with open_atomic(out / "robustness.json", "w") as f:
         json.dump(_jsonable(result), f, indent=2)
         f.write("\n")
     result["table"] = table
