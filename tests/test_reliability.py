@@ -45,8 +45,25 @@ def _start_flight(fmu_dir, out, tmp, *extra):
                                 *extra], env=env, stderr=subprocess.PIPE, text=True, cwd=tmp.parent)
     while process.poll() is None and len(list(tmp.iterdir())) < 3:
         time.sleep(0.05)
-    time.sleep(1.5)
+    start = _cpu_seconds(process.pid)          # then 1.5 s of its CPU time: stepping, whatever the load
+    while process.poll() is None and _cpu_seconds(process.pid) < start + 1.5:
+        time.sleep(0.05)
     return process
+
+
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process and its live child processes, s."""
+    total, children = 0.0, []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(entry.name) == pid or int(fields[1]) == pid:
+            total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total
 
 
 @pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129), (signal.SIGINT, 130)])
@@ -73,6 +90,7 @@ def test_isolated_flight_passes_the_signal_on(fmu_dir, tmp_path):
     tmp, out = tmp_path / "tmp", tmp_path / "out"
     tmp.mkdir()
     process = _start_flight(fmu_dir, out, tmp, "--isolate")
+    assert process.poll() is None, process.stderr.read()
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate()
     assert process.returncode == 143, err
