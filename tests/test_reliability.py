@@ -124,8 +124,9 @@ def test_disk_full_leaves_no_half_written_file(decay, tmp_path, monkeypatch, cap
     assert main("run", decay, "--no-build", "--no-plot", "--out", out) == 0
     before = (out / "results.csv").read_bytes()
 
-    def full(f, *args, **kwargs):
-        f.write("time,integ.x\n0,1\n0.01,0.98")           # part of the table, then the disk is full
+    def full(target, *args, **kwargs):
+        with open(target, "w") as f:                        # part of the table, then the disk is full
+            f.write("time,integ.x\n0,1\n0.01,0.98")
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(np, "savetxt", full)
