@@ -536,19 +536,19 @@ def convert_value(variable: Variable, value: Any, text: bool = True) -> Any:
             try:
                 return float(text)
             except ValueError:
-                raise ValueError(f"expects a Real number, got '{value}'") from None
+                raise ValueError(f"expects a Real number, got {value!r}") from None
         if kind in ("Integer", "Enumeration"):
             try:
                 return int(text)
             except ValueError:
-                raise ValueError(f"expects an Integer, got '{value}'") from None
+                raise ValueError(f"expects an Integer, got {value!r}") from None
         if kind == "Boolean":
             lowered = text.lower()
             if lowered in ("true", "1", "yes", "on"):
                 return True
             if lowered in ("false", "0", "no", "off"):
                 return False
-            raise ValueError(f"expects a Boolean (true/false), got '{value}'")
+            raise ValueError(f"expects a Boolean (true/false), got {value!r}")
         return value
     if kind == "Real":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
