@@ -21,6 +21,13 @@ from orchestrator.reference import run_reference
 from orchestrator.system import ConfigurationError, load_system
 
 
+@pytest.fixture(autouse=True, scope="module")
+def built_fmus():
+    """The scenarios here name the FMUs of the build folder: build them if they are not current."""
+    import build_fmus
+    build_fmus.ensure_built()
+
+
 def _positions(results):
     return np.column_stack([results["plant.x"], results["plant.y"], results["plant.z"]])
 
