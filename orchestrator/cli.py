@@ -7,10 +7,11 @@ User mistakes (a bad scenario, a bad ``--set``, an FMU failing mid-run) print on
 message and exit non-zero, without a traceback; the results recorded up to a failure are
 still written.
 
-Exit status: 0 done, 1 the simulation failed (or nothing to plot), 2 bad configuration or
-usage (an unusable output folder included), 128 + the signal number when stopped by a signal:
-130 SIGINT (Ctrl-C), 143 SIGTERM, 129 SIGHUP (see docs/reliability.md). ``--debug`` shows
-the traceback of an unexpected error, which is otherwise one line.
+Exit status: 0 done (also when an FMU ended the simulation itself), 1 the simulation failed
+(or nothing to plot), 2 bad configuration or usage (an unusable output folder included),
+128 + the signal number when stopped by a signal: 130 SIGINT (Ctrl-C), 143 SIGTERM, 129 SIGHUP
+(see docs/reliability.md). ``--debug`` shows the traceback of an unexpected error, which is
+otherwise one line.
 """
 from __future__ import annotations
 
@@ -530,6 +531,10 @@ def _summary_line(args, system, results, out) -> None:
     extras = [f"{key} = {m[key]:.4g}" for key in ("rms_position_error", "final_position_error")
               if isinstance(m.get(key), (int, float))]
     if not args.quiet:
+        end = m.get("termination")
+        if end:
+            print(f"{system.name}: {end['instance']} asked to end the simulation at t = {end['time_s']:.6g} s "
+                  f"(stop time {exp.stop_time:g} s); the run ended there normally")
         print(line + (", " + ", ".join(extras) if extras else "") + f"; results in {out}/")
 
 

@@ -16,8 +16,7 @@ modelDescription (``fmiVersion``) and fixes, at load time, which C functions and
 packs it is driven with (``slaves.Slave.bind``), so the stepping loop is the same for both.
 FMI 3.0 differences handled here: the start and stop time go to
 fmi3EnterInitializationMode (there is no setupExperiment); instances are created with
-eventModeUsed and earlyReturnAllowed false; its terminateSimulation = true stops the run
-like an error status (a SimulationError, the instance then terminated and freed); Integer
+eventModeUsed and earlyReturnAllowed false; Integer
 parameters are Int32 and Enumerations Int64. pythonfmu3 ignores the start time given to
 fmi3EnterInitializationMode and takes it from the first fmi3DoStep
 (``fmus/fmu_support3.py``): for a start time other than 0 the outputs recorded at the start
@@ -45,6 +44,15 @@ the recording instants (start_time + j * output_interval) and on the grid of eve
 with its own communication step (the sample instants of a sampling block). The steps taken
 are kept (``Master.step_log``) and written as steps.csv.
 
+FMU-requested termination (FMI 2.0: fmi2DoStep returns fmi2Discard and
+fmi2GetBooleanStatus(fmi2Terminated) is true; FMI 3.0: fmi3DoStep sets terminateSimulation) ends
+the run normally, not as a failure (``slaves.Slave.requested_termination``): every output is read
+once more, a last row is recorded at the FMU's last successful time (each instance's latest
+outputs: under Gauss-Seidel the instances stepped before it stand at t_k+1, the later ones at t_k),
+every instance is terminated, and the results have status ``terminated`` and
+``metrics["termination"]`` = {instance, time_s}. A Discard without the terminated flag is a
+failure as any other.
+
 Every FMI status is checked: a warning is logged (with instance and time), discard/error/
 fatal stop the run with a SimulationError naming instance, call, simulation time and the
 FMU's log message; the results recorded up to then are kept (``SimulationError.results``)
@@ -67,12 +75,12 @@ from .algorithms import ALGORITHMS, Coupling, PredictorCorrector
 from .recorder import Recorder, Results, add_domain_metrics
 from .schedule import Schedule, plan_schedule
 from .slaves import (_FMI2, _MAX_WARNINGS_LOGGED, STATUS_NAMES, STATUS_NAMES_3, SimulationError, Slave,  # noqa: F401
-                     _Slave)
+                     Termination, _Slave)
 from .system import System
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Master", "Schedule", "SimulationError", "plan_schedule", "run"]
+__all__ = ["Master", "Schedule", "SimulationError", "Termination", "plan_schedule", "run"]
 
 
 # --------------------------------------------------------------------------- master
@@ -104,6 +112,7 @@ class Master:
         self.step_log: list[tuple[float, float, float]] = []   # (t_start, h, error estimate) of accepted steps
         self.rejected_steps = 0
         self.profile_data: dict | None = None
+        self.termination: Termination | None = None     # set when an FMU asked to end the simulation
 
         # system-wide output buffer, one slot per Real output; per instance the connected outputs
         # first, then those only recorded, then the rest (see slaves.Slave)
@@ -136,7 +145,7 @@ class Master:
 
         columns = system.recorded
         self.recorder = Recorder(columns, self.y_np, [index[tuple(c.split(".", 1))] for c in columns],
-                                 self._n_records())
+                                 self._n_records() + 1)    # + the row of an FMU-requested end
 
     def _n_records(self) -> int:
         exp = self.experiment
@@ -210,7 +219,15 @@ class Master:
         raise SimulationError(slave.name, call, self.time, api.status_name(status), said)
 
     def _check_step(self, status: int, slave: Slave) -> None:
-        """A doStep that returned non-OK, or (FMI 3.0) asked to end the simulation."""
+        """A doStep that returned non-OK, or (FMI 3.0) asked to end the simulation: raise Termination
+        if the FMU asks to end the simulation (``Slave.requested_termination``), else handle the status
+        as ``_check`` does (FMI 3.0 terminateSimulation with Error or Fatal: a SimulationError)."""
+        if status >= 2 or slave.terminate_requested.value:
+            end = slave.requested_termination(status)
+            if end is not None:
+                if status == 2:
+                    slave.state = "discarded"      # terminate and freeInstance are allowed (close)
+                raise Termination(slave.name, end)
         if slave.terminate_requested.value:
             label = f"{slave.api.status_name(status)} with terminateSimulation = true"
             if status >= 2:
@@ -346,18 +363,38 @@ class Master:
                 self._run_adaptive(algorithm)
             else:
                 self._run_fixed(algorithm)
+        except Termination as end:
+            self._end_requested(end)
         finally:
             self.stepping_wall_time = _time.perf_counter() - wall0
             if self.profile:
                 self.profile_data = _profile_summary(coupling, self.stepping_wall_time)
+        end = self.termination
         if self.progress is not None:
-            self.progress(exp.stop_time)
+            self.progress(exp.stop_time if end is None else end.time)
         for slave in self.slaves.values():
             fmu, api = slave.fmu, slave.api
             self._call(slave, api.terminate, getattr(fmu, api.terminate), fmu.component)
             slave.state = "terminated"
         self._report_logged_errors()
-        return self.results("completed")
+        if end is None:
+            return self.results("completed")
+        return self.results("terminated")
+
+    def _end_requested(self, end: Termination) -> None:
+        """An FMU asked to end the simulation (see the module docstring): read every output, record
+        the row at its last successful time, note it."""
+        self.termination = end
+        log.info("%s", end)
+        for slave in self.slaves.values():
+            if slave.n_out:
+                status = getattr(slave.fmu.dll, slave.api.get_real)(*slave.get_args)
+                if status:
+                    self._check(status, slave, slave.api.get_real)
+        recorder = self.recorder
+        if recorder.n == 0 or end.time > recorder.time[recorder.n - 1]:
+            recorder.record(end.time)
+        self.simulated_time = end.time - self.experiment.start_time
 
     def _run_fixed(self, algorithm) -> None:
         exp = self.experiment
@@ -514,6 +551,8 @@ class Master:
                 "max_step_s": float(sizes.max()) if len(sizes) else None,
                 "mean_step_s": float(sizes.mean()) if len(sizes) else None,
             }
+        if self.termination is not None:
+            metrics["termination"] = {"instance": self.termination.instance, "time_s": self.termination.time}
         if self.profile_data is not None:
             metrics["profile"] = self.profile_data
         results = self.recorder.results(metrics)

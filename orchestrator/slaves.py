@@ -50,6 +50,17 @@ class SimulationError(Exception):
         super().__init__(f"{instance}: {call} returned {status}{when}{said}")
 
 
+class Termination(Exception):
+    """An FMU asked to end the simulation (not a failure): FMI 2.0 fmi2DoStep returned fmi2Discard
+    with fmi2GetBooleanStatus(fmi2Terminated) true, or FMI 3.0 fmi3DoStep set terminateSimulation.
+
+    Attributes: instance, time (s, the FMU's last successful time, where its outputs stand).
+    """
+
+    def __init__(self, instance: str, time: float):
+        self.instance, self.time = instance, time
+        super().__init__(f"{instance} asked to end the simulation at t = {time:.6g} s")
+
 
 @dataclass(frozen=True)
 class _Api:
@@ -208,6 +219,49 @@ class Slave:
         else:
             self.set_args = (c, self.in_vr, self.n_in, self.in_values)
             self.step_tail = (1,)      # noSetFMUStatePriorToCurrentPoint
+
+    def requested_termination(self, status: int) -> float | None:
+        """After a doStep that returned ``status`` (not OK, or FMI 3.0 with terminateSimulation set):
+        the FMU's last successful time if it asks to end the simulation, else None.
+
+        FMI 2.0 (section 4.2.3): only after fmi2Discard, and only if the FMU has
+        fmi2GetBooleanStatus(fmi2Terminated) and fmi2GetRealStatus(fmi2LastSuccessfulTime) and both
+        return fmi2OK with terminated true. FMI 3.0 (section 4.2.1): terminateSimulation = true with
+        fmi3OK, fmi3Warning or fmi3Discard, and lastSuccessfulTime from the same call.
+
+        Not if the FMU logged an error (a message with status Discard or worse) that is not reported
+        yet: that is a model error, not a request. FMUs made with pythonfmu (cppfmu) need this: their
+        do_step returning False gives fmi2Discard with fmi2Terminated always true, and the project's
+        FMUs report model errors that way, with a message. What the FMU logs while being asked is
+        dropped, so a plain Discard is reported exactly as before.
+        """
+        if self.errors:
+            return None
+        if self.api.fmi == 3:
+            if self.terminate_requested.value and status <= 2:
+                return float(self.last_successful_time.value)
+            return None
+        if status != 2:
+            return None
+        dll, c = self.fmu.dll, self.fmu.component
+        get_boolean = getattr(dll, "fmi2GetBooleanStatus", None)
+        get_real = getattr(dll, "fmi2GetRealStatus", None)
+        if get_boolean is None or get_real is None:
+            return None
+        errors, messages = list(self.errors), list(self.messages)
+        terminated, last = c_int(), c_double()
+        try:
+            get_boolean.argtypes, get_boolean.restype = [c_void_p, c_int, ctypes.POINTER(c_int)], c_int
+            get_real.argtypes, get_real.restype = [c_void_p, c_int, ctypes.POINTER(c_double)], c_int
+            if get_boolean(c, 3, byref(terminated)) != 0 or not terminated.value:   # fmi2Terminated = 3
+                return None
+            if get_real(c, 2, byref(last)) != 0:                                    # fmi2LastSuccessfulTime = 2
+                return None
+            return float(last.value)
+        finally:
+            self.errors[:] = errors
+            self.messages.clear()
+            self.messages.extend(messages)
 
     def state_functions(self) -> tuple:
         """``(get, set, free)``: the dll's fmi2GetFMUstate / fmi2SetFMUstate / fmi2FreeFMUstate (or the

@@ -166,17 +166,25 @@ def test_fmi3_parameter_error_stops_the_run_at_the_first_step(fmi3_dir, extracte
     assert not any(folder.exists() for folder in extracted)
 
 
-def test_terminate_simulation_flag_stops_the_run(fmi3_dir, extracted):
-    """fmi3DoStep's terminateSimulation = true (pythonfmu3 never sets it: set here by hand) is
-    reported like an error status, and the instance is still terminated and freed."""
+def test_terminate_simulation_flag_ends_the_run_or_fails_with_an_error_status(fmi3_dir, extracted):
+    """fmi3DoStep's terminateSimulation = true (pythonfmu3 never sets it: set here by hand) with fmi3OK
+    is a request to end the run at lastSuccessfulTime (issue 12; tests/test_master_conformance.py
+    runs it end to end); with fmi3Error it is a failure, and the instance is still terminated and
+    freed."""
+    from orchestrator.master import Termination
+
     system = load_system("paper-ideal", stop_time=0.1, fmu_dirs=[fmi3_dir])
     with Master(system) as master:
         slave = master.slaves["plant"]
         slave.terminate_requested.value = True
-        with pytest.raises(SimulationError) as excinfo:
+        slave.last_successful_time.value = 0.042
+        with pytest.raises(Termination) as ended:
             master._check_step(0, slave)
-        assert excinfo.value.status == "fmi3OK with terminateSimulation = true"
-        assert excinfo.value.instance == "plant" and slave.state == "initialized"
+        assert (ended.value.instance, ended.value.time) == ("plant", 0.042) and slave.state == "initialized"
+        with pytest.raises(SimulationError) as excinfo:
+            master._check_step(3, slave)
+        assert excinfo.value.status == "fmi3Error with terminateSimulation = true"
+        assert excinfo.value.instance == "plant" and slave.state == "error"
     assert all(s.fmu is None for s in master.slaves.values())
     assert not any(folder.exists() for folder in extracted)
 
