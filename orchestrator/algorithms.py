@@ -67,7 +67,9 @@ class Coupling:
     ``(slave, setReal, its arguments, getReal, its arguments (connected outputs), doStep,
     component, doStep's arguments after (component, t, h), n_in, input buffer, input sources,
     n_connected, terminateSimulation flag, multiplier)``; the functions are the dll's own, on
-    which fmpy has set argtypes and restype. ``read_all_outputs``: read every output after every
+    which fmpy has set argtypes and restype. An instance with non-Real connections gets wrapped
+    setter and getter functions instead (``with_typed_inputs``, ``with_typed_outputs``) and n_in,
+    n_connected that count them; a Real-only instance gets the dll's functions, as before. ``read_all_outputs``: read every output after every
     step instead of the connected ones only (a check that the lean path changes nothing).
     """
 
@@ -87,10 +89,16 @@ class Coupling:
             s = self.slaves[n]
             dll, api = s.fmu.dll, s.api
             every = self.read_all_outputs
-            ops.append((s, getattr(dll, api.set_real), s.set_args, getattr(dll, api.get_real),
+            set_real, get_real = getattr(dll, api.set_real), getattr(dll, api.get_real)
+            n_in, n_out = s.n_in, s.n_out if every else s.n_connected
+            if s.typed_inputs:
+                set_real, n_in = with_typed_inputs(s, set_real, n_in, self.check), n_in + len(s.typed_inputs)
+            if s.typed_connected:
+                get_real, n_out = with_typed_outputs(s, get_real, n_out, self.check), n_out + 1
+            ops.append((s, set_real, s.set_args, get_real,
                         s.get_args if every else s.get_connected_args, getattr(dll, api.do_step),
-                        s.fmu.component, s.step_tail, s.n_in, s.in_np, s.in_src,
-                        s.n_out if every else s.n_connected, s.terminate_requested, s.multiplier))
+                        s.fmu.component, s.step_tail, n_in, s.in_np, s.in_src,
+                        n_out, s.terminate_requested, s.multiplier))
         return ops
 
     def propagate(self, ops, k: int | None = None) -> None:
@@ -110,6 +118,36 @@ class Coupling:
                 status = get_real(*get_args)
                 if status:
                     check(status, s, s.api.get_real)
+
+
+def with_typed_inputs(s, set_real, n_real: int, check):
+    """``set_real`` of an instance with non-Real inputs: first each type's inputs from their sources'
+    latest values (``slaves.TypedValues.write``), then the Real ones. Every algorithm sets them where it
+    sets the Real inputs; the predictor-corrector holds them at their latest (end) values, no mean."""
+    ports = s.typed_inputs
+
+    def set_inputs(*args):
+        for port in ports:
+            status = port.write()
+            if status:
+                check(status, s, port.call)
+        return set_real(*args) if n_real else 0
+    return set_inputs
+
+
+def with_typed_outputs(s, get_real, n_real: int, check):
+    """``get_real`` of an instance with non-Real outputs that feed inputs: the Real ones, then each type's
+    (``slaves.TypedValues.read``)."""
+    ports = s.typed_outputs
+
+    def get_outputs(*args):
+        status = get_real(*args) if n_real else 0
+        for port in ports:
+            typed = port.read()
+            if typed:
+                check(typed, s, port.call)
+        return status
+    return get_outputs
 
 
 class GaussSeidel:

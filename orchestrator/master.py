@@ -120,7 +120,11 @@ class Master:
         connected = {(c.source, c.source_variable) for c in system.connections}
         recorded = {tuple(c.split(".", 1)) for c in system.recorded}
         n_total = sum(len(system.instances[n].real_outputs) for n in names)
-        self.y = (c_double * max(1, n_total))()
+        # non-Real outputs that are recorded get a float64 slot after the Real ones (a copy, made at
+        # recording instants); the values that cross connections stay in their own C types
+        typed_recorded = [(n, o) for n, o in (tuple(c.split(".", 1)) for c in system.recorded)
+                          if system.instances[n].variables[o].type != "Real"]
+        self.y = (c_double * max(1, n_total + len(typed_recorded)))()
         self.y_np = np.frombuffer(self.y, dtype=np.float64)
         self.slaves: dict[str, Slave] = {}
         index: dict[tuple[str, str], int] = {}
@@ -138,14 +142,55 @@ class Master:
             offset += slave.n_out
             self.slaves[n] = slave
         self.output_index = index
+        typed = self._typed_connections(connected, recorded)
         for n, slave in self.slaves.items():
-            conns = [c for c in system.connections if c.target == n]
+            conns = [c for c in system.connections if c.target == n and c not in typed]
             slave.connect_inputs([c.target_variable for c in conns],
                                  [index[(c.source, c.source_variable)] for c in conns])
+        self._typed_records = []          # (TypedValues, positions in it, slots in y) per recorded type group
+        for j, (n, o) in enumerate(typed_recorded):
+            index[(n, o)] = n_total + j
+            port, position = typed[(n, o)]
+            if not self._typed_records or self._typed_records[-1][0] is not port:
+                self._typed_records.append((port, [], []))
+            self._typed_records[-1][1].append(position)
+            self._typed_records[-1][2].append(n_total + j)
+        self._typed_records = [(port, np.array(pos, dtype=np.intp), np.array(slots, dtype=np.intp))
+                               for port, pos, slots in self._typed_records]
 
         columns = system.recorded
+        types = {c: system.instances[n].variables[o].type for c, (n, o) in
+                 ((c, tuple(c.split(".", 1))) for c in columns)}
         self.recorder = Recorder(columns, self.y_np, [index[tuple(c.split(".", 1))] for c in columns],
-                                 self._n_records() + 1)    # + the row of an FMU-requested end
+                                 self._n_records() + 1,    # + the row of an FMU-requested end
+                                 types={c: t for c, t in types.items() if t != "Real"})
+
+    def _typed_connections(self, connected: set, recorded: set) -> dict:
+        """Set up the non-Real outputs that are connected or recorded (``slaves.TypedValues``, one per
+        instance and type) and the non-Real inputs with their sources; returns
+        {(instance, output): (TypedValues, position)} plus {connection: None} for the typed connections."""
+        system = self.system
+        where: dict = {}
+        for n, slave in self.slaves.items():
+            by_type: dict[str, list[str]] = {}
+            for o in system.instances[n].outputs:
+                kind = system.instances[n].variables[o].type
+                if kind != "Real" and ((n, o) in connected or (n, o) in recorded):
+                    by_type.setdefault(kind, []).append(o)
+            feeds = any((n, o) in connected for names in by_type.values() for o in names)
+            for o, port in slave.add_typed_outputs(by_type, feeds).items():
+                where[(n, o)] = port
+        for n, slave in self.slaves.items():
+            by_type: dict[str, list] = {}
+            for c in system.connections:
+                if c.target == n and (c.source, c.source_variable) in where:
+                    kind = system.instances[n].variables[c.target_variable].type
+                    by_type.setdefault(kind, []).append(c)
+                    where[c] = None
+            for kind, conns in by_type.items():
+                slave.connect_typed_inputs(kind, [c.target_variable for c in conns],
+                                           [where[(c.source, c.source_variable)] for c in conns])
+        return where
 
     def _n_records(self) -> int:
         exp = self.experiment
@@ -310,7 +355,7 @@ class Master:
         for kind, pairs in by_type.items():
             n = len(pairs)
             setter, ctype = api.setters[kind]
-            if kind == "Real":
+            if kind in ("Real", "Float32"):
                 items = [float(p[1]) for p in pairs]
             elif kind == "Boolean":
                 items = [1 if p[1] else 0 for p in pairs]
@@ -341,12 +386,23 @@ class Master:
         return ALGORITHMS[name](coupling)
 
     def _read_recorded(self) -> None:
-        """Read the outputs that are recorded but feed no input (before a record)."""
+        """Read the outputs that are recorded but feed no input (before a record); copy the recorded
+        non-Real ones (read anew) into their slots of ``y``."""
         check = self._check
         for s in self._recorded_readers:
             status = s[1](*s[2])
             if status:
                 check(status, s[0], s[0].api.get_real)
+        if self._typed_records:
+            self._read_typed_recorded()
+
+    def _read_typed_recorded(self) -> None:
+        y = self.y_np
+        for port, positions, slots in self._typed_records:
+            status = port.read()
+            if status:
+                self._check(status, self._owner[id(port)], port.call)
+            y[slots] = port.np_values[positions]
 
     def run(self) -> Results:
         """Step from start_time to stop_time; return the Results (raise SimulationError on FMU failure,
@@ -356,6 +412,7 @@ class Master:
         coupling = algorithm.coupling
         self._recorded_readers = [(s, getattr(s.fmu.dll, s.api.get_real), s.get_recorded_args)
                                   for s in self.slaves.values() if s.n_recorded]
+        self._owner = {id(p): s for s in self.slaves.values() for p in s.typed_outputs}
         self._propagation = coupling.ops(self.schedule.propagation_order) * self.schedule.propagation_passes
         wall0 = _time.perf_counter()
         try:
@@ -391,6 +448,8 @@ class Master:
                 status = getattr(slave.fmu.dll, slave.api.get_real)(*slave.get_args)
                 if status:
                     self._check(status, slave, slave.api.get_real)
+        if self._typed_records:
+            self._read_typed_recorded()
         recorder = self.recorder
         if recorder.n == 0 or end.time > recorder.time[recorder.n - 1]:
             recorder.record(end.time)
@@ -457,6 +516,8 @@ class Master:
         progress = self.progress
         on_step = self.on_step
         y, y_saved = self.y_np, np.empty_like(self.y_np)
+        typed_ports = [p for s in self.slaves.values() for p in s.typed_outputs]
+        typed_saved: list = []
         t, h = t0, min(exp.step, h_max)
         self._adaptive_time = t
         propagate(propagation)
@@ -480,11 +541,15 @@ class Master:
             if rollback:
                 y_saved[:] = y
                 algorithm.save_states(every_op)
+                if typed_ports:
+                    typed_saved = [p.snapshot() for p in typed_ports]
             algorithm.step(t, h_try, None)
             est = algorithm.last_error
             if est > tol and h_try > h_min * (1.0 + 1e-9) and rollback:
                 algorithm.restore_states(every_op)
                 y[:] = y_saved
+                for p, saved in zip(typed_ports, typed_saved):
+                    p.restore(saved)
                 self.rejected_steps += 1
                 h = max(h_min, h_try * max(0.2, 0.9 * (tol / est) ** exponent))
                 continue

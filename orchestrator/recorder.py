@@ -1,7 +1,15 @@
 """Recording of outputs into preallocated numpy arrays; Results; results.csv and metrics.json.
 
 ``results.csv`` (or ``results.parquet``, see ``orchestrator.store``): a ``time`` column (s),
-then one ``<instance>.<variable>`` column per recorded output, full double precision. ``metrics.json``: the generic run metrics of the
+then one ``<instance>.<variable>`` column per recorded output, full double precision. Outputs
+of the other FMI types (Integer, Enumeration, Boolean, FMI 3.0 Int8 .. UInt64, Float32) are kept
+in the same float64 table and carry their type (``Results.types``, and
+``metrics["column_types"]`` in metrics.json): results.csv writes a column of an integer or
+Boolean type as integers (0/1 for Booleans; results.parquet keeps float64), and
+``Results.read`` gives it back with its type (``results["a.n"]`` is an int64 array, uint64 for
+UInt64, bool for Boolean). Integers are exact up to 2^53 in magnitude (the float64 table: an
+Int64 / UInt64 beyond that is recorded rounded to the nearest float64, inside its type's range;
+the values that cross connections are always exact). Strings are not recorded. ``metrics.json``: the generic run metrics of the
 master (status, error, wall time, master steps, simulated seconds per wall second, ...)
 plus whatever the ``metrics_hooks`` add (domain metrics such as position errors).
 """
@@ -22,6 +30,10 @@ from .atomic import open_atomic
 log = logging.getLogger(__name__)
 
 
+# the float64 values nearest to the ends of the 64-bit integer types that lie inside them
+_LARGEST = {"Int64": (-2.0**63, float(np.nextafter(2.0**63, 0))), "UInt64": (0.0, float(np.nextafter(2.0**64, 0)))}
+
+
 class Results:
     """Recorded time series of one run.
 
@@ -29,23 +41,37 @@ class Results:
     columns  ``<instance>.<variable>`` names, in order
     data     (n, len(columns)); ``results["plant.x"]`` is one column (a view)
     metrics  dict written to metrics.json
+    types    the FMI type of every column that is not Real (``{"a.n": "Integer"}``); such a column is
+             returned as int64 (uint64 for UInt64, bool for Boolean) by ``results["a.n"]``, a Real one as a view of ``data``
     """
 
     def __init__(self, time: np.ndarray, columns: list[str], data: np.ndarray,
-                 metrics: dict[str, Any] | None = None):
+                 metrics: dict[str, Any] | None = None, types: dict[str, str] | None = None):
         self.time = np.asarray(time, dtype=float)
         self.columns = list(columns)
         self.data = np.asarray(data, dtype=float).reshape(len(self.time), len(self.columns))
         self.metrics = dict(metrics or {})
+        self.types = {c: t for c, t in (types or {}).items() if t != "Real"}
+        if self.types:
+            self.metrics["column_types"] = dict(self.types)
         self._index = {c: j for j, c in enumerate(self.columns)}
 
     def __getitem__(self, column: str) -> np.ndarray:
         if column == "time":
             return self.time
         try:
-            return self.data[:, self._index[column]]
+            values = self.data[:, self._index[column]]
         except KeyError:
             raise KeyError(f"no column '{column}' in the results") from None
+        kind = self.types.get(column)
+        if kind is None or kind == "Float32":
+            return values
+        if kind == "Boolean":
+            return values.astype(bool)
+        if kind in _LARGEST:      # beyond 2^53 the float64 table has rounded; stay inside the type
+            low, high = _LARGEST[kind]
+            return np.clip(values, low, high).astype(np.uint64 if kind == "UInt64" else np.int64)
+        return values.astype(np.int64)
 
     def __contains__(self, column: str) -> bool:
         return column == "time" or column in self._index
@@ -77,17 +103,23 @@ class Results:
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        write_results(out, self.time, self.columns, self.data, results_format)
+        write_results(out, self.time, self.columns, self.data, results_format, self.integer_columns())
         with open_atomic(out / "metrics.json", "w") as f:  # last, atomically
             json.dump(_jsonable(self.metrics), f, indent=2)
             f.write("\n")
         return out
 
+    def integer_columns(self) -> list[str]:
+        """The columns of an integer, Enumeration or Boolean type (written to CSV as integers)."""
+        return [c for c in self.columns if self.types.get(c, "Float32") != "Float32"]
+
     def write_csv(self, path: str | Path) -> None:
         """Write the table as CSV to ``path`` (any file name)."""
         table = np.column_stack([self.time, self.data]) if len(self.time) else np.zeros((0, 1 + len(self.columns)))
+        integers = set(self.integer_columns())
+        fmt = ["%.17g"] + ["%d" if c in integers else "%.17g" for c in self.columns]
         with open_atomic(path, "w") as f:
-            np.savetxt(f, table, delimiter=",", fmt="%.17g", header=",".join(["time"] + self.columns), comments="")
+            np.savetxt(f, table, delimiter=",", fmt=fmt, header=",".join(["time"] + self.columns), comments="")
 
     @classmethod
     def read(cls, run_dir: str | Path) -> "Results":
@@ -99,7 +131,7 @@ class Results:
         metrics = {}
         if (run / "metrics.json").is_file():
             metrics = json.loads((run / "metrics.json").read_text())
-        return cls(time, columns, data, metrics)
+        return cls(time, columns, data, metrics, metrics.get("column_types"))
 
 
 def _jsonable(value):
@@ -125,13 +157,16 @@ class Recorder:
     """Copies selected entries of the master's output buffer into a preallocated table.
 
     columns   names of the recorded outputs
+    types     FMI type of the columns that are not Real (see ``Results``)
     source    the master's output buffer (numpy view), read at every record
     indices   position of each column in ``source``
     capacity  number of rows to preallocate (communication points to record)
     """
 
-    def __init__(self, columns: list[str], source: np.ndarray, indices: list[int], capacity: int):
+    def __init__(self, columns: list[str], source: np.ndarray, indices: list[int], capacity: int,
+                 types: dict[str, str] | None = None):
         self.columns = list(columns)
+        self.types = dict(types or {})
         self.source = source
         self.indices = np.asarray(indices, dtype=np.intp)
         self.time = np.empty(capacity)
@@ -147,7 +182,7 @@ class Recorder:
     def results(self, metrics: dict[str, Any] | None = None) -> Results:
         """The rows recorded so far (copies), as Results."""
         n = self.n
-        return Results(self.time[:n].copy(), self.columns, self.data[:n].copy(), metrics)
+        return Results(self.time[:n].copy(), self.columns, self.data[:n].copy(), metrics, self.types)
 
 
 # --------------------------------------------------------------------------- metrics hooks

@@ -67,21 +67,26 @@ def plan_schedule(system: System, algorithm: str | None = None) -> Schedule:
             edges[c.source].add(c.target)
     source = {(c.target, c.target_variable): (c.source, c.source_variable) for c in system.connections}
     feedthrough = [n for n in instances if instances[n].feedthrough]
+    # the outputs that cross the FMI boundary: every Real one, and the non-Real ones that are connected
+    typed_sources = {(c.source, c.source_variable) for c in system.connections
+                     if instances[c.source].variables[c.source_variable].type != "Real"}
+    outputs_of = {n: instances[n].real_outputs + [o for o in instances[n].outputs if (n, o) in typed_sources]
+                  for n in instances}
 
     def outputs_valid_after(inst, valid) -> set:
         """Outputs of ``inst`` consistent after setting its inputs from ``valid`` sources."""
         result = set()
-        for out in instances[inst].real_outputs:
+        for out in outputs_of[inst]:
             deps = instances[inst].dependencies[out]
             if all(source.get((inst, i)) in valid or (inst, i) not in source for i in deps):
                 result.add((inst, out))
         return result
 
-    all_outputs = {(n, o) for n in instances for o in instances[n].real_outputs}
+    all_outputs = {(n, o) for n in instances for o in outputs_of[n]}
 
     # propagation: repeat the pass until every output is consistent
     propagation_order = _ordered(feedthrough, edges, rank)
-    valid = {(n, o) for n in instances for o in instances[n].real_outputs if not instances[n].dependencies[o]}
+    valid = {(n, o) for n in instances for o in outputs_of[n] if not instances[n].dependencies[o]}
     passes = 0
     while valid != all_outputs and propagation_order:
         before = len(valid)
@@ -115,7 +120,7 @@ def plan_schedule(system: System, algorithm: str | None = None) -> Schedule:
             swept |= outputs_valid_after(inst, swept)
         propagate_each_step = swept != all_outputs
     read_after_step = [n for n in instances
-                       if any(not instances[n].dependencies[o] for o in instances[n].real_outputs)
+                       if any(not instances[n].dependencies[o] for o in outputs_of[n])
                        or not instances[n].feedthrough]
     return Schedule(algorithm, step_order, propagation_order, passes, propagate_each_step, read_after_step)
 

@@ -15,7 +15,8 @@ import logging
 import os
 import shutil
 from collections import deque
-from ctypes import byref, c_bool, c_char_p, c_double, c_int, c_int32, c_int64, c_uint, c_void_p
+from ctypes import (byref, c_bool, c_char_p, c_double, c_float, c_int, c_int8, c_int16, c_int32, c_int64, c_uint,
+                    c_uint8, c_uint16, c_uint32, c_uint64, c_void_p)
 from dataclasses import dataclass
 
 import fmpy
@@ -79,6 +80,7 @@ class _Api:
     setters: dict                    # Variable.type -> (setter, ctypes element type)
     with_counts: bool                # FMI 3.0: getters and setters take nValues after the values
     status_names: tuple
+    typed: dict                      # Variable.type (not Real) -> (getter, setter, ctypes element type)
 
     def status_name(self, status: int) -> str:
         return self.status_names[status] if 0 <= status < len(self.status_names) else f"status {status}"
@@ -89,20 +91,79 @@ _FMI2 = _Api(2, FMU2Slave, "fmi2Instantiate", "fmi2EnterInitializationMode", "fm
              {"Real": ("fmi2SetReal", c_double), "Integer": ("fmi2SetInteger", c_int),
               "Enumeration": ("fmi2SetInteger", c_int), "Boolean": ("fmi2SetBoolean", c_int),
               "String": ("fmi2SetString", c_char_p)},
-             False, STATUS_NAMES)
+             False, STATUS_NAMES,
+             {"Integer": ("fmi2GetInteger", "fmi2SetInteger", c_int),
+              "Enumeration": ("fmi2GetInteger", "fmi2SetInteger", c_int),
+              "Boolean": ("fmi2GetBoolean", "fmi2SetBoolean", c_int),
+              "String": ("fmi2GetString", "fmi2SetString", c_char_p)})
+_TYPED_3 = {"Integer": ("Int32", c_int32), "Enumeration": ("Int64", c_int64), "Float32": ("Float32", c_float),
+            "Int8": ("Int8", c_int8), "UInt8": ("UInt8", c_uint8), "Int16": ("Int16", c_int16),
+            "UInt16": ("UInt16", c_uint16), "UInt32": ("UInt32", c_uint32), "Int64": ("Int64", c_int64),
+            "UInt64": ("UInt64", c_uint64), "Boolean": ("Boolean", c_bool), "String": ("String", c_char_p)}
 _FMI3 = _Api(3, FMU3Slave, "fmi3InstantiateCoSimulation", "fmi3EnterInitializationMode",
              "fmi3ExitInitializationMode", "fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep", "fmi3Terminate",
              "fmi3FreeInstance",
-             {"Real": ("fmi3SetFloat64", c_double), "Integer": ("fmi3SetInt32", c_int32),
-              "Enumeration": ("fmi3SetInt64", c_int64), "Boolean": ("fmi3SetBoolean", c_bool),
-              "String": ("fmi3SetString", c_char_p)},
-             True, STATUS_NAMES_3)
+             {"Real": ("fmi3SetFloat64", c_double),
+              **{kind: (f"fmi3Set{name}", ctype) for kind, (name, ctype) in _TYPED_3.items()}},
+             True, STATUS_NAMES_3,
+             {kind: (f"fmi3Get{name}", f"fmi3Set{name}", ctype) for kind, (name, ctype) in _TYPED_3.items()})
 _NO_INTERMEDIATE_UPDATE = fmi3IntermediateUpdateCallback()   # NULL: not used (earlyReturnAllowed false)
 
 
 def _api_of(model_description) -> _Api:
     version = getattr(model_description, "fmiVersion", None) or "2.0"
     return _FMI3 if version.startswith("3.") else _FMI2
+
+
+class TypedValues:
+    """Values of one non-Real type of one instance, moved by one FMI call (fmi2GetInteger,
+    fmi3SetUInt8, ...): the outputs it reads or the inputs it sets, in a ctypes array ``values``
+    (a numpy view ``np_values`` for the numeric ones). Strings are copied out of the FMU when read
+    (``strings``): the FMU owns what its getter returns only until its next call.
+
+    ``sources`` (inputs only): per value, the ``(TypedValues, position)`` of the output it takes.
+    """
+
+    def __init__(self, slave: "Slave", kind: str, names: list[str], setting: bool):
+        getter, setter, ctype = slave.api.typed[kind]
+        self.kind, self.names, self.n = kind, list(names), len(names)
+        self.call = setter if setting else getter
+        self.vr = (c_uint * self.n)(*[slave.instance.variables[v].value_reference for v in names])
+        self.values = (ctype * self.n)()
+        self.string = ctype is c_char_p
+        self.strings: list[bytes] = [b""] * self.n
+        self.np_values = None if self.string else np.ctypeslib.as_array(self.values)
+        self.sources: list[tuple["TypedValues", int]] = []
+        self.function = None
+        self.args: tuple = ()
+
+    def bind(self, fmu, with_counts: bool) -> None:
+        self.function = getattr(fmu.dll, self.call)
+        args = (fmu.component, self.vr, self.n, self.values)
+        self.args = args + (self.n,) if with_counts else args
+
+    def read(self) -> int:
+        """Get the outputs (returns the FMI status)."""
+        status = self.function(*self.args)
+        if self.string:
+            self.strings[:] = [b"" if v is None else v for v in self.values]
+        return status
+
+    def write(self) -> int:
+        """Set the inputs from their sources (returns the FMI status)."""
+        values = self.values
+        for i, (source, j) in enumerate(self.sources):
+            values[i] = source.strings[j] if self.string else source.values[j]
+        return self.function(*self.args)
+
+    def snapshot(self):
+        return list(self.strings) if self.string else self.np_values.copy()
+
+    def restore(self, saved) -> None:
+        if self.string:
+            self.strings[:] = saved
+        else:
+            self.np_values[:] = saved
 
 
 class Slave:
@@ -140,8 +201,12 @@ class Slave:
         self.n_in = 0
         self.in_vr = (c_uint * 1)()
         self.in_values = (c_double * 1)()
-        self.in_np = np.zeros(1)
+        self.in_np = np.zeros(0)
         self.in_src = np.zeros(0, dtype=np.intp)
+        # non-Real connections (empty for a Real-only system, which then runs exactly as before)
+        self.typed_outputs: list[TypedValues] = []     # read after each step if any feeds an input
+        self.typed_connected = False                   # some typed output feeds an input
+        self.typed_inputs: list[TypedValues] = []
         # fmi3DoStep's output flags; terminate_requested is never set for FMI 2.0 (one loop for both)
         self.event_needed, self.terminate_requested, self.early_return = c_bool(), c_bool(), c_bool()
         self.last_successful_time = c_double()
@@ -162,8 +227,24 @@ class Slave:
         self.n_in = len(inputs)
         self.in_vr = (c_uint * max(1, self.n_in))(*[self.instance.variables[i].value_reference for i in inputs])
         self.in_values = (c_double * max(1, self.n_in))()
-        self.in_np = np.frombuffer(self.in_values, dtype=np.float64)
+        self.in_np = np.frombuffer(self.in_values, dtype=np.float64, count=self.n_in)
         self.in_src = np.array(sources, dtype=np.intp)
+
+    def add_typed_outputs(self, names_by_type: dict[str, list[str]], connected: bool) -> dict:
+        """The non-Real outputs the master reads (connected or recorded), one ``TypedValues`` per type;
+        returns {name: (TypedValues, position)}."""
+        where = {}
+        for kind, names in names_by_type.items():
+            port = TypedValues(self, kind, names, setting=False)
+            self.typed_outputs.append(port)
+            where.update({name: (port, j) for j, name in enumerate(names)})
+        self.typed_connected = connected and bool(self.typed_outputs)
+        return where
+
+    def connect_typed_inputs(self, kind: str, names: list[str], sources: list[tuple[TypedValues, int]]) -> None:
+        port = TypedValues(self, kind, names, setting=True)
+        port.sources = list(sources)
+        self.typed_inputs.append(port)
 
     def load(self) -> None:
         """Extract the FMU and load its shared library (raises what fmpy raises)."""
@@ -209,6 +290,8 @@ class Slave:
                 if n else self.out_values
             return (c, vr, n, values, n) if counts else (c, vr, n, values)
 
+        for port in self.typed_outputs + self.typed_inputs:
+            port.bind(self.fmu, counts)
         self.get_args = getter(0, self.n_out)
         self.get_connected_args = getter(0, n_c)
         self.get_recorded_args = getter(n_c, n_r)

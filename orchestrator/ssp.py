@@ -210,6 +210,9 @@ def _parameter_set(name: str, values: dict[str, Any], variables: dict, units: di
                     used.append(var.unit)
             etree.SubElement(parameter, f"{_SSV}Real", attrib)
         elif kind in ("Integer", "Enumeration"):
+            if not -2**31 <= int(value) < 2**31:
+                raise ValueError(f"{name}.{var_name} = {value} ({var.type}): SSP 1.0 Integer values are 32-bit "
+                                 "(xs:int), so it cannot be written to an SSP file")
             etree.SubElement(parameter, f"{_SSV}Integer", value=str(int(value)))
         elif kind == "Boolean":
             etree.SubElement(parameter, f"{_SSV}Boolean", value="true" if value else "false")

@@ -101,8 +101,10 @@ def parquet_bytes(time: np.ndarray, columns: Sequence[str], data: np.ndarray) ->
 
 
 def write_results(folder: str | os.PathLike, time: np.ndarray, columns: Sequence[str], data: np.ndarray,
-                  results_format: str | None = None) -> Path:
-    """Write results.csv or results.parquet into ``folder`` (which must exist); returns the file."""
+                  results_format: str | None = None, integer_columns: Sequence[str] = ()) -> Path:
+    """Write results.csv or results.parquet into ``folder`` (which must exist); returns the file.
+    ``integer_columns``: columns of an integer or Boolean FMI type, written to CSV as integers
+    (``%d``; Parquet keeps float64, their type is in metrics.json)."""
     results_format = check_format(results_format or current_format())
     folder = Path(folder)
     path = folder / FILES[results_format]
@@ -113,7 +115,11 @@ def write_results(folder: str | os.PathLike, time: np.ndarray, columns: Sequence
         _replace_atomically(path, lambda tmp: pq.write_table(table, tmp, **PARQUET_OPTIONS))
     else:
         table = np.column_stack([time, data]) if len(time) else np.zeros((0, 1 + len(columns)))
-        _replace_atomically(path, lambda tmp: np.savetxt(tmp, table, delimiter=",", fmt="%.17g",
+        fmt = "%.17g"
+        if integer_columns:
+            integers = set(integer_columns)
+            fmt = ["%.17g"] + ["%d" if c in integers else "%.17g" for c in columns]
+        _replace_atomically(path, lambda tmp: np.savetxt(tmp, table, delimiter=",", fmt=fmt,
                                                          header=",".join(["time", *columns]), comments=""))
     for other, name in FILES.items():
         if other != results_format and (folder / name).is_file():

@@ -142,6 +142,14 @@ class Variable:
     description: str | None
     min: float | None = None        # FMI min / max (of the variable, else of its declared type)
     max: float | None = None
+    declared_type: str | None = None   # the name of its type definition (Enumeration: which one)
+
+
+# The scalar types a connection may carry (Variable.type; FMI 3.0 Float64 and Int32 are read as Real
+# and Integer). Binary and Clock are not connected. Strings are connected but not recorded.
+CONNECTABLE_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Float32", "Int8", "UInt8", "Int16",
+                     "UInt16", "UInt32", "Int64", "UInt64")
+RECORDABLE_TYPES = tuple(t for t in CONNECTABLE_TYPES if t != "String")
 
 
 @dataclass
@@ -168,6 +176,10 @@ class Instance:
     @property
     def real_outputs(self) -> list[str]:
         return [v.name for v in self.variables.values() if v.causality == "output" and v.type == "Real"]
+
+    def recordable_outputs(self) -> list[str]:
+        """Every output the master can record: Real ones and those of the other ``RECORDABLE_TYPES``."""
+        return [v.name for v in self.variables.values() if v.causality == "output" and v.type in RECORDABLE_TYPES]
 
     @property
     def feedthrough(self) -> bool:
@@ -238,10 +250,11 @@ class System:
 
     @property
     def recorded(self) -> list[str]:
-        """Recorded columns ``<instance>.<variable>``, in order."""
+        """Recorded columns ``<instance>.<variable>``, in order (default: every output of a recordable
+        type, ``RECORDABLE_TYPES``: Real and the integer, Enumeration and Boolean ones; not String)."""
         if self.experiment.record is not None:
             return list(self.experiment.record)
-        return [f"{i.name}.{o}" for i in self.instances.values() for o in i.real_outputs]
+        return [f"{i.name}.{o}" for i in self.instances.values() for o in i.recordable_outputs()]
 
     @property
     def parameter_values(self) -> dict[str, Any]:
@@ -453,8 +466,8 @@ def read_interface(fmu: Path):
     FMI 3.0 types are given the FMI 2.0 names of the same C types (``FMI3_TYPES``: Float64 ->
     Real, Int32 -> Integer), so that connections, units, parameter values and recording
     validate as for FMI 2.0 and the master knows which getter and setter to call; the other
-    FMI 3.0 types (Float32, Int8 .. UInt64, Binary, Clock) keep their names and cannot be
-    connected, recorded or set. The independent variable ``time`` of an FMI 3.0 FMU has
+    FMI 3.0 types keep their names: Float32, Int8 .. UInt64 are connected, recorded and set like
+    Real and Integer; Binary and Clock take part in nothing. The independent variable ``time`` of an FMI 3.0 FMU has
     causality "independent" and takes part in nothing.
     """
     stat = fmu.stat()
@@ -468,8 +481,9 @@ def read_interface(fmu: Path):
         if unit is None and v.declaredType is not None:
             unit = getattr(v.declaredType, "unit", None)
         kind = FMI3_TYPES.get(v.type, v.type) if md.fmiVersion.startswith("3.") else v.type
+        declared = getattr(v.declaredType, "name", None) if v.declaredType is not None else None
         variables[v.name] = Variable(v.name, v.valueReference, kind, v.causality, v.variability,
-                                     unit, v.start, v.description, *domains.bounds_of(v))
+                                     unit, v.start, v.description, *domains.bounds_of(v), declared_type=declared)
     inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
     dependencies = {}
     declared = {u.variable.name: u for u in md.outputs}
@@ -524,6 +538,14 @@ def convert_value(variable: Variable, value: Any, text: bool = True) -> Any:
     Raises ValueError with a user-facing message. Range checks are ``domains.check_value``'s.
     """
     kind = variable.type
+    if kind == "Float32":
+        kind = "Real"
+    elif kind in _INTEGER_RANGES:
+        low, high = _INTEGER_RANGES[kind]
+        value = convert_value(Variable(variable.name, 0, "Integer", "", "", None, None, None), value, text)
+        if not low <= value <= high:
+            raise ValueError(f"expects {'an' if kind.startswith('I') else 'a'} {kind} in [{low}, {high}], got {value}")
+        return value
     if kind not in ("Real", "Integer", "Enumeration", "Boolean", "String"):
         raise ValueError(f"has type {kind}, which cannot be set from a scenario")
     if isinstance(value, str) and not text and kind != "String":
@@ -565,6 +587,11 @@ def convert_value(variable: Variable, value: Any, text: bool = True) -> Any:
     if not isinstance(value, str):
         raise ValueError(f"expects a String, got {value!r}")
     return value
+
+
+_INTEGER_RANGES = {"Int8": (-2**7, 2**7 - 1), "UInt8": (0, 2**8 - 1), "Int16": (-2**15, 2**15 - 1),
+                   "UInt16": (0, 2**16 - 1), "UInt32": (0, 2**32 - 1), "Int64": (-2**63, 2**63 - 1),
+                   "UInt64": (0, 2**64 - 1)}
 
 
 def parse_assignment(text: str) -> tuple[str, str, str]:
@@ -726,9 +753,9 @@ def load_system(scenario: str | os.PathLike, *,
                 if var is None:
                     problem(f"recorded variable: {_unknown_variable(instances[inst_name], var_name)}",
                             inst_name, var_name)
-                elif var.causality != "output" or var.type != "Real":
-                    problem(f"recorded variable must be a Real output, '{var_name}' is a {var.type} {var.causality}",
-                            inst_name, var_name)
+                elif var.causality != "output" or var.type not in RECORDABLE_TYPES:
+                    problem(f"recorded variable must be an output of a numeric or Boolean type, '{var_name}' is "
+                            f"a {var.type} {var.causality}", inst_name, var_name)
 
     if experiment is not None:
         for ri in raw.instances:
@@ -827,6 +854,13 @@ def _check_domains(inst: Instance, origins: Mapping[str, tuple], problem) -> Non
         problem(f"parameters {message}" + (f" [{label}]" if label else ""), inst.name, name, file)
 
 
+def _type_name(inst: Instance, var: Variable) -> str:
+    """The type as the FMU declares it (FMI 3.0 Float64 and Int32, read as Real and Integer)."""
+    if inst.model_description.fmiVersion.startswith("3."):
+        return {fmi2: fmi3 for fmi3, fmi2 in FMI3_TYPES.items()}.get(var.type, var.type)
+    return var.type
+
+
 def _check_connections(instances, known_names, connections, problem) -> None:
     sources_of: dict[tuple[str, str], list[Connection]] = {}
     for c in connections:
@@ -853,12 +887,15 @@ def _check_connections(instances, known_names, connections, problem) -> None:
             continue
         src = instances[c.source].variables[c.source_variable]
         dst = instances[c.target].variables[c.target_variable]
-        if src.type != "Real" or dst.type != "Real":
-            if src.type != dst.type:
-                problem(f"connection '{c}': type mismatch, {src.type} -> {dst.type}", c.target, c.target_variable)
-            else:
-                problem(f"connection '{c}': only Real connections are supported, not {src.type}",
-                        c.target, c.target_variable)
+        if src.type != dst.type:
+            problem(f"connection '{c}': type mismatch, {_type_name(instances[c.source], src)} -> "
+                    f"{_type_name(instances[c.target], dst)}", c.target, c.target_variable)
+        elif src.type not in CONNECTABLE_TYPES:
+            problem(f"connection '{c}': {src.type} variables cannot be connected (supported: "
+                    f"{', '.join(CONNECTABLE_TYPES)})", c.target, c.target_variable)
+        elif src.type == "Enumeration" and src.declared_type != dst.declared_type:
+            problem(f"connection '{c}': enumeration type mismatch, {src.declared_type} -> {dst.declared_type}",
+                    c.target, c.target_variable)
         elif src.unit is not None and dst.unit is not None and src.unit != dst.unit:
             problem(f"connection '{c}': unit mismatch, {c.source}.{c.source_variable} is in '{src.unit}'"
                     f" but {c.target}.{c.target_variable} expects '{dst.unit}'", c.target, c.target_variable)

@@ -174,9 +174,10 @@ def model_description3(face: str, identifier: str, flags: dict) -> str:
 """
 
 
-def build(face: str, fmi: int, folder: Path, name: str | None = None, **flags) -> Path:
+def build(face: str, fmi: int, folder: Path, name: str | None = None, enumeration: str = "Mode", **flags) -> Path:
     """The FMU ``<name or face>.fmu`` (FMI ``fmi``: 2 or 3) built into ``folder``; ``flags``: capability
-    attributes of ``<CoSimulation>`` (default: every capability, see ``FLAGS``)."""
+    attributes of ``<CoSimulation>`` (default: every capability, see ``FLAGS``); ``enumeration``: the
+    name of the Passthrough's enumeration type."""
     assert face in ("Terminator", "Passthrough", "Bouncer"), face
     identifier = name or face
     folder.mkdir(parents=True, exist_ok=True)
@@ -184,6 +185,8 @@ def build(face: str, fmi: int, folder: Path, name: str | None = None, **flags) -
     compile_library(fmi, library)
     attributes = {**FLAGS, **flags}
     xml = (model_description2 if fmi == 2 else model_description3)(face, identifier, attributes)
+    xml = xml.replace('name="Mode"', f'name="{enumeration}"').replace('declaredType="Mode"',
+                                                                      f'declaredType="{enumeration}"')
     platform = "linux64" if fmi == 2 else "x86_64-linux"
     fmu = folder / f"{identifier}.fmu"
     with zipfile.ZipFile(fmu, "w") as archive:

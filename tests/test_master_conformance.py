@@ -36,13 +36,14 @@ def fmus(tmp_path_factory):
 
 
 def scenario(tmp_path: Path, instances: dict, connections=(), experiment: str = "", name="s") -> Path:
-    """A scenario file: ``instances`` {name: (fmu path, {parameter: value})}."""
+    """A scenario file: ``instances`` {name: (fmu path, {parameter: value}[, {input: start value}])}."""
     lines = ["connections = [" + ", ".join(f'"{c}"' for c in connections) + "]", "[experiment]", experiment]
-    for inst, (fmu, parameters) in instances.items():
+    for inst, (fmu, parameters, *start) in instances.items():
         lines += ["[[instance]]", f'name = "{inst}"', f'fmu = "{fmu}"']
-        if parameters:
-            lines.append("[instance.parameters]")
-            lines += [f"{k} = {json.dumps(v)}" for k, v in parameters.items()]
+        for table, values in (("parameters", parameters), ("start", start[0] if start else {})):
+            if values:
+                lines.append(f"[instance.{table}]")
+                lines += [f"{k} = {json.dumps(v)}" for k, v in values.items()]
     path = tmp_path / f"{name}.toml"
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -134,3 +135,131 @@ def test_bouncing_ball_with_impacts_inside_steps_equals_the_closed_form(tmp_path
     assert np.allclose(results["ball.v"], expected[:, 1], rtol=0, atol=1e-12)
     assert np.array_equal(results["ball.bounces"], expected[:, 2])
     assert expected[-1, 2] >= 3          # the test crosses several events
+
+
+# --------------------------------------------------------------------------- every scalar type
+
+# per FMI version: input start values at the edges of each type's range
+EDGES = {2: {"Real": -1.5e300, "Integer": -2**31, "Boolean": True, "String": "h\u00e9llo, world", "Enumeration": 3},
+         3: {"Float64": -1.5e300, "Float32": 0.25, "Int8": -128, "UInt8": 255, "Int16": -32768, "UInt16": 65535,
+             "Int32": -2**31, "UInt32": 2**32 - 1, "Int64": -2**63, "UInt64": 2**64 - 1, "Boolean": True,
+             "String": "h\u00e9llo, world", "Enumeration": 3}}
+
+
+def passthrough_chain(tmp_path, fmus, fmi, algorithm="gauss-seidel", experiment="", edges=None):
+    """a -> b -> c, every output of each Passthrough into the same-typed input of the next; a's inputs
+    take ``edges`` (default: EDGES) as start values."""
+    edges = EDGES[fmi] if edges is None else edges
+    kinds = list(EDGES[fmi])
+    connections = [f"{src}.{k}_out -> {dst}.{k}_in" for src, dst in (("a", "b"), ("b", "c")) for k in kinds]
+    fmu = fmus("Passthrough", fmi)
+    starts = {f"{k}_in": v for k, v in edges.items()}
+    return scenario(tmp_path, {"c": (fmu, {}), "b": (fmu, {}), "a": (fmu, {}, starts)}, connections,
+                    f'stop_time = 0.3\nstep = 0.1\nalgorithm = "{algorithm}"\n{experiment}', name=algorithm)
+
+
+@pytest.mark.parametrize("fmi", VERSIONS)
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi", "predictor-corrector"])
+def test_every_scalar_type_passes_through_a_chain_exactly(tmp_path, fmus, fmi, algorithm):
+    """Declared c, b, a (the reverse of the data flow): the schedule orders the feedthrough chain. Every
+    value reaches c at every time, bit for bit in its own C type (the master's buffers at the end),
+    and is recorded with its type (integers as int64, Booleans as bool; strings are not recorded)."""
+    from orchestrator.master import Master
+
+    system = load_system(passthrough_chain(tmp_path, fmus, fmi, algorithm))
+    with Master(system) as master:
+        results = master.run()
+        # what b's FMU returned, and what the master set into c, in their C types
+        at_b = {port.kind: (port.strings if port.string else list(port.values))
+                for port in master.slaves["b"].typed_outputs}
+        into_c = {port.kind: list(port.values) for port in master.slaves["c"].typed_inputs}
+    real = "Real" if fmi == 2 else "Float64"
+    for kind, value in EDGES[fmi].items():
+        expected = value.encode() if kind == "String" else value
+        if kind in (real, "Float32"):
+            assert np.all(results[f"c.{kind}_out"] == value), kind
+            continue
+        typed = {"Int32": "Integer"}.get(kind, kind)          # as read_interface names FMI 3.0 types
+        assert at_b[typed] == [expected] and into_c[typed] == [expected], kind
+        if kind != "String":
+            column = results[f"c.{kind}_out"]
+            assert column.dtype == {"Boolean": bool, "UInt64": np.uint64}.get(kind, np.int64), kind
+            if abs(value) < 2**53:
+                assert np.all(column == value), kind
+            else:                  # recorded as float64: rounded, documented in orchestrator/recorder.py
+                assert np.all(np.abs(column.astype(float) - value) <= 2.0**-52 * abs(value)), kind
+    assert "c.String_out" not in results
+    assert results.metrics["column_types"]["c.Boolean_out"] == "Boolean"
+
+
+@pytest.mark.parametrize("fmi", VERSIONS)
+def test_integer_output_of_an_event_feeds_a_feedthrough_block_at_the_same_instant(tmp_path, fmus, fmi):
+    """Bouncer.bounces (Integer) and h (Real) -> Passthrough: equal to the closed form at every grid
+    point, under each algorithm (the feedthrough block is resolved at the same instant); results.csv
+    writes the Integer column as integers."""
+    integer, real = ("Integer", "Real") if fmi == 2 else ("Int32", "Float64")
+    for algorithm in ("gauss-seidel", "jacobi", "predictor-corrector"):
+        path = scenario(tmp_path, {"pass": (fmus("Passthrough", fmi), {}), "ball": (fmus("Bouncer", fmi), {})},
+                        [f"ball.bounces -> pass.{integer}_in", f"ball.h -> pass.{real}_in"],
+                        f'stop_time = 2.0\nstep = 0.1\nalgorithm = "{algorithm}"', name=algorithm)
+        out = tmp_path / algorithm
+        results = run(load_system(path), out_dir=out)
+        expected = np.array([ball(t) for t in results.time])
+        assert np.array_equal(results[f"pass.{integer}_out"], expected[:, 2]), algorithm
+        assert np.allclose(results[f"pass.{real}_out"], expected[:, 0], rtol=0, atol=1e-12), algorithm
+        header = (out / "results.csv").read_text().splitlines()
+        column = header[0].split(",").index(f"pass.{integer}_out")
+        assert [row.split(",")[column] for row in header[1:]] == [str(int(k)) for k in expected[:, 2]]
+        written = Results.read(out)
+        assert written[f"pass.{integer}_out"].dtype == np.int64
+
+
+def test_typed_connections_under_step_size_control(tmp_path, fmus):
+    """Step-size control (the predictor-corrector stepping to the recording instants) with an Integer
+    and a Real connection: the recorded values equal the closed form. (No step is rejected here: the
+    chain has no loop, so the estimate is 0; the typed values saved for a rejection are not exercised.)"""
+    path = scenario(tmp_path, {"pass": (fmus("Passthrough", 2), {}), "ball": (fmus("Bouncer", 2), {})},
+                    ["ball.bounces -> pass.Integer_in", "ball.h -> pass.Real_in"],
+                    'stop_time = 1.0\nstep = 0.05\nalgorithm = "predictor-corrector"\ntolerance = 1e-9\n'
+                    'output_interval = 0.1')
+    results = run(load_system(path))
+    assert results.metrics["step_size_control"]["accepted_steps"] > 0
+    expected = np.array([ball(t) for t in results.time])
+    assert np.array_equal(results["pass.Integer_out"], expected[:, 2])
+    assert np.allclose(results["pass.Real_out"], expected[:, 0], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("fmi", VERSIONS)
+def test_typed_connections_are_validated(tmp_path, fmus, fmi):
+    integer = "Integer" if fmi == 2 else "Int32"
+    other = fmus("Passthrough", fmi, name="Other", enumeration="Gear")
+    bad = [f"a.{integer}_out -> b.Boolean_in", "a.Enumeration_out -> c.Enumeration_in",
+           f"d.v -> b.{'Real' if fmi == 2 else 'Float64'}_in"]
+    path = scenario(tmp_path, {"a": (fmus("Passthrough", fmi), {}), "b": (fmus("Passthrough", fmi), {}),
+                               "c": (other, {}), "d": (fmus("Bouncer", fmi), {})}, bad, "stop_time = 1.0")
+    with pytest.raises(ConfigurationError) as excinfo:
+        load_system(path)
+    text = str(excinfo.value)
+    assert f"type mismatch, {integer} -> Boolean" in text
+    assert "enumeration type mismatch, Mode -> Gear" in text
+    assert "unit mismatch" in text and "'m/s'" in text
+    assert "only Real connections" not in text
+
+
+@pytest.mark.parametrize("fmi", VERSIONS)
+def test_ssp_export_and_import_keep_typed_connections(tmp_path, fmus, fmi):
+    from orchestrator.ssp import export_ssp, validate_ssp
+
+    with pytest.raises(ValueError, match=r"a\.UInt32_in = 4294967295 \(UInt32\): SSP 1.0 Integer values are 32-bit"):
+        export_ssp(load_system(passthrough_chain(tmp_path, fmus, 3)), tmp_path / "wide.ssp")
+    # start values that SSP 1.0 can hold (32-bit integers)
+    edges = {k: (max(-2**31, min(2**31 - 1, v)) if isinstance(v, int) and not isinstance(v, bool) else v)
+             for k, v in EDGES[fmi].items()}
+    system = load_system(passthrough_chain(tmp_path, fmus, fmi, edges=edges))
+    archive = export_ssp(system, tmp_path / "chain.ssp")
+    assert validate_ssp(archive) == []
+    back = load_system(archive)
+    assert back.connections == system.connections
+    a, b = run(system), run(back)
+    assert a.columns == b.columns and np.array_equal(a.data, b.data)
+    assert b.types == a.types and b.types["c.Boolean_out"] == "Boolean"

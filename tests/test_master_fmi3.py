@@ -88,9 +88,17 @@ def test_fmi3_interface_reads_as_fmi2(fmi3_dir, fmi2_dir):
     assert read_interface(fmi3_dir / "Trajectory.fmu")[1]["kind"].type == "Integer"     # Int32
 
 
-def test_other_fmi3_types_are_not_set_from_a_scenario():
-    with pytest.raises(ValueError, match="has type UInt16"):
-        convert_value(Variable("n", 1, "UInt16", "parameter", "fixed", None, 0, None), 3)
+def test_other_fmi3_types_are_set_within_their_range_binary_and_clock_not_at_all():
+    """Issue 12: Float32 and Int8 .. UInt64 are set like Real and Integer, range-checked."""
+    assert convert_value(Variable("n", 1, "UInt16", "parameter", "fixed", None, 0, None), 3) == 3
+    assert convert_value(Variable("n", 1, "UInt16", "parameter", "fixed", None, 0, None), "65535") == 65535
+    with pytest.raises(ValueError, match=r"expects a UInt16 in \[0, 65535\], got 65536"):
+        convert_value(Variable("n", 1, "UInt16", "parameter", "fixed", None, 0, None), 65536)
+    with pytest.raises(ValueError, match=r"expects an Int8 in \[-128, 127\], got -129"):
+        convert_value(Variable("n", 1, "Int8", "parameter", "fixed", None, 0, None), -129)
+    assert convert_value(Variable("x", 1, "Float32", "parameter", "fixed", None, 0, None), "0.5") == 0.5
+    with pytest.raises(ValueError, match="has type Binary"):
+        convert_value(Variable("b", 1, "Binary", "parameter", "fixed", None, 0, None), 3)
 
 
 # --------------------------------------------------------------------------- FMI 3 == FMI 2

@@ -227,7 +227,7 @@ def test_experiment_errors(tmp_path, fx, experiment, culprit):
 def test_recorded_variables_validated(tmp_path, fx):
     path = loop_scenario(tmp_path, fx, experiment={"stop_time": 1.0, "record": ["integ.x", "gain.u", "gain.z"]})
     err = load_error(path)
-    assert "gain.u" in str(err) and "must be a Real output" in str(err)
+    assert "gain.u" in str(err) and "must be an output of a numeric or Boolean type" in str(err)
     assert "gain.z" in str(err) and "unknown variable" in str(err)
     system = load_system(path, record=["integ.x"])
     assert system.recorded == ["integ.x"]
