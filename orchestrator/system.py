@@ -784,6 +784,8 @@ def load_system(scenario: str | os.PathLike, *,
     sweep_cases = _check_sweep_cases(raw.sweep.get("cases"), instances, known_names, problem)
 
     warnings = []
+    if experiment is not None:
+        _check_capabilities(instances, experiment, problem, warnings)
     if not problems:
         _check_algebraic_loops(instances, connections, problem)
         connected = {(c.target, c.target_variable) for c in connections}
@@ -859,6 +861,45 @@ def _type_name(inst: Instance, var: Variable) -> str:
     if inst.model_description.fmiVersion.startswith("3."):
         return {fmi2: fmi3 for fmi3, fmi2 in FMI3_TYPES.items()}.get(var.type, var.type)
     return var.type
+
+
+def _check_capabilities(instances: Mapping[str, Instance], experiment: Experiment, problem, warnings: list) -> None:
+    """The capability flags of ``<CoSimulation>`` (FMI 2.0 and 3.0) that the chosen master needs.
+
+    Step-size control (``tolerance``) varies the communication step and rejects a step by setting every
+    FMU back to its saved state: each FMU must declare canHandleVariableCommunicationStepSize and
+    canGetAndSetFMUstate. canBeInstantiatedOnlyOncePerProcess: at most one instance of such an FMU per
+    system (every instance of a run lives in one process; a sweep's worker processes run one system at
+    a time and free its instances before the next). needsExecutionTool: a warning, the master cannot
+    know whether the tool is installed. (The predictor-corrector's corrector without
+    canGetAndSetFMUstate steps that FMU once, uncorrected, and says so at run time.)
+    """
+    if experiment.tolerance is not None:
+        for inst in instances.values():
+            cs = inst.model_description.coSimulation
+            lacks = [f for f in ("canHandleVariableCommunicationStepSize", "canGetAndSetFMUstate")
+                     if not getattr(cs, f, False)]
+            if lacks:
+                problem(f"step-size control (tolerance = {experiment.tolerance:g}) varies the communication step "
+                        f"and rejects steps by setting the FMU state back, but its FMU '{inst.fmu.name}' does not "
+                        f"declare {' and '.join(f + ' = true' for f in lacks)}; run without tolerance (fixed step)",
+                        inst.name)
+    once: dict[tuple, list[str]] = {}
+    for inst in instances.values():
+        md = inst.model_description
+        if getattr(md.coSimulation, "canBeInstantiatedOnlyOncePerProcess", False):
+            once.setdefault((md.guid, md.coSimulation.modelIdentifier), []).append(inst.name)
+    for names in once.values():
+        if len(names) > 1:
+            fmu = instances[names[0]].fmu.name
+            problem(f"its FMU '{fmu}' declares canBeInstantiatedOnlyOncePerProcess, but the system has "
+                    f"{len(names)} instances of it ({', '.join(names)}) and runs them all in one process",
+                    names[1])
+    for inst in instances.values():
+        if getattr(inst.model_description.coSimulation, "needsExecutionTool", False):
+            warnings.append(f"{inst.name}: its FMU '{inst.fmu.name}' declares needsExecutionTool = true: it runs "
+                            "only where its simulation tool is installed (and licensed); if it fails to "
+                            "instantiate, that is the likely cause")
 
 
 def _check_connections(instances, known_names, connections, problem) -> None:

@@ -157,7 +157,8 @@ def model_description3(face: str, identifier: str, flags: dict) -> str:
         outputs += [(VR_H, []), (VR_V, []), (VR_BOUNCES, [])]
     unknowns = "\n".join(f'    <Output valueReference="{vr}" dependencies="{" ".join(map(str, deps))}"/>'
                          if deps else f'    <Output valueReference="{vr}" dependencies=""/>' for vr, deps in outputs)
-    attrs = " ".join(f'{k}="{str(v).lower()}"' for k, v in flags.items())
+    # FMI 3.0 spells it canGetAndSetFMUState (fmpy reads it into canGetAndSetFMUstate)
+    attrs = " ".join(f'{k.replace("FMUstate", "FMUState")}="{str(v).lower()}"' for k, v in flags.items())
     return f"""<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="3.0" modelName="{identifier}"
     instantiationToken="{{c0ffee00-0000-4000-8000-00000000003{len(face)}}}" generationTool="quadrotor-fmi tests (C)">

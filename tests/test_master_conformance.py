@@ -263,3 +263,54 @@ def test_ssp_export_and_import_keep_typed_connections(tmp_path, fmus, fmi):
     a, b = run(system), run(back)
     assert a.columns == b.columns and np.array_equal(a.data, b.data)
     assert b.types == a.types and b.types["c.Boolean_out"] == "Boolean"
+
+
+# --------------------------------------------------------------------------- capability flags
+
+@pytest.mark.parametrize("fmi", VERSIONS)
+def test_step_size_control_refuses_an_fmu_without_the_flags_it_needs(tmp_path, fmus, fmi, capsys):
+    rigid = fmus("Bouncer", fmi, name="Rigid", canHandleVariableCommunicationStepSize=False)
+    stateless = fmus("Bouncer", fmi, name="Stateless", canGetAndSetFMUstate=False)
+    path = scenario(tmp_path, {"rigid": (rigid, {}), "stateless": (stateless, {}), "ok": (fmus("Bouncer", fmi), {})},
+                    experiment='stop_time = 1.0\nstep = 0.1\nalgorithm = "predictor-corrector"\ntolerance = 1e-6')
+    with pytest.raises(ConfigurationError) as excinfo:
+        load_system(path)
+    problems = {p.instance: p.message for p in excinfo.value.problems}
+    assert set(problems) == {"rigid", "stateless"}
+    assert "'Rigid.fmu' does not declare canHandleVariableCommunicationStepSize = true" in problems["rigid"]
+    assert "'Stateless.fmu' does not declare canGetAndSetFMUstate = true" in problems["stateless"]
+    # at a fixed step it runs
+    fixed = scenario(tmp_path, {"rigid": (rigid, {})}, experiment="stop_time = 0.2\nstep = 0.1", name="fixed")
+    assert run(load_system(fixed)).status == "completed"
+    assert cli.main(["run", str(path), "--no-plot", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "rigid" in err and "canHandleVariableCommunicationStepSize" in err and "Traceback" not in err
+
+
+def test_predictor_corrector_names_the_instance_it_cannot_correct(tmp_path, fmus, caplog):
+    stateless = fmus("Passthrough", 2, name="PassNoState", canGetAndSetFMUstate=False)
+    path = scenario(tmp_path, {"ball": (fmus("Bouncer", 2), {}), "pass": (stateless, {})},
+                    ["ball.h -> pass.Real_in"], 'stop_time = 0.3\nstep = 0.1\nalgorithm = "predictor-corrector"')
+    with caplog.at_level("WARNING"):
+        results = run(load_system(path))
+    assert results.metrics["predictor_corrector"]["not_corrected"] == ["pass"]
+    assert any("pass is stepped once, not corrected" in r.getMessage() and "canGetAndSetFMUstate" in r.getMessage()
+               for r in caplog.records)
+
+
+@pytest.mark.parametrize("fmi", VERSIONS)
+def test_an_fmu_instantiable_once_per_process_gets_one_instance(tmp_path, fmus, fmi):
+    single = fmus("Bouncer", fmi, name="Single", canBeInstantiatedOnlyOncePerProcess=True)
+    path = scenario(tmp_path, {"one": (single, {}), "two": (single, {})}, experiment="stop_time = 0.2\nstep = 0.1")
+    with pytest.raises(ConfigurationError) as excinfo:
+        load_system(path)
+    text = str(excinfo.value)
+    assert "'Single.fmu' declares canBeInstantiatedOnlyOncePerProcess" in text and "(one, two)" in text
+    alone = scenario(tmp_path, {"one": (single, {})}, experiment="stop_time = 0.2\nstep = 0.1", name="alone")
+    assert run(load_system(alone)).status == "completed"
+
+
+def test_an_fmu_that_needs_its_tool_is_named_in_a_warning(tmp_path, fmus):
+    tool = fmus("Bouncer", 3, name="Tooled", needsExecutionTool=True)
+    system = load_system(scenario(tmp_path, {"plant": (tool, {})}, experiment="stop_time = 0.2\nstep = 0.1"))
+    assert any(w.startswith("plant: its FMU 'Tooled.fmu' declares needsExecutionTool = true") for w in system.warnings)
