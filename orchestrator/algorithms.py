@@ -5,7 +5,10 @@ Each algorithm is one class over the same slave layer (``orchestrator.slaves``),
 recording and the loop over the steps. An algorithm sees the instances as *ops*: tuples,
 resolved once, of the dll's own FMI functions and their argument packs (``Coupling``), and
 the system-wide output buffer ``y`` (one slot per Real output; every output that feeds an
-input is read into it after each step that changes it).
+input is read into it after each step that changes it). Connections of the other FMI types go
+through the same ops, in their own C types (``with_typed_inputs``, ``with_typed_outputs``,
+``orchestrator.slaves.TypedValues``): set where the Real inputs are set, read where the Real
+outputs are read; the predictor-corrector holds them at their latest values (no mean).
 
 Gauss-Seidel (``GaussSeidel``, the default), one master step:
     the instances one after another in the stepping order (``orchestrator.schedule``), each:
@@ -69,8 +72,9 @@ class Coupling:
     n_connected, terminateSimulation flag, multiplier)``; the functions are the dll's own, on
     which fmpy has set argtypes and restype. An instance with non-Real connections gets wrapped
     setter and getter functions instead (``with_typed_inputs``, ``with_typed_outputs``) and n_in,
-    n_connected that count them; a Real-only instance gets the dll's functions, as before. ``read_all_outputs``: read every output after every
-    step instead of the connected ones only (a check that the lean path changes nothing).
+    n_connected that count them; a Real-only instance gets the dll's functions, as before.
+    ``read_all_outputs``: read every output after every step instead of the connected ones only
+    (a check that the lean path changes nothing).
     """
 
     def __init__(self, slaves: dict, y: np.ndarray, check, check_step, schedule, t0: float,

@@ -30,7 +30,11 @@ read at recording instants, then the algorithm advances every instance to t_k+1.
 
 What crosses the FMI boundary: after each step only the outputs that feed an input
 (``Slave.n_connected``); the outputs that are only recorded, at the recording instants; the
-others at initialization only.
+others at initialization only. Outputs of the other FMI types (Integer, Boolean, String,
+Enumeration, FMI 3.0 Float32 and Int8 .. UInt64) that are connected or recorded move in their own
+C types (``slaves.TypedValues``): after each step if one of the instance's feeds an input, and at
+the recording instants, where the recorded ones are copied into float64 slots of ``y`` after the
+Real outputs (``Results.types`` keeps their type). docs/fmi-support.md lists what is supported.
 
 Step-size control (``experiment.tolerance``, predictor-corrector only): the step adapts
 within [min_step, max_step] so that the error estimate of each step

@@ -6,7 +6,9 @@ instance, binds the argument packs of the stepping calls once (FMI 2.0 fmi2GetRe
 fmi2SetReal / fmi2DoStep or FMI 3.0 fmi3GetFloat64 / fmi3SetFloat64 / fmi3DoStep, chosen
 from the modelDescription's ``fmiVersion``), saves and restores FMU states for the
 algorithms that roll back, and ends the instance as the FMI state machine allows, on every
-exit path. ``SimulationError`` is the one error type of a failed FMI call.
+exit path. ``TypedValues`` carries the connected and recorded values of the other FMI types
+(Integer, Boolean, String, Enumeration, FMI 3.0 Float32 and Int8 .. UInt64) in their C types;
+``Slave.requested_termination`` tells an FMU's request to end the simulation from a failure. ``SimulationError`` is the one error type of a failed FMI call.
 """
 from __future__ import annotations
 
@@ -307,9 +309,9 @@ class Slave:
         """After a doStep that returned ``status`` (not OK, or FMI 3.0 with terminateSimulation set):
         the FMU's last successful time if it asks to end the simulation, else None.
 
-        FMI 2.0 (section 4.2.3): only after fmi2Discard, and only if the FMU has
+        FMI 2.0: only after fmi2Discard, and only if the FMU has
         fmi2GetBooleanStatus(fmi2Terminated) and fmi2GetRealStatus(fmi2LastSuccessfulTime) and both
-        return fmi2OK with terminated true. FMI 3.0 (section 4.2.1): terminateSimulation = true with
+        return fmi2OK with terminated true. FMI 3.0: terminateSimulation = true with
         fmi3OK, fmi3Warning or fmi3Discard, and lastSuccessfulTime from the same call.
 
         Not if the FMU logged an error (a message with status Discard or worse) that is not reported

@@ -16,7 +16,7 @@ A scenario names FMU instances, their parameters and start values, the connectio
     # max_step = 0.01
     # corrector_iterations = 1 # predictor-corrector: corrector sweeps per step (0: the predictor alone)
     # predictor = "extrapolated"  # or "gauss-seidel" (predictor-corrector)
-    # record = ["plant.x", ...] (default: every Real output of every instance)
+    # record = ["plant.x", ...] (default: every output of every instance, String ones excepted)
 
     [[instance]]
     name = "controller"
@@ -209,7 +209,7 @@ class Experiment:
     step: float = DEFAULT_STEP
     algorithm: str = "gauss-seidel"
     output_interval: float | None = None    # None: every master step
-    record: list[str] | None = None         # None: every Real output of every instance
+    record: list[str] | None = None         # None: every output of a recordable type (System.recorded)
     tolerance: float | None = None          # step-size control (predictor-corrector); None: fixed step
     min_step: float | None = None           # bounds of the adapted step, s (None: step / 1000, output_interval)
     max_step: float | None = None

@@ -314,3 +314,48 @@ def test_an_fmu_that_needs_its_tool_is_named_in_a_warning(tmp_path, fmus):
     tool = fmus("Bouncer", 3, name="Tooled", needsExecutionTool=True)
     system = load_system(scenario(tmp_path, {"plant": (tool, {})}, experiment="stop_time = 0.2\nstep = 0.1"))
     assert any(w.startswith("plant: its FMU 'Tooled.fmu' declares needsExecutionTool = true") for w in system.warnings)
+
+
+def test_a_real_only_system_steps_with_the_dlls_own_functions(tmp_path, fmus, real_fmus):
+    """The fast path: without non-Real connections every op holds the dll's fmi2SetReal / fmi2GetReal
+    (no wrapper, no per-step cost); with them only the instances concerned get wrappers."""
+    from orchestrator.algorithms import GET_REAL, SET_REAL
+    from orchestrator.master import Master
+
+    system = load_system("paper-ideal", stop_time=0.01, fmu_dirs=[real_fmus["Controller"].parent])
+    with Master(system) as master:
+        algorithm = master._make_algorithm()
+        for op in algorithm.step_ops:
+            s = op[0]
+            assert op[SET_REAL] is getattr(s.fmu.dll, s.api.set_real) and not s.typed_inputs
+            assert op[GET_REAL] is getattr(s.fmu.dll, s.api.get_real) and not s.typed_outputs
+    path = scenario(tmp_path, {"pass": (fmus("Passthrough", 2), {}), "ball": (fmus("Bouncer", 2), {}),
+                               "end": (fmus("Passthrough", 2), {})},
+                    ["ball.h -> pass.Real_in", "ball.bounces -> pass.Integer_in", "pass.Real_out -> end.Real_in"],
+                    "stop_time = 0.2\nstep = 0.1\n" + 'record = ["end.Real_out"]')
+    with Master(load_system(path)) as master:
+        ops = {op[0].name: op for op in master._make_algorithm().step_ops}
+        assert ops["end"][SET_REAL] is getattr(ops["end"][0].fmu.dll, "fmi2SetReal")      # Real only
+        assert ops["pass"][SET_REAL] is not getattr(ops["pass"][0].fmu.dll, "fmi2SetReal")  # Integer in
+        assert ops["ball"][GET_REAL] is not getattr(ops["ball"][0].fmu.dll, "fmi2GetReal")  # Integer out
+
+
+def test_typed_values_are_saved_and_restored_for_a_rejected_step(tmp_path, fmus):
+    """What step-size control does on a rejection (master._run_adaptive): snapshot, then restore."""
+    from orchestrator.master import Master
+
+    system = load_system(passthrough_chain(tmp_path, fmus, 3))
+    with Master(system) as master:
+        master.run()
+        ports = master.slaves["b"].typed_outputs
+        saved = [p.snapshot() for p in ports]
+        for p in ports:
+            if p.string:
+                p.strings[:] = [b"changed"] * p.n
+            else:
+                p.np_values[:] = 0
+        for p, s in zip(ports, saved):
+            p.restore(s)
+        by_kind = {p.kind: (p.strings if p.string else list(p.values)) for p in ports}
+    assert by_kind["UInt64"] == [2**64 - 1] and by_kind["Int8"] == [-128]
+    assert by_kind["String"] == ["h\u00e9llo, world".encode()] and by_kind["Boolean"] == [True]
