@@ -40,6 +40,7 @@ static void model_reset(Model *m) {
     m->discard_at = 1e300;
     m->h0 = 1.0;
     m->e = 0.7;
+    m->integer[50] = 1;           /* Enumeration_in: start="1" in modelDescription.xml (c_test_fmus.py) */
 }
 
 static void model_free(Model *m) {
