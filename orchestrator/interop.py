@@ -141,6 +141,12 @@ def _all_outputs(system) -> list[str]:
 
 
 def _check_steps(system) -> tuple[int, float, float]:
+    """(steps, start time, step); a ToolError for a system the cross-checks do not drive: they
+    compare Real trajectories and wire Real connections only (docs/fmi-support.md)."""
+    for c in system.connections:
+        kind = system.instances[c.source].variables[c.source_variable].type
+        if kind != "Real":
+            raise ToolError(f"connection '{c}' is {kind}: the cross-tool checks handle Real connections only")
     exp = system.experiment
     return exp.n_steps, exp.start_time, exp.step
 

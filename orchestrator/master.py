@@ -513,8 +513,9 @@ class Master:
         every_op = algorithm.coupling.ops(list(self.slaves))
         rollback = all(s.can_get_and_set_state for s in self.slaves.values())
         if not rollback:
-            log.warning("step-size control: not every FMU can get and set its state, so no step can be "
-                        "rejected; the step only adapts for the next one")
+            log.warning("step-size control: %s cannot get and set its FMU state (canGetAndSetFMUstate), so no "
+                        "step can be rejected; the step only adapts for the next one",
+                        ", ".join(n for n, s in self.slaves.items() if not s.can_get_and_set_state))
         record, read_recorded = self.recorder.record, self._read_recorded
         propagate, propagation = algorithm.coupling.propagate, self._propagation
         progress = self.progress

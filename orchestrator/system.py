@@ -866,24 +866,28 @@ def _type_name(inst: Instance, var: Variable) -> str:
 def _check_capabilities(instances: Mapping[str, Instance], experiment: Experiment, problem, warnings: list) -> None:
     """The capability flags of ``<CoSimulation>`` (FMI 2.0 and 3.0) that the chosen master needs.
 
-    Step-size control (``tolerance``) varies the communication step and rejects a step by setting every
-    FMU back to its saved state: each FMU must declare canHandleVariableCommunicationStepSize and
-    canGetAndSetFMUstate. canBeInstantiatedOnlyOncePerProcess: at most one instance of such an FMU per
+    Step-size control (``tolerance``) varies the communication step: each FMU must declare
+    canHandleVariableCommunicationStepSize. It rejects a step by setting every FMU back to its saved
+    state: without canGetAndSetFMUstate on every FMU no step is rejected (the step only adapts for
+    the next one), a warning naming the FMUs. canBeInstantiatedOnlyOncePerProcess: at most one instance of such an FMU per
     system (every instance of a run lives in one process; a sweep's worker processes run one system at
     a time and free its instances before the next). needsExecutionTool: a warning, the master cannot
     know whether the tool is installed. (The predictor-corrector's corrector without
     canGetAndSetFMUstate steps that FMU once, uncorrected, and says so at run time.)
     """
     if experiment.tolerance is not None:
+        stateless = []
         for inst in instances.values():
             cs = inst.model_description.coSimulation
-            lacks = [f for f in ("canHandleVariableCommunicationStepSize", "canGetAndSetFMUstate")
-                     if not getattr(cs, f, False)]
-            if lacks:
-                problem(f"step-size control (tolerance = {experiment.tolerance:g}) varies the communication step "
-                        f"and rejects steps by setting the FMU state back, but its FMU '{inst.fmu.name}' does not "
-                        f"declare {' and '.join(f + ' = true' for f in lacks)}; run without tolerance (fixed step)",
-                        inst.name)
+            if not getattr(cs, "canHandleVariableCommunicationStepSize", False):
+                problem(f"step-size control (tolerance = {experiment.tolerance:g}) varies the communication step, "
+                        f"but its FMU '{inst.fmu.name}' does not declare canHandleVariableCommunicationStepSize = "
+                        "true; run without tolerance (fixed step)", inst.name)
+            if not getattr(cs, "canGetAndSetFMUstate", False):
+                stateless.append(f"{inst.name} ('{inst.fmu.name}')")
+        if stateless:
+            warnings.append(f"step-size control cannot reject a step: {', '.join(stateless)} do(es) not declare "
+                            "canGetAndSetFMUstate = true, so the step only adapts for the next one")
     once: dict[tuple, list[str]] = {}
     for inst in instances.values():
         md = inst.model_description

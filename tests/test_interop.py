@@ -162,3 +162,18 @@ def test_readme_table_row(tool, scenario, fmu_dir, tmp_path):
     result = cross_check(_system(fmu_dir, scenario, 20.0), tool, work_dir=tmp_path)
     assert result.max_position_difference_plain == 0.0
     assert result.max_position_difference < BOUND_1MS[scenario]
+
+
+def test_cross_checks_refuse_non_real_connections_in_one_line(tmp_path):
+    """Issue 12: the master connects every scalar type, the cross-tool checks only Reals."""
+    import c_test_fmus
+    from orchestrator.interop import _check_steps
+
+    ball = c_test_fmus.build("Bouncer", 2, tmp_path)
+    passthrough = c_test_fmus.build("Passthrough", 2, tmp_path)
+    path = tmp_path / "typed.toml"
+    path.write_text(f'connections = ["ball.bounces -> pass.Integer_in"]\n[experiment]\nstop_time = 0.2\nstep = 0.1\n'
+                    f'[[instance]]\nname = "ball"\nfmu = "{ball}"\n[[instance]]\nname = "pass"\nfmu = "{passthrough}"\n')
+    with pytest.raises(ToolError, match="connection 'ball.bounces -> pass.Integer_in' is Integer: the cross-tool "
+                                        "checks handle Real connections only"):
+        _check_steps(load_system(path))

@@ -268,7 +268,7 @@ def test_ssp_export_and_import_keep_typed_connections(tmp_path, fmus, fmi):
 # --------------------------------------------------------------------------- capability flags
 
 @pytest.mark.parametrize("fmi", VERSIONS)
-def test_step_size_control_refuses_an_fmu_without_the_flags_it_needs(tmp_path, fmus, fmi, capsys):
+def test_step_size_control_refuses_an_fmu_that_cannot_vary_its_step_and_warns_without_states(tmp_path, fmus, fmi, capsys):
     rigid = fmus("Bouncer", fmi, name="Rigid", canHandleVariableCommunicationStepSize=False)
     stateless = fmus("Bouncer", fmi, name="Stateless", canGetAndSetFMUstate=False)
     path = scenario(tmp_path, {"rigid": (rigid, {}), "stateless": (stateless, {}), "ok": (fmus("Bouncer", fmi), {})},
@@ -276,9 +276,16 @@ def test_step_size_control_refuses_an_fmu_without_the_flags_it_needs(tmp_path, f
     with pytest.raises(ConfigurationError) as excinfo:
         load_system(path)
     problems = {p.instance: p.message for p in excinfo.value.problems}
-    assert set(problems) == {"rigid", "stateless"}
+    assert set(problems) == {"rigid"}
     assert "'Rigid.fmu' does not declare canHandleVariableCommunicationStepSize = true" in problems["rigid"]
-    assert "'Stateless.fmu' does not declare canGetAndSetFMUstate = true" in problems["stateless"]
+    # without FMU states no step can be rejected: a warning, and the run adapts only
+    loose = scenario(tmp_path, {"stateless": (stateless, {}), "ok": (fmus("Bouncer", fmi), {})},
+                     experiment='stop_time = 1.0\nstep = 0.1\nalgorithm = "predictor-corrector"\ntolerance = 1e-6',
+                     name="loose")
+    system = load_system(loose)
+    assert any("cannot reject a step: stateless ('Stateless.fmu')" in w and "canGetAndSetFMUstate" in w
+               for w in system.warnings)
+    assert run(system).metrics["step_size_control"]["rejected_steps"] == 0
     # at a fixed step it runs
     fixed = scenario(tmp_path, {"rigid": (rigid, {})}, experiment="stop_time = 0.2\nstep = 0.1", name="fixed")
     assert run(load_system(fixed)).status == "completed"
