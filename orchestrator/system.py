@@ -867,12 +867,13 @@ def _check_capabilities(instances: Mapping[str, Instance], experiment: Experimen
     """The capability flags of ``<CoSimulation>`` (FMI 2.0 and 3.0) that the chosen master needs.
 
     Step-size control (``tolerance``) varies the communication step: each FMU must declare
-    canHandleVariableCommunicationStepSize. It rejects a step by setting every FMU back to its saved
-    state: without canGetAndSetFMUstate on every FMU no step is rejected (the step only adapts for
-    the next one), a warning naming the FMUs. canBeInstantiatedOnlyOncePerProcess: at most one instance of such an FMU per
-    system (every instance of a run lives in one process; a sweep's worker processes run one system at
-    a time and free its instances before the next). needsExecutionTool: a warning, the master cannot
-    know whether the tool is installed. (The predictor-corrector's corrector without
+    canHandleVariableCommunicationStepSize. It rejects a step by setting every FMU back to its
+    saved state: without canGetAndSetFMUstate on every FMU no step is rejected (the step only
+    adapts for the next one), a warning naming the FMUs. canBeInstantiatedOnlyOncePerProcess: at
+    most one instance of such an FMU per system (every instance of a run lives in one process; a
+    sweep's worker processes run one system at a time and free its instances before the next; see
+    docs/fmi-support.md for Dask clusters). needsExecutionTool: a warning, the master cannot know
+    whether the tool is installed. (The predictor-corrector's corrector without
     canGetAndSetFMUstate steps that FMU once, uncorrected, and says so at run time.)
     """
     if experiment.tolerance is not None:
