@@ -366,3 +366,15 @@ def test_typed_values_are_saved_and_restored_for_a_rejected_step(tmp_path, fmus)
         by_kind = {p.kind: (p.strings if p.string else list(p.values)) for p in ports}
     assert by_kind["UInt64"] == [2**64 - 1] and by_kind["Int8"] == [-128]
     assert by_kind["String"] == ["h\u00e9llo, world".encode()] and by_kind["Boolean"] == [True]
+
+
+def test_typed_columns_survive_the_parquet_store(tmp_path, fmus):
+    from orchestrator.store import use_format
+
+    path = scenario(tmp_path, {"ball": (fmus("Bouncer", 2), {})}, experiment="stop_time = 1.0\nstep = 0.1")
+    with use_format("parquet"):
+        results = run(load_system(path), out_dir=tmp_path / "out")
+    assert (tmp_path / "out" / "results.parquet").is_file()
+    back = Results.read(tmp_path / "out")
+    assert back["ball.bounces"].dtype == np.int64
+    assert np.array_equal(back["ball.bounces"], [ball(t)[2] for t in results.time])
