@@ -534,7 +534,7 @@ def _summary_line(args, system, results, out) -> None:
         end = m.get("termination")
         if end:
             print(f"{system.name}: {end['instance']} asked to end the simulation at t = {end['time_s']:.6g} s "
-                  f"(stop time {exp.stop_time:g} s); the run ended there normally")
+                  f"(stop time {system.experiment.stop_time:g} s); the run ended there normally")
         print(line + (", " + ", ".join(extras) if extras else "") + f"; results in {out}/")
 
 

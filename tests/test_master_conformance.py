@@ -105,6 +105,10 @@ def test_cli_run_exits_0_with_a_note_when_an_fmu_ends_the_simulation(tmp_path, f
     assert "stop asked to end the simulation at t = 0.35 s" in printed
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert metrics["status"] == "terminated" and metrics["termination"]["time_s"] == pytest.approx(0.35)
+    # the same with the flight in a child process
+    assert cli.main(["run", str(path), "--out", str(tmp_path / "child"), "--no-plot", "--isolate"]) == 0
+    assert "stop asked to end the simulation at t = 0.35 s" in capsys.readouterr().out
+    assert json.loads((tmp_path / "child" / "metrics.json").read_text())["status"] == "terminated"
 
 
 def test_model_error_of_the_project_fmus_still_fails_with_exit_1(tmp_path, real_fmus, capsys):
