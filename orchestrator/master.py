@@ -16,8 +16,7 @@ modelDescription (``fmiVersion``) and fixes, at load time, which C functions and
 packs it is driven with (``slaves.Slave.bind``), so the stepping loop is the same for both.
 FMI 3.0 differences handled here: the start and stop time go to
 fmi3EnterInitializationMode (there is no setupExperiment); instances are created with
-eventModeUsed and earlyReturnAllowed false; its terminateSimulation = true stops the run
-like an error status (a SimulationError, the instance then terminated and freed); Integer
+eventModeUsed and earlyReturnAllowed false; Integer
 parameters are Int32 and Enumerations Int64. pythonfmu3 ignores the start time given to
 fmi3EnterInitializationMode and takes it from the first fmi3DoStep
 (``fmus/fmu_support3.py``): for a start time other than 0 the outputs recorded at the start
@@ -31,7 +30,11 @@ read at recording instants, then the algorithm advances every instance to t_k+1.
 
 What crosses the FMI boundary: after each step only the outputs that feed an input
 (``Slave.n_connected``); the outputs that are only recorded, at the recording instants; the
-others at initialization only.
+others at initialization only. Outputs of the other FMI types (Integer, Boolean, String,
+Enumeration, FMI 3.0 Float32 and Int8 .. UInt64) that are connected or recorded move in their own
+C types (``slaves.TypedValues``): after each step if one of the instance's feeds an input, and at
+the recording instants, where the recorded ones are copied into float64 slots of ``y`` after the
+Real outputs (``Results.types`` keeps their type). docs/fmi-support.md lists what is supported.
 
 Step-size control (``experiment.tolerance``, predictor-corrector only): the step adapts
 within [min_step, max_step] so that the error estimate of each step
@@ -44,6 +47,15 @@ the smaller h (which needs every instance to get and set its state). Steps end e
 the recording instants (start_time + j * output_interval) and on the grid of every instance
 with its own communication step (the sample instants of a sampling block). The steps taken
 are kept (``Master.step_log``) and written as steps.csv.
+
+FMU-requested termination (FMI 2.0: fmi2DoStep returns fmi2Discard and
+fmi2GetBooleanStatus(fmi2Terminated) is true; FMI 3.0: fmi3DoStep sets terminateSimulation) ends
+the run normally, not as a failure (``slaves.Slave.requested_termination``): every output is read
+once more, a last row is recorded at the FMU's last successful time (each instance's latest
+outputs: under Gauss-Seidel the instances stepped before it stand at t_k+1, the later ones at t_k),
+every instance is terminated, and the results have status ``terminated`` and
+``metrics["termination"]`` = {instance, time_s}. A Discard without the terminated flag is a
+failure as any other.
 
 Every FMI status is checked: a warning is logged (with instance and time), discard/error/
 fatal stop the run with a SimulationError naming instance, call, simulation time and the
@@ -67,12 +79,12 @@ from .algorithms import ALGORITHMS, Coupling, PredictorCorrector
 from .recorder import Recorder, Results, add_domain_metrics
 from .schedule import Schedule, plan_schedule
 from .slaves import (_FMI2, _MAX_WARNINGS_LOGGED, STATUS_NAMES, STATUS_NAMES_3, SimulationError, Slave,  # noqa: F401
-                     _Slave)
+                     Termination, _Slave)
 from .system import System
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Master", "Schedule", "SimulationError", "plan_schedule", "run"]
+__all__ = ["Master", "Schedule", "SimulationError", "Termination", "plan_schedule", "run"]
 
 
 # --------------------------------------------------------------------------- master
@@ -104,6 +116,7 @@ class Master:
         self.step_log: list[tuple[float, float, float]] = []   # (t_start, h, error estimate) of accepted steps
         self.rejected_steps = 0
         self.profile_data: dict | None = None
+        self.termination: Termination | None = None     # set when an FMU asked to end the simulation
 
         # system-wide output buffer, one slot per Real output; per instance the connected outputs
         # first, then those only recorded, then the rest (see slaves.Slave)
@@ -111,7 +124,11 @@ class Master:
         connected = {(c.source, c.source_variable) for c in system.connections}
         recorded = {tuple(c.split(".", 1)) for c in system.recorded}
         n_total = sum(len(system.instances[n].real_outputs) for n in names)
-        self.y = (c_double * max(1, n_total))()
+        # non-Real outputs that are recorded get a float64 slot after the Real ones (a copy, made at
+        # recording instants); the values that cross connections stay in their own C types
+        typed_recorded = [(n, o) for n, o in (tuple(c.split(".", 1)) for c in system.recorded)
+                          if system.instances[n].variables[o].type != "Real"]
+        self.y = (c_double * max(1, n_total + len(typed_recorded)))()
         self.y_np = np.frombuffer(self.y, dtype=np.float64)
         self.slaves: dict[str, Slave] = {}
         index: dict[tuple[str, str], int] = {}
@@ -129,14 +146,55 @@ class Master:
             offset += slave.n_out
             self.slaves[n] = slave
         self.output_index = index
+        typed = self._typed_connections(connected, recorded)
         for n, slave in self.slaves.items():
-            conns = [c for c in system.connections if c.target == n]
+            conns = [c for c in system.connections if c.target == n and c not in typed]
             slave.connect_inputs([c.target_variable for c in conns],
                                  [index[(c.source, c.source_variable)] for c in conns])
+        self._typed_records = []          # (TypedValues, positions in it, slots in y) per recorded type group
+        for j, (n, o) in enumerate(typed_recorded):
+            index[(n, o)] = n_total + j
+            port, position = typed[(n, o)]
+            if not self._typed_records or self._typed_records[-1][0] is not port:
+                self._typed_records.append((port, [], []))
+            self._typed_records[-1][1].append(position)
+            self._typed_records[-1][2].append(n_total + j)
+        self._typed_records = [(port, np.array(pos, dtype=np.intp), np.array(slots, dtype=np.intp))
+                               for port, pos, slots in self._typed_records]
 
         columns = system.recorded
+        types = {c: system.instances[n].variables[o].type for c, (n, o) in
+                 ((c, tuple(c.split(".", 1))) for c in columns)}
         self.recorder = Recorder(columns, self.y_np, [index[tuple(c.split(".", 1))] for c in columns],
-                                 self._n_records())
+                                 self._n_records() + 1,    # + the row of an FMU-requested end
+                                 types={c: t for c, t in types.items() if t != "Real"})
+
+    def _typed_connections(self, connected: set, recorded: set) -> dict:
+        """Set up the non-Real outputs that are connected or recorded (``slaves.TypedValues``, one per
+        instance and type) and the non-Real inputs with their sources; returns
+        {(instance, output): (TypedValues, position)} plus {connection: None} for the typed connections."""
+        system = self.system
+        where: dict = {}
+        for n, slave in self.slaves.items():
+            by_type: dict[str, list[str]] = {}
+            for o in system.instances[n].outputs:
+                kind = system.instances[n].variables[o].type
+                if kind != "Real" and ((n, o) in connected or (n, o) in recorded):
+                    by_type.setdefault(kind, []).append(o)
+            feeds = any((n, o) in connected for names in by_type.values() for o in names)
+            for o, port in slave.add_typed_outputs(by_type, feeds).items():
+                where[(n, o)] = port
+        for n, slave in self.slaves.items():
+            by_type: dict[str, list] = {}
+            for c in system.connections:
+                if c.target == n and (c.source, c.source_variable) in where:
+                    kind = system.instances[n].variables[c.target_variable].type
+                    by_type.setdefault(kind, []).append(c)
+                    where[c] = None
+            for kind, conns in by_type.items():
+                slave.connect_typed_inputs(kind, [c.target_variable for c in conns],
+                                           [where[(c.source, c.source_variable)] for c in conns])
+        return where
 
     def _n_records(self) -> int:
         exp = self.experiment
@@ -210,7 +268,15 @@ class Master:
         raise SimulationError(slave.name, call, self.time, api.status_name(status), said)
 
     def _check_step(self, status: int, slave: Slave) -> None:
-        """A doStep that returned non-OK, or (FMI 3.0) asked to end the simulation."""
+        """A doStep that returned non-OK, or (FMI 3.0) asked to end the simulation: raise Termination
+        if the FMU asks to end the simulation (``Slave.requested_termination``), else handle the status
+        as ``_check`` does (FMI 3.0 terminateSimulation with Error or Fatal: a SimulationError)."""
+        if status >= 2 or slave.terminate_requested.value:
+            end = slave.requested_termination(status)
+            if end is not None:
+                if status == 2:
+                    slave.state = "discarded"      # terminate and freeInstance are allowed (close)
+                raise Termination(slave.name, end)
         if slave.terminate_requested.value:
             label = f"{slave.api.status_name(status)} with terminateSimulation = true"
             if status >= 2:
@@ -293,7 +359,7 @@ class Master:
         for kind, pairs in by_type.items():
             n = len(pairs)
             setter, ctype = api.setters[kind]
-            if kind == "Real":
+            if kind in ("Real", "Float32"):
                 items = [float(p[1]) for p in pairs]
             elif kind == "Boolean":
                 items = [1 if p[1] else 0 for p in pairs]
@@ -324,12 +390,23 @@ class Master:
         return ALGORITHMS[name](coupling)
 
     def _read_recorded(self) -> None:
-        """Read the outputs that are recorded but feed no input (before a record)."""
+        """Read the outputs that are recorded but feed no input (before a record); copy the recorded
+        non-Real ones (read anew) into their slots of ``y``."""
         check = self._check
         for s in self._recorded_readers:
             status = s[1](*s[2])
             if status:
                 check(status, s[0], s[0].api.get_real)
+        if self._typed_records:
+            self._read_typed_recorded()
+
+    def _read_typed_recorded(self) -> None:
+        y = self.y_np
+        for port, positions, slots in self._typed_records:
+            status = port.read()
+            if status:
+                self._check(status, self._owner[id(port)], port.call)
+            y[slots] = port.np_values[positions]
 
     def run(self) -> Results:
         """Step from start_time to stop_time; return the Results (raise SimulationError on FMU failure,
@@ -339,6 +416,7 @@ class Master:
         coupling = algorithm.coupling
         self._recorded_readers = [(s, getattr(s.fmu.dll, s.api.get_real), s.get_recorded_args)
                                   for s in self.slaves.values() if s.n_recorded]
+        self._owner = {id(p): s for s in self.slaves.values() for p in s.typed_outputs}
         self._propagation = coupling.ops(self.schedule.propagation_order) * self.schedule.propagation_passes
         wall0 = _time.perf_counter()
         try:
@@ -346,18 +424,40 @@ class Master:
                 self._run_adaptive(algorithm)
             else:
                 self._run_fixed(algorithm)
+        except Termination as end:
+            self._end_requested(end)
         finally:
             self.stepping_wall_time = _time.perf_counter() - wall0
             if self.profile:
                 self.profile_data = _profile_summary(coupling, self.stepping_wall_time)
+        end = self.termination
         if self.progress is not None:
-            self.progress(exp.stop_time)
+            self.progress(exp.stop_time if end is None else end.time)
         for slave in self.slaves.values():
             fmu, api = slave.fmu, slave.api
             self._call(slave, api.terminate, getattr(fmu, api.terminate), fmu.component)
             slave.state = "terminated"
         self._report_logged_errors()
-        return self.results("completed")
+        if end is None:
+            return self.results("completed")
+        return self.results("terminated")
+
+    def _end_requested(self, end: Termination) -> None:
+        """An FMU asked to end the simulation (see the module docstring): read every output, record
+        the row at its last successful time, note it."""
+        self.termination = end
+        log.info("%s", end)
+        for slave in self.slaves.values():
+            if slave.n_out:
+                status = getattr(slave.fmu.dll, slave.api.get_real)(*slave.get_args)
+                if status:
+                    self._check(status, slave, slave.api.get_real)
+        if self._typed_records:
+            self._read_typed_recorded()
+        recorder = self.recorder
+        if recorder.n == 0 or end.time > recorder.time[recorder.n - 1]:
+            recorder.record(end.time)
+        self.simulated_time = end.time - self.experiment.start_time
 
     def _run_fixed(self, algorithm) -> None:
         exp = self.experiment
@@ -413,13 +513,16 @@ class Master:
         every_op = algorithm.coupling.ops(list(self.slaves))
         rollback = all(s.can_get_and_set_state for s in self.slaves.values())
         if not rollback:
-            log.warning("step-size control: not every FMU can get and set its state, so no step can be "
-                        "rejected; the step only adapts for the next one")
+            log.warning("step-size control: %s cannot get and set its FMU state (canGetAndSetFMUstate), so no "
+                        "step can be rejected; the step only adapts for the next one",
+                        ", ".join(n for n, s in self.slaves.items() if not s.can_get_and_set_state))
         record, read_recorded = self.recorder.record, self._read_recorded
         propagate, propagation = algorithm.coupling.propagate, self._propagation
         progress = self.progress
         on_step = self.on_step
         y, y_saved = self.y_np, np.empty_like(self.y_np)
+        typed_ports = [p for s in self.slaves.values() for p in s.typed_outputs]
+        typed_saved: list = []
         t, h = t0, min(exp.step, h_max)
         self._adaptive_time = t
         propagate(propagation)
@@ -443,11 +546,15 @@ class Master:
             if rollback:
                 y_saved[:] = y
                 algorithm.save_states(every_op)
+                if typed_ports:
+                    typed_saved = [p.snapshot() for p in typed_ports]
             algorithm.step(t, h_try, None)
             est = algorithm.last_error
             if est > tol and h_try > h_min * (1.0 + 1e-9) and rollback:
                 algorithm.restore_states(every_op)
                 y[:] = y_saved
+                for p, saved in zip(typed_ports, typed_saved):
+                    p.restore(saved)
                 self.rejected_steps += 1
                 h = max(h_min, h_try * max(0.2, 0.9 * (tol / est) ** exponent))
                 continue
@@ -514,6 +621,8 @@ class Master:
                 "max_step_s": float(sizes.max()) if len(sizes) else None,
                 "mean_step_s": float(sizes.mean()) if len(sizes) else None,
             }
+        if self.termination is not None:
+            metrics["termination"] = {"instance": self.termination.instance, "time_s": self.termination.time}
         if self.profile_data is not None:
             metrics["profile"] = self.profile_data
         results = self.recorder.results(metrics)

@@ -6,7 +6,9 @@ instance, binds the argument packs of the stepping calls once (FMI 2.0 fmi2GetRe
 fmi2SetReal / fmi2DoStep or FMI 3.0 fmi3GetFloat64 / fmi3SetFloat64 / fmi3DoStep, chosen
 from the modelDescription's ``fmiVersion``), saves and restores FMU states for the
 algorithms that roll back, and ends the instance as the FMI state machine allows, on every
-exit path. ``SimulationError`` is the one error type of a failed FMI call.
+exit path. ``TypedValues`` carries the connected and recorded values of the other FMI types
+(Integer, Boolean, String, Enumeration, FMI 3.0 Float32 and Int8 .. UInt64) in their C types;
+``Slave.requested_termination`` tells an FMU's request to end the simulation from a failure. ``SimulationError`` is the one error type of a failed FMI call.
 """
 from __future__ import annotations
 
@@ -15,7 +17,8 @@ import logging
 import os
 import shutil
 from collections import deque
-from ctypes import byref, c_bool, c_char_p, c_double, c_int, c_int32, c_int64, c_uint, c_void_p
+from ctypes import (byref, c_bool, c_char_p, c_double, c_float, c_int, c_int8, c_int16, c_int32, c_int64, c_uint,
+                    c_uint8, c_uint16, c_uint32, c_uint64, c_void_p)
 from dataclasses import dataclass
 
 import fmpy
@@ -50,6 +53,17 @@ class SimulationError(Exception):
         super().__init__(f"{instance}: {call} returned {status}{when}{said}")
 
 
+class Termination(Exception):
+    """An FMU asked to end the simulation (not a failure): FMI 2.0 fmi2DoStep returned fmi2Discard
+    with fmi2GetBooleanStatus(fmi2Terminated) true, or FMI 3.0 fmi3DoStep set terminateSimulation.
+
+    Attributes: instance, time (s, the FMU's last successful time, where its outputs stand).
+    """
+
+    def __init__(self, instance: str, time: float):
+        self.instance, self.time = instance, time
+        super().__init__(f"{instance} asked to end the simulation at t = {time:.6g} s")
+
 
 @dataclass(frozen=True)
 class _Api:
@@ -68,6 +82,7 @@ class _Api:
     setters: dict                    # Variable.type -> (setter, ctypes element type)
     with_counts: bool                # FMI 3.0: getters and setters take nValues after the values
     status_names: tuple
+    typed: dict                      # Variable.type (not Real) -> (getter, setter, ctypes element type)
 
     def status_name(self, status: int) -> str:
         return self.status_names[status] if 0 <= status < len(self.status_names) else f"status {status}"
@@ -78,20 +93,79 @@ _FMI2 = _Api(2, FMU2Slave, "fmi2Instantiate", "fmi2EnterInitializationMode", "fm
              {"Real": ("fmi2SetReal", c_double), "Integer": ("fmi2SetInteger", c_int),
               "Enumeration": ("fmi2SetInteger", c_int), "Boolean": ("fmi2SetBoolean", c_int),
               "String": ("fmi2SetString", c_char_p)},
-             False, STATUS_NAMES)
+             False, STATUS_NAMES,
+             {"Integer": ("fmi2GetInteger", "fmi2SetInteger", c_int),
+              "Enumeration": ("fmi2GetInteger", "fmi2SetInteger", c_int),
+              "Boolean": ("fmi2GetBoolean", "fmi2SetBoolean", c_int),
+              "String": ("fmi2GetString", "fmi2SetString", c_char_p)})
+_TYPED_3 = {"Integer": ("Int32", c_int32), "Enumeration": ("Int64", c_int64), "Float32": ("Float32", c_float),
+            "Int8": ("Int8", c_int8), "UInt8": ("UInt8", c_uint8), "Int16": ("Int16", c_int16),
+            "UInt16": ("UInt16", c_uint16), "UInt32": ("UInt32", c_uint32), "Int64": ("Int64", c_int64),
+            "UInt64": ("UInt64", c_uint64), "Boolean": ("Boolean", c_bool), "String": ("String", c_char_p)}
 _FMI3 = _Api(3, FMU3Slave, "fmi3InstantiateCoSimulation", "fmi3EnterInitializationMode",
              "fmi3ExitInitializationMode", "fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep", "fmi3Terminate",
              "fmi3FreeInstance",
-             {"Real": ("fmi3SetFloat64", c_double), "Integer": ("fmi3SetInt32", c_int32),
-              "Enumeration": ("fmi3SetInt64", c_int64), "Boolean": ("fmi3SetBoolean", c_bool),
-              "String": ("fmi3SetString", c_char_p)},
-             True, STATUS_NAMES_3)
+             {"Real": ("fmi3SetFloat64", c_double),
+              **{kind: (f"fmi3Set{name}", ctype) for kind, (name, ctype) in _TYPED_3.items()}},
+             True, STATUS_NAMES_3,
+             {kind: (f"fmi3Get{name}", f"fmi3Set{name}", ctype) for kind, (name, ctype) in _TYPED_3.items()})
 _NO_INTERMEDIATE_UPDATE = fmi3IntermediateUpdateCallback()   # NULL: not used (earlyReturnAllowed false)
 
 
 def _api_of(model_description) -> _Api:
     version = getattr(model_description, "fmiVersion", None) or "2.0"
     return _FMI3 if version.startswith("3.") else _FMI2
+
+
+class TypedValues:
+    """Values of one non-Real type of one instance, moved by one FMI call (fmi2GetInteger,
+    fmi3SetUInt8, ...): the outputs it reads or the inputs it sets, in a ctypes array ``values``
+    (a numpy view ``np_values`` for the numeric ones). Strings are copied out of the FMU when read
+    (``strings``): the FMU owns what its getter returns only until its next call.
+
+    ``sources`` (inputs only): per value, the ``(TypedValues, position)`` of the output it takes.
+    """
+
+    def __init__(self, slave: "Slave", kind: str, names: list[str], setting: bool):
+        getter, setter, ctype = slave.api.typed[kind]
+        self.kind, self.names, self.n = kind, list(names), len(names)
+        self.call = setter if setting else getter
+        self.vr = (c_uint * self.n)(*[slave.instance.variables[v].value_reference for v in names])
+        self.values = (ctype * self.n)()
+        self.string = ctype is c_char_p
+        self.strings: list[bytes] = [b""] * self.n
+        self.np_values = None if self.string else np.ctypeslib.as_array(self.values)
+        self.sources: list[tuple["TypedValues", int]] = []
+        self.function = None
+        self.args: tuple = ()
+
+    def bind(self, fmu, with_counts: bool) -> None:
+        self.function = getattr(fmu.dll, self.call)
+        args = (fmu.component, self.vr, self.n, self.values)
+        self.args = args + (self.n,) if with_counts else args
+
+    def read(self) -> int:
+        """Get the outputs (returns the FMI status)."""
+        status = self.function(*self.args)
+        if self.string:
+            self.strings[:] = [b"" if v is None else v for v in self.values]
+        return status
+
+    def write(self) -> int:
+        """Set the inputs from their sources (returns the FMI status)."""
+        values = self.values
+        for i, (source, j) in enumerate(self.sources):
+            values[i] = source.strings[j] if self.string else source.values[j]
+        return self.function(*self.args)
+
+    def snapshot(self):
+        return list(self.strings) if self.string else self.np_values.copy()
+
+    def restore(self, saved) -> None:
+        if self.string:
+            self.strings[:] = saved
+        else:
+            self.np_values[:] = saved
 
 
 class Slave:
@@ -129,8 +203,12 @@ class Slave:
         self.n_in = 0
         self.in_vr = (c_uint * 1)()
         self.in_values = (c_double * 1)()
-        self.in_np = np.zeros(1)
+        self.in_np = np.zeros(0)
         self.in_src = np.zeros(0, dtype=np.intp)
+        # non-Real connections (empty for a Real-only system, which then runs exactly as before)
+        self.typed_outputs: list[TypedValues] = []     # read after each step if any feeds an input
+        self.typed_connected = False                   # some typed output feeds an input
+        self.typed_inputs: list[TypedValues] = []
         # fmi3DoStep's output flags; terminate_requested is never set for FMI 2.0 (one loop for both)
         self.event_needed, self.terminate_requested, self.early_return = c_bool(), c_bool(), c_bool()
         self.last_successful_time = c_double()
@@ -151,8 +229,24 @@ class Slave:
         self.n_in = len(inputs)
         self.in_vr = (c_uint * max(1, self.n_in))(*[self.instance.variables[i].value_reference for i in inputs])
         self.in_values = (c_double * max(1, self.n_in))()
-        self.in_np = np.frombuffer(self.in_values, dtype=np.float64)
+        self.in_np = np.frombuffer(self.in_values, dtype=np.float64, count=self.n_in)
         self.in_src = np.array(sources, dtype=np.intp)
+
+    def add_typed_outputs(self, names_by_type: dict[str, list[str]], connected: bool) -> dict:
+        """The non-Real outputs the master reads (connected or recorded), one ``TypedValues`` per type;
+        returns {name: (TypedValues, position)}."""
+        where = {}
+        for kind, names in names_by_type.items():
+            port = TypedValues(self, kind, names, setting=False)
+            self.typed_outputs.append(port)
+            where.update({name: (port, j) for j, name in enumerate(names)})
+        self.typed_connected = connected and bool(self.typed_outputs)
+        return where
+
+    def connect_typed_inputs(self, kind: str, names: list[str], sources: list[tuple[TypedValues, int]]) -> None:
+        port = TypedValues(self, kind, names, setting=True)
+        port.sources = list(sources)
+        self.typed_inputs.append(port)
 
     def load(self) -> None:
         """Extract the FMU and load its shared library (raises what fmpy raises)."""
@@ -198,6 +292,8 @@ class Slave:
                 if n else self.out_values
             return (c, vr, n, values, n) if counts else (c, vr, n, values)
 
+        for port in self.typed_outputs + self.typed_inputs:
+            port.bind(self.fmu, counts)
         self.get_args = getter(0, self.n_out)
         self.get_connected_args = getter(0, n_c)
         self.get_recorded_args = getter(n_c, n_r)
@@ -208,6 +304,49 @@ class Slave:
         else:
             self.set_args = (c, self.in_vr, self.n_in, self.in_values)
             self.step_tail = (1,)      # noSetFMUStatePriorToCurrentPoint
+
+    def requested_termination(self, status: int) -> float | None:
+        """After a doStep that returned ``status`` (not OK, or FMI 3.0 with terminateSimulation set):
+        the FMU's last successful time if it asks to end the simulation, else None.
+
+        FMI 2.0: only after fmi2Discard, and only if the FMU has
+        fmi2GetBooleanStatus(fmi2Terminated) and fmi2GetRealStatus(fmi2LastSuccessfulTime) and both
+        return fmi2OK with terminated true. FMI 3.0: terminateSimulation = true with
+        fmi3OK, fmi3Warning or fmi3Discard, and lastSuccessfulTime from the same call.
+
+        Not if the FMU logged an error (a message with status Discard or worse) that is not reported
+        yet: that is a model error, not a request. FMUs made with pythonfmu (cppfmu) need this: their
+        do_step returning False gives fmi2Discard with fmi2Terminated always true, and the project's
+        FMUs report model errors that way, with a message. What the FMU logs while being asked is
+        dropped, so a plain Discard is reported exactly as before.
+        """
+        if self.errors:
+            return None
+        if self.api.fmi == 3:
+            if self.terminate_requested.value and status <= 2:
+                return float(self.last_successful_time.value)
+            return None
+        if status != 2:
+            return None
+        dll, c = self.fmu.dll, self.fmu.component
+        get_boolean = getattr(dll, "fmi2GetBooleanStatus", None)
+        get_real = getattr(dll, "fmi2GetRealStatus", None)
+        if get_boolean is None or get_real is None:
+            return None
+        errors, messages = list(self.errors), list(self.messages)
+        terminated, last = c_int(), c_double()
+        try:
+            get_boolean.argtypes, get_boolean.restype = [c_void_p, c_int, ctypes.POINTER(c_int)], c_int
+            get_real.argtypes, get_real.restype = [c_void_p, c_int, ctypes.POINTER(c_double)], c_int
+            if get_boolean(c, 3, byref(terminated)) != 0 or not terminated.value:   # fmi2Terminated = 3
+                return None
+            if get_real(c, 2, byref(last)) != 0:                                    # fmi2LastSuccessfulTime = 2
+                return None
+            return float(last.value)
+        finally:
+            self.errors[:] = errors
+            self.messages.clear()
+            self.messages.extend(messages)
 
     def state_functions(self) -> tuple:
         """``(get, set, free)``: the dll's fmi2GetFMUstate / fmi2SetFMUstate / fmi2FreeFMUstate (or the

@@ -88,9 +88,17 @@ def test_fmi3_interface_reads_as_fmi2(fmi3_dir, fmi2_dir):
     assert read_interface(fmi3_dir / "Trajectory.fmu")[1]["kind"].type == "Integer"     # Int32
 
 
-def test_other_fmi3_types_are_not_set_from_a_scenario():
-    with pytest.raises(ValueError, match="has type UInt16"):
-        convert_value(Variable("n", 1, "UInt16", "parameter", "fixed", None, 0, None), 3)
+def test_other_fmi3_types_are_set_within_their_range_binary_and_clock_not_at_all():
+    """Issue 12: Float32 and Int8 .. UInt64 are set like Real and Integer, range-checked."""
+    assert convert_value(Variable("n", 1, "UInt16", "parameter", "fixed", None, 0, None), 3) == 3
+    assert convert_value(Variable("n", 1, "UInt16", "parameter", "fixed", None, 0, None), "65535") == 65535
+    with pytest.raises(ValueError, match=r"expects a UInt16 in \[0, 65535\], got 65536"):
+        convert_value(Variable("n", 1, "UInt16", "parameter", "fixed", None, 0, None), 65536)
+    with pytest.raises(ValueError, match=r"expects an Int8 in \[-128, 127\], got -129"):
+        convert_value(Variable("n", 1, "Int8", "parameter", "fixed", None, 0, None), -129)
+    assert convert_value(Variable("x", 1, "Float32", "parameter", "fixed", None, 0, None), "0.5") == 0.5
+    with pytest.raises(ValueError, match="has type Binary"):
+        convert_value(Variable("b", 1, "Binary", "parameter", "fixed", None, 0, None), 3)
 
 
 # --------------------------------------------------------------------------- FMI 3 == FMI 2
@@ -166,17 +174,25 @@ def test_fmi3_parameter_error_stops_the_run_at_the_first_step(fmi3_dir, extracte
     assert not any(folder.exists() for folder in extracted)
 
 
-def test_terminate_simulation_flag_stops_the_run(fmi3_dir, extracted):
-    """fmi3DoStep's terminateSimulation = true (pythonfmu3 never sets it: set here by hand) is
-    reported like an error status, and the instance is still terminated and freed."""
+def test_terminate_simulation_flag_ends_the_run_or_fails_with_an_error_status(fmi3_dir, extracted):
+    """fmi3DoStep's terminateSimulation = true (pythonfmu3 never sets it: set here by hand) with fmi3OK
+    is a request to end the run at lastSuccessfulTime (issue 12; tests/test_master_conformance.py
+    runs it end to end); with fmi3Error it is a failure, and the instance is still terminated and
+    freed."""
+    from orchestrator.master import Termination
+
     system = load_system("paper-ideal", stop_time=0.1, fmu_dirs=[fmi3_dir])
     with Master(system) as master:
         slave = master.slaves["plant"]
         slave.terminate_requested.value = True
-        with pytest.raises(SimulationError) as excinfo:
+        slave.last_successful_time.value = 0.042
+        with pytest.raises(Termination) as ended:
             master._check_step(0, slave)
-        assert excinfo.value.status == "fmi3OK with terminateSimulation = true"
-        assert excinfo.value.instance == "plant" and slave.state == "initialized"
+        assert (ended.value.instance, ended.value.time) == ("plant", 0.042) and slave.state == "initialized"
+        with pytest.raises(SimulationError) as excinfo:
+            master._check_step(3, slave)
+        assert excinfo.value.status == "fmi3Error with terminateSimulation = true"
+        assert excinfo.value.instance == "plant" and slave.state == "error"
     assert all(s.fmu is None for s in master.slaves.values())
     assert not any(folder.exists() for folder in extracted)
 
