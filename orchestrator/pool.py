@@ -6,9 +6,10 @@ worker dies (``BrokenProcessPool``: every pending future fails), a child that is
 task here. That task is run again up to ``retries`` times; after that it is reported as a
 :class:`Crash` naming how the process ended. The other tasks go on.
 
-Each child is started with the ``spawn`` method (a clean interpreter, without the parent's
-threads or loaded FMU libraries), in its own process group (so a terminal's Ctrl-C reaches
-only the parent, which decides), with :func:`orchestrator.signals.handled` (SIGINT, SIGTERM
+Each child is started with the ``spawn`` method, or (``fork_server=True``, the sweeps) forked
+from a fork server, a clean process started once that has imported what the children need; so
+a child has none of the parent's threads or loaded FMU libraries. Each runs in its own process
+group (so a terminal's Ctrl-C reaches only the parent, which decides), with :func:`orchestrator.signals.handled` (SIGINT, SIGTERM
 and SIGHUP end its run through the master's interrupt path, which writes the results so far)
 and with a watchdog thread that stops it (SIGTERM to itself) when its parent disappears, so
 no child outlives a parent that was killed.
@@ -69,11 +70,24 @@ def describe_exit(exitcode: int | None) -> str:
 
 
 def _watchdog(parent: int) -> None:
+    # The child's parent process is the task's parent, or a fork server that ends with it: either
+    # way the child is re-parented when the task's parent is gone.
+    first = os.getppid()
     while True:
         time.sleep(_WATCHDOG_S)
-        if os.getppid() != parent:
+        if os.getppid() != first or not _alive(parent):
             os.kill(os.getpid(), signal.SIGTERM)
             return
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _child_main(function: Callable, task: Any, connection, parent: int) -> None:
@@ -91,6 +105,27 @@ def _child_main(function: Callable, task: Any, connection, parent: int) -> None:
         connection.close()
 
 
+# What a sweep's child needs, imported once by the fork server instead of by every child (a
+# spawned child spends about 1.5 s importing numpy, scipy and fmpy before its first step).
+# (A module that cannot be imported is skipped by the fork server.)
+_PRELOAD = ["numpy", "scipy.signal", "fmpy", "lxml.etree", "uuid", "pyarrow", "pyarrow.parquet", "pythonfmu",
+            "orchestrator.master", "orchestrator.sweep", "orchestrator.metrics", "orchestrator.store",
+            "orchestrator.failure"]
+
+
+def _context(fork_server: bool):
+    """``forkserver`` (where there is one, Linux) when asked, else ``spawn``.
+
+    Both give a child without the parent's threads and loaded FMU libraries: a fork server is a
+    clean process started once, that imports ``_PRELOAD`` and forks each child from itself.
+    """
+    if fork_server and "forkserver" in multiprocessing.get_all_start_methods():
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(_PRELOAD)
+        return context
+    return multiprocessing.get_context("spawn")
+
+
 @dataclass
 class _Running:
     process: Any
@@ -100,7 +135,7 @@ class _Running:
 
 def run_tasks(function: Callable[[Any], Any], tasks: Sequence[Any], *, workers: int, retries: int = 1,
               on_result: Callable[[int, Any], None] | None = None,
-              on_retry: Callable[[int, Crash], None] | None = None) -> list:
+              on_retry: Callable[[int, Crash], None] | None = None, fork_server: bool = False) -> list:
     """Run ``function(task)`` for every task in its own child process; return the answers in task order.
 
     function    a module-level function (pickled to the child), its return value picklable
@@ -109,10 +144,12 @@ def run_tasks(function: Callable[[Any], Any], tasks: Sequence[Any], *, workers: 
     on_result   called with (index, answer) as each task ends: the function's return value, a
                 :class:`Crash` or a :class:`Raised`
     on_retry    called with (index, Crash) before a task is run again
+    fork_server fork the children from a fork server (``_context``) instead of spawning each: far
+                cheaper per task, for sweeps of many short runs
 
     On an interrupt of the parent: see the module docstring.
     """
-    context = multiprocessing.get_context("spawn")
+    context = _context(fork_server)
     queue = deque((index, 1) for index in range(len(tasks)))
     running: dict[int, _Running] = {}
     answers: list = [None] * len(tasks)
@@ -122,7 +159,7 @@ def run_tasks(function: Callable[[Any], Any], tasks: Sequence[Any], *, workers: 
         if on_result is not None:
             on_result(index, answer)
 
-    def collect(index: int, job: _Running, final: bool) -> bool:
+    def collect(index: int, job: _Running, final: bool, passed_on: int | None = None) -> bool:
         """Take the answer of a child that has one or has ended; False if it is still running."""
         message = None
         alive = job.process.exitcode is None      # first: an ended child's answer is in the pipe by now
@@ -141,6 +178,10 @@ def run_tasks(function: Callable[[Any], Any], tasks: Sequence[Any], *, workers: 
         del running[index]
         if message is not None:
             finish(index, message[1])
+            return True
+        if passed_on is not None and job.process.exitcode == -passed_on:
+            # ended by the signal the parent passed on, before its own handler was in place
+            finish(index, Raised("interrupted", f"interrupted by {signal.Signals(passed_on).name}"))
             return True
         crash = Crash(describe_exit(job.process.exitcode), job.process.exitcode, job.attempt)
         if job.attempt <= retries and not final:
@@ -170,7 +211,7 @@ def run_tasks(function: Callable[[Any], Any], tasks: Sequence[Any], *, workers: 
     except BaseException as exc:
         queue.clear()
         signum = getattr(exc, "signum", signal.SIGINT) if isinstance(exc, KeyboardInterrupt) else signal.SIGTERM
-        _stop(running, signum, lambda index, job: collect(index, job, final=True))
+        _stop(running, signum, lambda index, job: collect(index, job, final=True, passed_on=signum))
         raise
     return answers
 

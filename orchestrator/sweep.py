@@ -307,7 +307,8 @@ def execute(tasks: list[dict], workers: int, finished: Callable[[dict], None], i
         retried[index] = crash.description
         log.warning("%s: %s; running it again", tasks[index]["folder"], crash.description)
 
-    run_tasks(_run_point, tasks, workers=workers, retries=1, on_result=on_result, on_retry=on_retry)
+    run_tasks(_run_point, tasks, workers=workers, retries=1, on_result=on_result, on_retry=on_retry,
+              fork_server=True)
 
 
 def _task_row(task: dict, *, status: str, error: str | None, metrics: dict | None = None) -> dict:

@@ -261,6 +261,14 @@ def _spawned_children(pid: int) -> list[int]:
             continue
         if ppid == pid and b"spawn_main" in cmdline:
             found.append(int(entry.name))
+        elif b"forkserver" in cmdline and ppid != pid:
+            # a task forked by the sweep's fork server (itself a child of pid)
+            try:
+                server = (Path("/proc") / str(ppid) / "stat").read_text().rsplit(")", 1)[1].split()[1]
+            except OSError:
+                continue
+            if int(server) == pid:
+                found.append(int(entry.name))
     return found
 
 
