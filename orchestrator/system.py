@@ -1006,7 +1006,8 @@ def _build_experiment(raw: dict, stop_time, step, algorithm, output_interval, re
         problem(f"experiment.predictor must be one of {', '.join(PREDICTORS)}, got {predictor!r}")
         ok = False
     elif control_values.get("tolerance") is not None and iterations == 0:
-        problem("experiment.tolerance (step-size control) needs an error estimate: corrector_iterations >= 1")
+        problem("experiment.tolerance (step-size control) needs an error estimate: corrector_iterations >= 1 "
+                "(--corrector-iterations 1)")
         ok = False
     if control_values.get("tolerance") is not None and alg != "predictor-corrector":
         problem(f"experiment.tolerance (step-size control) needs algorithm = \"predictor-corrector\", not {alg!r}")
