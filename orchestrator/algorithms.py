@@ -350,10 +350,12 @@ class PredictorCorrector(GaussSeidel):
                 check(status, s, "fmi2SetFMUstate" if s.api.fmi == 2 else "fmi3SetFMUState")
 
     # ------------------------------------------------------------------ stepping
-    def step(self, t: float, h: float, k: int | None) -> None:
+    def step(self, t: float, h: float, k: int | None, states_saved: bool = False) -> None:
+        """One step; ``states_saved``: the caller has just saved every instance's FMU state at t
+        (step-size control does, for rejection), so the corrector's saves would be the same."""
         y, y0, mean = self.coupling.y, self.y0, self.mean
         y0[:] = y
-        if self.corrected:
+        if self.corrected and not states_saved:
             self.save_states(self.corrected)
         if self.predictor == "extrapolated":
             if self.h_previous:

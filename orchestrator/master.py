@@ -548,7 +548,7 @@ class Master:
                 algorithm.save_states(every_op)
                 if typed_ports:
                     typed_saved = [p.snapshot() for p in typed_ports]
-            algorithm.step(t, h_try, None)
+            algorithm.step(t, h_try, None, states_saved=rollback)
             est = algorithm.last_error
             if est > tol and h_try > h_min * (1.0 + 1e-9) and rollback:
                 algorithm.restore_states(every_op)
