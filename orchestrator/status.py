@@ -1,0 +1,27 @@
+"""How a run ended: ``RunStatus``, the value of ``metrics["status"]`` in metrics.json."""
+from __future__ import annotations
+
+import enum
+
+__all__ = ["RunStatus"]
+
+
+class RunStatus(enum.StrEnum):
+    """How a run (a flight, a sweep point, a reference integration) ended.
+
+    A ``str`` enum: members compare equal to, and serialise to JSON as, their values, so
+    metrics.json files written before this type existed read the same.
+
+    Attributes
+    ----------
+    COMPLETED : str
+        ``"completed"``: the run reached its stop time.
+    FAILED : str
+        ``"failed"``: an FMU or the integrator stopped it (``metrics["error"]`` says why).
+    INTERRUPTED : str
+        ``"interrupted"``: Ctrl-C or SIGTERM; everything up to that instant is kept.
+    """
+
+    COMPLETED = "completed"
+    FAILED = "failed"
+    INTERRUPTED = "interrupted"
