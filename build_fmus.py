@@ -122,8 +122,7 @@ _SYMBOLS: dict[str, dict[str, int]] = {
 _FACTOR = re.compile(r"([A-Za-z]+)(-?\d+)?")
 
 
-class BuildError(Exception):
-    """An FMU cannot be built; the message names the FMU and what is wrong."""
+from orchestrator.errors import BuildError  # noqa: E402  (the project's one error hierarchy)
 
 
 @dataclass(frozen=True)

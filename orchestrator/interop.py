@@ -47,6 +47,8 @@ from typing import Callable, Iterable
 
 import numpy as np
 
+from .errors import ToolError
+
 log = logging.getLogger(__name__)
 
 TOOLS = ("libcosim", "ecos", "fmpy-ssp")
@@ -66,10 +68,6 @@ TOOL_CALLING_ORDER = {
 
 class ToolUnavailable(RuntimeError):
     """The tool's Python package (or a library it needs) cannot be loaded."""
-
-
-class ToolError(RuntimeError):
-    """The tool failed to load or run the system, or did not apply the parameters."""
 
 
 @dataclass

@@ -28,29 +28,13 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback
 
 from . import fmi_logging, fmu_check
+from .errors import SimulationError
 
 log = logging.getLogger(__name__)
 
 STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
 STATUS_NAMES_3 = tuple(name.replace("fmi2", "fmi3") for name in STATUS_NAMES)
 _MAX_WARNINGS_LOGGED = 5     # per instance and source; the rest are counted
-
-
-class SimulationError(Exception):
-    """An FMU failed during a run.
-
-    Attributes: instance, call (FMI function), time (s, the communication point), status
-    (FMI status name), fmu_message (what the FMU logged), results (recorded so far).
-    """
-
-    def __init__(self, instance: str, call: str, time: float | None, status: str,
-                 fmu_message: str = "", results: Results | None = None):
-        self.instance, self.call, self.time, self.status = instance, call, time, status
-        self.fmu_message = fmu_message
-        self.results = results
-        when = f" at t = {time:.6g} s" if time is not None else ""
-        said = f": {fmu_message}" if fmu_message else " (the FMU logged no message)"
-        super().__init__(f"{instance}: {call} returned {status}{when}{said}")
 
 
 class Termination(Exception):

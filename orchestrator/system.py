@@ -60,6 +60,7 @@ from typing import Any, Iterable, Mapping
 
 from fmpy import read_model_description
 
+from .errors import ConfigurationError, Problem
 from . import domains, fmu_check
 from .preflight import recording_problem
 
@@ -82,47 +83,7 @@ _CONNECTION_RE = re.compile(r"^\s*([^.\s]+)\.(\S+)\s*->\s*([^.\s]+)\.(\S+)\s*$")
 
 # --------------------------------------------------------------------------- errors
 
-@dataclass(frozen=True)
-class Problem:
-    """One configuration problem, with where it is."""
-
-    message: str
-    file: Path | None = None
-    instance: str | None = None
-    variable: str | None = None
-
-    def __str__(self) -> str:
-        return self.describe(with_file=True)
-
-    def describe(self, with_file: bool = True) -> str:
-        where = []
-        if with_file and self.file is not None:
-            where.append(self.file.name)
-        if self.instance is not None:
-            where.append(self.instance if self.variable is None else f"{self.instance}.{self.variable}")
-        return ": ".join(where + [self.message])
-
-
-class ConfigurationError(Exception):
-    """A scenario (or an override of it) that cannot run. ``problems`` lists all that were found."""
-
-    def __init__(self, problems: Iterable[Problem] | Problem | str, file: Path | None = None):
-        if isinstance(problems, str):
-            problems = [Problem(problems, file)]
-        elif isinstance(problems, Problem):
-            problems = [problems]
-        self.problems: list[Problem] = list(problems)
-        first = self.problems[0] if self.problems else Problem("invalid configuration", file)
-        self.file = first.file if file is None else file
-        self.instance = first.instance
-        self.variable = first.variable
-        super().__init__(self._text())
-
-    def _text(self) -> str:
-        if len(self.problems) == 1:
-            return str(self.problems[0])
-        head = f"{len(self.problems)} problems" + (f" in {self.file.name}" if self.file else "")
-        return head + ":\n" + "\n".join(f"  - {p.describe(p.file != self.file)}" for p in self.problems)
+# Problem and ConfigurationError live in orchestrator.errors (imported above).
 
 
 # --------------------------------------------------------------------------- data model
