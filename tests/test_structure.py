@@ -1,0 +1,174 @@
+"""The repository's structural rules, checked on the sources (by ``ast``, nothing imported).
+
+- no module of the project over 600 lines;
+- no import cycle between the project's modules (function-level imports included: a
+  cycle hidden inside a function is still a cycle);
+- no ``sys.path`` edits inside the packages (``orchestrator``, the FMU sources' support
+  packages): a package finds its modules by being installed, not by patching the path;
+- no private name imported across modules (``from .x import _y``).
+
+Each rule reports every offender at once, with file and line.
+"""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+MAX_LINES = 600
+# The project's Python code: the packages, the FMU sources, the entry points and the scripts.
+CODE_FOLDERS = ("orchestrator", "fmus", "benchmarks", "tools")
+TOP_LEVEL_SCRIPTS = ("build_fmus.py",)
+# Packages: importable code that must not edit sys.path.
+PACKAGES = ("orchestrator", "fmus/quadmodel")
+
+
+def _python_files(folders=CODE_FOLDERS, scripts=TOP_LEVEL_SCRIPTS) -> list[Path]:
+    files = [ROOT / s for s in scripts if (ROOT / s).is_file()]
+    for folder in folders:
+        files += sorted(p for p in (ROOT / folder).rglob("*.py")
+                        if "build" not in p.relative_to(ROOT).parts[:1] and "__pycache__" not in p.parts)
+    return files
+
+
+def _module_name(path: Path, root: Path = ROOT) -> str:
+    """Dotted name of a module file (``orchestrator/system/__init__.py`` -> ``orchestrator.system``)."""
+    parts = list(path.relative_to(root).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _package_modules(root: Path = ROOT) -> dict[str, Path]:
+    return {_module_name(p, root): p for p in (root / "orchestrator").rglob("*.py") if "__pycache__" not in p.parts}
+
+
+def _imports(path: Path, modules: dict[str, Path], root: Path = ROOT) -> list[tuple[str, int]]:
+    """(imported project module, line) of every import in ``path``, at any depth."""
+    name = _module_name(path, root)
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            found += [(alias.name, node.lineno) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                parts = package.split(".")
+                parts = parts[:len(parts) - (node.level - 1)]
+                base = ".".join(parts + ([node.module] if node.module else []))
+            else:
+                base = node.module or ""
+            for alias in node.names:       # "from . import x": the submodule x, when it is one
+                sub = f"{base}.{alias.name}"
+                found.append((sub if sub in modules else base, node.lineno))
+    return [(m, line) for m, line in found if m in modules and m != name]
+
+
+def _cycles(graph: dict[str, list[str]]) -> list[list[str]]:
+    """Strongly connected components of more than one node (Tarjan), i.e. the import cycles."""
+    index, low, on_stack, stack, cycles = {}, {}, set(), [], []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for v in list(graph):
+        if v not in index:
+            visit(v)
+    return cycles
+
+
+def _sys_path_edits(tree: ast.AST) -> list[tuple[int, str]]:
+    """(line, what) of every ``sys.path.<method>(...)`` call and ``sys.path = ...`` assignment."""
+    edits = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+            owner = node.func.value
+            if (isinstance(owner, ast.Attribute) and owner.attr == "path" and isinstance(owner.value, ast.Name)
+                    and owner.value.id == "sys" and node.func.attr not in ("index", "count", "copy")):
+                edits.append((node.lineno, f"sys.path.{node.func.attr}(...)"))
+        if isinstance(node, (ast.Assign, ast.AugAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            for t in targets:
+                if t.__class__ is ast.Subscript:
+                    t = t.value
+                if (isinstance(t, ast.Attribute) and t.attr == "path" and isinstance(t.value, ast.Name)
+                        and t.value.id == "sys"):
+                    edits.append((node.lineno, "sys.path assigned"))
+    return edits
+
+
+def test_no_module_is_over_600_lines():
+    too_long = [f"{p.relative_to(ROOT)}: {n} lines" for p in _python_files()
+                if (n := len(p.read_text().splitlines())) > MAX_LINES]
+    assert not too_long, f"modules over {MAX_LINES} lines:\n" + "\n".join(too_long)
+
+
+def test_no_import_cycle_between_project_modules():
+    modules = _package_modules()
+    graph = {name: sorted({m for m, _ in _imports(path, modules)}) for name, path in modules.items()}
+    cycles = _cycles(graph)
+    assert not cycles, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)
+
+
+def test_the_cycle_check_finds_a_cycle_hidden_in_a_function(tmp_path):
+    """The checker itself: two modules importing each other, one of them inside a function."""
+    package = tmp_path / "orchestrator"
+    (package / "sub").mkdir(parents=True)
+    (package / "__init__.py").write_text("")
+    (package / "a.py").write_text("from . import b\n")
+    (package / "b.py").write_text("def f():\n    from .sub.c import g\n")
+    (package / "sub" / "__init__.py").write_text("")
+    (package / "sub" / "c.py").write_text("import orchestrator.a\n")
+    (package / "d.py").write_text("from .a import x\n")          # imports, but no cycle
+    modules = _package_modules(tmp_path)
+    graph = {n: sorted({m for m, _ in _imports(p, modules, tmp_path)}) for n, p in modules.items()}
+    assert _cycles(graph) == [["orchestrator.a", "orchestrator.b", "orchestrator.sub.c"]]
+
+
+def test_no_sys_path_edits_in_the_packages():
+    edits = [f"{path.relative_to(ROOT)}:{line}: {what}"
+             for folder in PACKAGES for path in sorted((ROOT / folder).rglob("*.py"))
+             for line, what in _sys_path_edits(ast.parse(path.read_text(), str(path)))]
+    assert not edits, "sys.path edits inside packages:\n" + "\n".join(edits)
+
+
+@pytest.mark.parametrize("snippet, expected", [
+    ("import sys\nsys.path.insert(0, 'x')\n", 1),
+    ("import sys\nsys.path.append('x')\n", 1),
+    ("import sys\nsys.path = ['x']\n", 1),
+    ("import sys\nsys.path[:0] = ['x']\n", 1),
+    ("import sys\nprint(sys.path, sys.path.index('x'))\n", 0),
+])
+def test_the_sys_path_check_sees_edits(snippet, expected):
+    """The checker itself: the ways of editing sys.path are found, reading it is not."""
+    assert len(_sys_path_edits(ast.parse(snippet))) == expected
+
+
+def test_no_private_name_is_imported_across_modules():
+    private = []
+    for path in _python_files(folders=("orchestrator",), scripts=()):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith("orchestrator")):
+                for alias in node.names:
+                    if alias.name.startswith("_") and not alias.name.startswith("__"):
+                        private.append(f"{path.relative_to(ROOT)}:{node.lineno}: "
+                                       f"from {'.' * node.level}{node.module or ''} import {alias.name}")
+    assert not private, "private names imported across modules:\n" + "\n".join(private)
