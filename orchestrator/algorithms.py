@@ -11,7 +11,7 @@ through the same ops, in their own C types (``with_typed_inputs``, ``with_typed_
 outputs are read; the predictor-corrector holds them at their latest values (no mean).
 
 Gauss-Seidel (``GaussSeidel``, the default), one master step:
-    the instances one after another in the stepping order (``orchestrator.schedule``), each:
+    the instances one after another in the stepping order (``orchestrator.system.graph``), each:
     set its inputs from the latest outputs, doStep, read its connected outputs; so an
     instance stepped later receives the outputs at t_k+1 of the instances stepped before
     it. For Controller -> Quadrotor -> Controller the plant integrates with the forces at

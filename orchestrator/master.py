@@ -6,7 +6,7 @@ stepping loop; then terminate, freeInstance and removal of the extracted folder,
 exit path (normal end, FMU error, Python exception, Ctrl-C).
 
 Layers: ``orchestrator.slaves`` (one FMU instance: the ctypes FMI calls, buffers, FMU
-states, clean-up), ``orchestrator.schedule`` (the calling order), ``orchestrator.algorithms``
+states, clean-up), ``orchestrator.system.graph`` (the calling order), ``orchestrator.algorithms``
 (Gauss-Seidel, Jacobi, predictor-corrector: one communication step each), and this module:
 the run (life cycle, status handling, recording, the loop over the steps, step-size
 control, profiling).
@@ -77,7 +77,7 @@ from fmpy.fmi1 import FMICallException
 from . import fmi_logging
 from .algorithms import ALGORITHMS, Coupling, PredictorCorrector
 from .recorder import Recorder, Results, add_domain_metrics
-from .schedule import Schedule, plan_schedule
+from .system import Schedule, plan_schedule
 from .slaves import (_FMI2, _MAX_WARNINGS_LOGGED, STATUS_NAMES, STATUS_NAMES_3, SimulationError, Slave,  # noqa: F401
                      Termination, _Slave)
 from .system import System

@@ -238,7 +238,7 @@ def test_cli_export_and_run(fmu_dir, tmp_path, capsys):
 
 
 def test_fmi3_variable_types_map_to_ssp_types():
-    from orchestrator.ssp import _ssp_type
+    from orchestrator.ssp import ssp_type as _ssp_type
 
     assert [_ssp_type(t) for t in ("Float64", "Float32", "Int32", "UInt8", "Real", "Integer", "Boolean",
                                    "Enumeration", "Binary")] == \
