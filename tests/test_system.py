@@ -311,3 +311,58 @@ def test_paper_ideal_validates_against_built_fmus(real_fmus):
     assert system.instances["controller"].feedthrough and not system.instances["plant"].feedthrough
     sweep = load_system("paper-ideal-sweep", fmu_dirs=dirs)
     assert sweep.experiment.stop_time == 60.0 and len(sweep.sweep["controller.eps1"]) == 4
+
+
+# --------------------------------------------------------------------------- every problem at once
+
+def test_algebraic_loop_is_reported_with_the_other_problems(tmp_path, fx):
+    # a loop controller -> saturation -> controller, and an unknown parameter besides
+    path = write_scenario(tmp_path, [("controller", fx["FxGain"], {"kk": 1.0}), ("saturation", fx["FxGain"], {})],
+                          ["controller.y -> saturation.u", "saturation.y -> controller.u"])
+    err = load_error(path)
+    text = str(err)
+    assert len(err.problems) == 2, text
+    assert "controller.kk" in text and "unknown variable" in text
+    assert "algebraic loop" in text and "controller -> saturation -> controller" in text
+
+
+def test_loop_check_skips_connections_already_reported(tmp_path, fx):
+    # the would-be loop goes through an unknown output: reported as such, not as a loop
+    path = write_scenario(tmp_path, [("gain", fx["FxGain"], {})], ["gain.yy -> gain.u"])
+    err = load_error(path)
+    assert len(err.problems) == 1 and "gain.yy" in str(err) and "algebraic loop" not in str(err)
+
+
+def test_unconnected_inputs_are_warned_also_when_the_scenario_is_refused(tmp_path, fx, caplog):
+    path = write_scenario(tmp_path, [("integ", fx["FxIntegrator"], {"x0": "one"}, {"u": 0.25}),
+                                     ("gain", fx["FxGain"], {}), ("other", fx["FxIntegrator"], {})],
+                          ["integ.x -> gain.u", "gain.yy -> other.u"])
+    with caplog.at_level(logging.WARNING, logger="orchestrator.system"):
+        err = load_error(path)
+    assert "integ.x0" in str(err)
+    warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    # integ.u is connected by nothing; other.u by a faulty connection (that is the problem, not the input)
+    assert [w for w in warned if "not connected" in w] == [
+        f"{path.name}: input integ.u is not connected; it keeps its start value 0.25"]
+
+
+def test_misspelled_fmu_file_gets_the_closest_existing_name(tmp_path, fx):
+    folder = tmp_path / "fmus"
+    folder.mkdir()
+    for name in ("FxGain", "FxIntegrator"):
+        (folder / f"{name}.fmu").write_bytes(fx[name].read_bytes())
+    path = write_scenario(tmp_path, [("gain", "FxGian.fmu", {}), ("far", "Nope.fmu", {})])
+    err = load_error(path, fmu_dirs=[folder])
+    by_instance = {p.instance: p.message for p in err.problems}
+    assert "FxGian.fmu' not found" in by_instance["gain"]
+    assert by_instance["gain"].endswith("did you mean 'FxGain.fmu'?")
+    assert "Nope.fmu' not found" in by_instance["far"] and "did you mean" not in by_instance["far"]
+
+
+def test_misspelled_fmu_path_keeps_its_folder_in_the_suggestion(tmp_path, fx):
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    (folder / "FxGain.fmu").write_bytes(fx["FxGain"].read_bytes())
+    path = write_scenario(tmp_path, [("gain", "sub/FxGain2x.fmu", {})])
+    err = load_error(path, fmu_dirs=[])
+    assert err.problems[0].message.endswith("did you mean 'sub/FxGain.fmu'?"), str(err)

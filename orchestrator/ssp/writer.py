@@ -171,20 +171,20 @@ def system_structure(system: System, *,
             connector = etree.SubElement(connectors, f"{SSD}Connector", name=var.name, kind=kind)
             if var.description:
                 connector.set("description", var.description)
-            ssp_type = ssp_type(var.type)
-            if ssp_type == "Real":
+            element_type = ssp_type(var.type)
+            if element_type == "Real":
                 type_el = etree.SubElement(connector, f"{SSC}Real")
                 if var.unit:
                     type_el.set("unit", var.unit)
                     if var.unit not in used_units:
                         used_units.append(var.unit)
-            elif ssp_type == "Enumeration":
+            elif element_type == "Enumeration":
                 declared = next((v.declaredType for v in inst.model_description.modelVariables
                                  if v.name == var.name), None)
                 etree.SubElement(connector, f"{SSC}Enumeration",
                                  name=getattr(declared, "name", None) or var.name)
             else:
-                etree.SubElement(connector, f"{SSC}{ssp_type}")
+                etree.SubElement(connector, f"{SSC}{element_type}")
         values = {**inst.start_values, **inst.parameters}
         if values:
             bindings = etree.SubElement(component, f"{SSD}ParameterBindings")
