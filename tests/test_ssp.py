@@ -1,5 +1,8 @@
 """SSP 1.0 export and import (orchestrator.ssp): schema-valid archives, the round trip
 TOML -> .ssp -> run equal bit for bit, and SSDs from elsewhere validated like TOML scenarios."""
+import datetime
+import subprocess
+import time
 import zipfile
 from pathlib import Path
 
@@ -8,6 +11,7 @@ import pytest
 from lxml import etree
 
 from orchestrator import ConfigurationError, load_system, run
+import orchestrator.ssp
 from orchestrator.cli import main
 from orchestrator.ssp import NS, SSD_NAME, export_ssp, extract_ssp, validate_ssp
 
@@ -90,6 +94,36 @@ def test_archive_content(archive, ideal):
     assert ours.get("correctorIterations") == "0" and ours.get("predictor") is None   # the default predictor
     osp = experiment.find(".//{http://opensimulationplatform.com/SSP/OSPAnnotations}FixedStepAlgorithm")
     assert osp.get("baseStepSize") == "0.001"
+
+
+def _utc(seconds: int) -> str:
+    return datetime.datetime.fromtimestamp(seconds, tz=datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def test_two_exports_are_byte_identical_and_dated_like_the_fmus(ideal, tmp_path, monkeypatch):
+    import build_fmus
+
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    fmu = build_fmus.build(["Saturation"], tmp_path / "fmus")[0]
+    with zipfile.ZipFile(fmu) as z:
+        fmu_date = etree.fromstring(z.read("modelDescription.xml")).get("generationDateAndTime")
+    clock = [1.9e9]
+    monkeypatch.setattr(time, "time", lambda: clock[0])     # what a zip member's time stamp would take
+    first = export_ssp(ideal, tmp_path / "first.ssp")
+    clock[0] += 3600.0                                        # an hour later
+    second = export_ssp(ideal, tmp_path / "second.ssp")
+    assert first.read_bytes() == second.read_bytes()
+    assert _ssd(first).get("generationDateAndTime") == fmu_date == _utc(1700000000)
+
+
+def test_an_export_is_dated_by_the_commit_not_by_the_clock(ideal, tmp_path, monkeypatch):
+    monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
+    package = Path(orchestrator.ssp.__file__).resolve().parent
+    git = subprocess.run(["git", "-C", str(package), "log", "-1", "--format=%ct", "HEAD"],
+                         capture_output=True, text=True, check=False)
+    seconds = int(git.stdout) if git.returncode == 0 and git.stdout.strip().isdigit() else 946684800
+    archive = export_ssp(ideal, tmp_path / "dated.ssp")
+    assert _ssd(archive).get("generationDateAndTime") == _utc(seconds)
 
 
 # --------------------------------------------------------------------------- round trip
