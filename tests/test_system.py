@@ -1,4 +1,4 @@
-"""System description: scenario loading and validation (orchestrator/system.py).
+"""System description: scenario loading and validation (orchestrator/system/).
 
 Each validation error has its own test asserting that the message names the culprit.
 The toy FMUs come from tests/fixtures (built on demand, cached in build/test-fmus).
@@ -366,3 +366,57 @@ def test_misspelled_fmu_path_keeps_its_folder_in_the_suggestion(tmp_path, fx):
     path = write_scenario(tmp_path, [("gain", "sub/FxGain2x.fmu", {})])
     err = load_error(path, fmu_dirs=[])
     assert err.problems[0].message.endswith("did you mean 'sub/FxGain.fmu'?"), str(err)
+
+
+# --------------------------------------------------------------------------- layers
+
+# orchestrator.system's layers, lowest first; a module may import only those of lower rows
+LAYERS = [{"model"}, {"interface"}, {"toml_reader", "graph", "experiment"}, {"checks"}, {"loader"}]
+LOWER_LAYERS_FOR_SSP = {"model", "interface"}
+
+
+def _project_imports(path):
+    """The ``orchestrator.*`` modules ``path`` imports (at any depth), as dotted names."""
+    import ast
+
+    package = ".".join(["orchestrator", *path.parent.relative_to(SCENARIO_DIR.parent).parts])
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[:len(package.split(".")) - node.level + 1]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ""
+            found |= {f"{module}.{a.name}" for a in node.names} | {module}
+        elif isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+    return {m for m in found if m.startswith("orchestrator")}
+
+
+def test_system_layers_import_only_lower_layers():
+    folder = SCENARIO_DIR.parent / "system"
+    rank = {name: n for n, row in enumerate(LAYERS) for name in row}
+    assert set(rank) == {p.stem for p in folder.glob("*.py")} - {"__init__"}
+    wrong = []
+    for name, level in rank.items():
+        for module in _project_imports(folder / f"{name}.py"):
+            parts = module.split(".")
+            if parts[:2] == ["orchestrator", "system"] and len(parts) > 2 and parts[2] in rank:
+                if rank[parts[2]] >= level and parts[2] != name:
+                    wrong.append(f"{name} imports {module}")
+            elif parts[:2] == ["orchestrator", "system"] and len(parts) == 2:
+                wrong.append(f"{name} imports the package orchestrator.system")
+    assert not wrong, wrong
+
+
+def test_ssp_builds_on_the_lower_system_layers_only():
+    folder = SCENARIO_DIR.parent / "ssp"
+    wrong = []
+    for path in folder.glob("*.py"):
+        for module in _project_imports(path):
+            parts = module.split(".")
+            if parts[:2] == ["orchestrator", "system"] and (len(parts) == 2 or parts[2] not in LOWER_LAYERS_FOR_SSP):
+                if len(parts) == 2 or parts[2] in {n for row in LAYERS for n in row}:
+                    wrong.append(f"ssp/{path.name} imports {module}")
+    assert not wrong, wrong
