@@ -371,7 +371,7 @@ def test_misspelled_fmu_path_keeps_its_folder_in_the_suggestion(tmp_path, fx):
 # --------------------------------------------------------------------------- layers
 
 # orchestrator.system's layers, lowest first; a module may import only those of lower rows
-LAYERS = [{"model"}, {"interface"}, {"toml_reader", "graph", "experiment"}, {"checks"}, {"loader"}]
+LAYERS = [{"model"}, {"interface"}, {"toml_reader", "graph", "experiment", "capabilities"}, {"checks"}, {"loader"}]
 LOWER_LAYERS_FOR_SSP = {"model", "interface"}
 
 

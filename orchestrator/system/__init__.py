@@ -9,16 +9,15 @@ reports every problem at once in one ``ConfigurationError``.
 Layers (a module imports only modules of the layers below its own, never one above or
 beside it)::
 
-    loader                               load_system, default_fmu_dirs, parse_assignment
-    checks                               values, connections, sweeps, FMU capabilities, loops
-    experiment   toml_reader   graph     [experiment] -> Experiment; TOML scenario -> RawScenario
-                                         and the shipped scenarios; algebraic loops and
-                                         plan_schedule (the calling order)
-    interface                            modelDescription.xml -> Variables; value conversion
-    model                                System, Instance, Connection, Variable, Experiment,
-                                         RawScenario, RawInstance
-    ---------------------------------    below the package: orchestrator.errors, domains,
-                                         fmu_check, preflight
+    loader        load_system, default_fmu_dirs, parse_assignment
+    checks        values, connections, sweeps, algebraic loops, unconnected inputs
+    experiment, capabilities, toml_reader, graph
+                  [experiment] -> Experiment and step multipliers; the <CoSimulation>
+                  flags the master needs; TOML scenario -> RawScenario and the shipped
+                  scenarios; algebraic loops and plan_schedule (the calling order)
+    interface     modelDescription.xml -> Variables; value conversion
+    model         System, Instance, Connection, Variable, Experiment, RawScenario, RawInstance
+    ------------  below the package: orchestrator.errors, domains, fmu_check, preflight
 
 ``orchestrator.ssp`` builds on ``model`` and ``interface`` only (and ``orchestrator.errors``,
 ``orchestrator.fmi_metadata``); the loader imports it, inside ``load_system``, to read an

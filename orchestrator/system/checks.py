@@ -1,4 +1,4 @@
-"""The checks of an assembled system: values, connections, sweeps, FMU capabilities, loops.
+"""The checks of an assembled system: values, connections, sweeps, loops, unconnected inputs.
 
 Each check takes the instances read so far and a ``problem`` callback, and reports every
 problem it finds through it (it never stops at the first), so that ``load_system`` reports
@@ -18,12 +18,13 @@ from typing import Any, Callable, Iterable, Mapping
 from .. import domains
 from .graph import describe_loop, find_algebraic_loops
 from .interface import convert_value, declared_type_name
-from .model import CONNECTABLE_TYPES, NAME_RE, Connection, Experiment, Instance
+from .model import CONNECTABLE_TYPES, NAME_RE, Connection, Instance
 
 __all__ = ["suggest", "unknown_variable", "parameter_value", "set_parameter", "check_domains",
-           "check_capabilities", "check_connections", "check_sweep", "check_sweep_cases",
+           "check_connections", "check_sweep", "check_sweep_cases",
            "check_algebraic_loops", "unconnected_input_warnings"]
 
+#: The type of the ``problem`` callbacks.
 ProblemCallback = Callable[..., None]
 
 
@@ -157,62 +158,6 @@ def check_domains(inst: Instance, origins: Mapping[str, tuple], problem: Problem
     for name, message in domains.relation_problems(inst):
         file, label = origins.get(name, (None, None))
         problem(f"parameters {message}" + (f" [{label}]" if label else ""), inst.name, name, file)
-
-
-def check_capabilities(instances: Mapping[str, Instance], experiment: Experiment, problem: ProblemCallback,
-                       warnings: list) -> None:
-    """Check the capability flags of ``<CoSimulation>`` (FMI 2.0 and 3.0) that the chosen master needs.
-
-    Step-size control (``tolerance``) varies the communication step: each FMU must declare
-    canHandleVariableCommunicationStepSize. It rejects a step by setting every FMU back to its
-    saved state: without canGetAndSetFMUstate on every FMU no step is rejected (the step only
-    adapts for the next one), a warning naming the FMUs. canBeInstantiatedOnlyOncePerProcess: at
-    most one instance of such an FMU per system (every instance of a run lives in one process; a
-    sweep's worker processes run one system at a time and free its instances before the next; see
-    docs/fmi-support.md for Dask clusters). needsExecutionTool: a warning, the master cannot know
-    whether the tool is installed. (The predictor-corrector's corrector without
-    canGetAndSetFMUstate steps that FMU once, uncorrected, and says so at run time.)
-
-    Parameters
-    ----------
-    instances : mapping of str to Instance
-        The instances read.
-    experiment : Experiment
-        The master's settings.
-    problem : callable
-        ``problem(message, instance)``.
-    warnings : list of str
-        Gets the warnings.
-    """
-    if experiment.tolerance is not None:
-        stateless = []
-        for inst in instances.values():
-            cs = inst.model_description.coSimulation
-            if not getattr(cs, "canHandleVariableCommunicationStepSize", False):
-                problem(f"step-size control (tolerance = {experiment.tolerance:g}) varies the communication step, "
-                        f"but its FMU '{inst.fmu.name}' does not declare canHandleVariableCommunicationStepSize = "
-                        "true; run without tolerance (fixed step)", inst.name)
-            if not getattr(cs, "canGetAndSetFMUstate", False):
-                stateless.append(f"{inst.name} ('{inst.fmu.name}')")
-        if stateless:
-            warnings.append(f"step-size control cannot reject a step: {', '.join(stateless)} do(es) not declare "
-                            "canGetAndSetFMUstate = true, so the step only adapts for the next one")
-    once: dict[tuple, list[str]] = {}
-    for inst in instances.values():
-        md = inst.model_description
-        if getattr(md.coSimulation, "canBeInstantiatedOnlyOncePerProcess", False):
-            once.setdefault((md.guid, md.coSimulation.modelIdentifier), []).append(inst.name)
-    for names in once.values():
-        if len(names) > 1:
-            fmu = instances[names[0]].fmu.name
-            problem(f"its FMU '{fmu}' declares canBeInstantiatedOnlyOncePerProcess, but the system has "
-                    f"{len(names)} instances of it ({', '.join(names)}) and runs them all in one process",
-                    names[1])
-    for inst in instances.values():
-        if getattr(inst.model_description.coSimulation, "needsExecutionTool", False):
-            warnings.append(f"{inst.name}: its FMU '{inst.fmu.name}' declares needsExecutionTool = true: it runs "
-                            "only where its simulation tool is installed (and licensed); if it fails to "
-                            "instantiate, that is the likely cause")
 
 
 def check_connections(instances: Mapping[str, Instance], known_names: set[str], connections: Iterable[Connection],

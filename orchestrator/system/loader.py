@@ -19,8 +19,9 @@ from typing import Any, Iterable, Mapping
 from .. import fmu_check
 from ..errors import ConfigurationError, Problem
 from ..preflight import recording_problem
-from .checks import (check_algebraic_loops, check_capabilities, check_connections, check_domains, check_sweep,
-                     check_sweep_cases, set_parameter, suggest, unconnected_input_warnings, unknown_variable)
+from .capabilities import check_capabilities
+from .checks import (check_algebraic_loops, check_connections, check_domains, check_sweep, check_sweep_cases,
+                     set_parameter, suggest, unconnected_input_warnings, unknown_variable)
 from .experiment import build_experiment, start_of, step_multiplier
 from .interface import FMI_VERSIONS, convert_value, read_interface
 from .model import RECORDABLE_TYPES, Connection, Instance, System
