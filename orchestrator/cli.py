@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import importlib.util
 import logging
 import signal
 import sys
@@ -25,7 +24,7 @@ from pathlib import Path
 
 from . import signals
 from .preflight import OutputError, check_output_dir
-from .system import REPO_ROOT, ConfigurationError, default_fmu_dirs, load_system, shipped_scenarios
+from .system import ConfigurationError, default_fmu_dirs, load_system, shipped_scenarios
 
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
 ALGORITHM_CHOICES = ("gauss-seidel", "jacobi", "predictor-corrector")
@@ -318,7 +317,6 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     level = logging.ERROR if args.quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s: %(message)s")
-    _model_package_importable()
     with signals.handled():
         try:
             return args.handler(args)
@@ -354,14 +352,9 @@ def _ensure_built(fmi: int = 2) -> list[Path]:
     try:
         build_fmus = importlib.import_module("build_fmus")
     except ImportError:
-        if str(REPO_ROOT) not in sys.path and (REPO_ROOT / "build_fmus.py").is_file():
-            sys.path.insert(0, str(REPO_ROOT))
-        try:
-            build_fmus = importlib.import_module("build_fmus")
-        except ImportError:
-            print("note: build_fmus is not importable (run from the repository checkout to build the FMUs);"
-                  " using the FMUs as found", file=sys.stderr)
-            return []
+        print("note: build_fmus is not importable (install the package to build the FMUs);"
+              " using the FMUs as found", file=sys.stderr)
+        return []
     try:
         # FMI 2.0: called as before fmi existed (an ensure_built without that argument still works)
         built = build_fmus.ensure_built(fmi=fmi) if fmi != 2 else build_fmus.ensure_built()
@@ -374,14 +367,6 @@ def _ensure_built(fmi: int = 2) -> list[Path]:
 def _progress_bar(total: float, quiet: bool, **kwargs):
     from tqdm import tqdm
     return tqdm(total=total, disable=True if quiet else None, dynamic_ncols=True, **kwargs)
-
-
-def _model_package_importable() -> None:
-    """In a source checkout without ``pip install``, make ``quadmodel`` (fmus/quadmodel) importable
-    for the modules that use the model mathematics (plots, reference)."""
-    if "quadmodel" not in sys.modules and importlib.util.find_spec("quadmodel") is None \
-            and (REPO_ROOT / "fmus" / "quadmodel").is_dir():
-        sys.path.append(str(REPO_ROOT / "fmus"))
 
 
 def _optional_module(name: str):

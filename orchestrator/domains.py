@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import importlib
 import math
-import sys
-from pathlib import Path
 from typing import Any, Iterator
 
 INT32_MIN, INT32_MAX = -2**31, 2**31 - 1
@@ -111,16 +109,13 @@ def check_value(variable, value: Any, fmi_version: str = "2.0") -> str | None:
 
 
 def _parameters_module():
-    """``quadmodel.parameters`` (fmus/quadmodel of the checkout if the package is not installed)."""
+    """``quadmodel.parameters`` (installed with the package, editable or not), or None without it."""
     try:
         return importlib.import_module("quadmodel.parameters")
-    except ModuleNotFoundError:
-        folder = Path(__file__).resolve().parents[1] / "fmus"
-        if not (folder / "quadmodel" / "parameters.py").is_file():
-            return None
-        if str(folder) not in sys.path:
-            sys.path.append(str(folder))
-        return importlib.import_module("quadmodel.parameters")
+    except ModuleNotFoundError as exc:
+        if exc.name not in ("quadmodel", "quadmodel.parameters"):
+            raise
+        return None
 
 
 def is_project_fmu(model_description) -> bool:
