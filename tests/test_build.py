@@ -23,6 +23,8 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 import build_fmus
+from orchestrator import fmi_metadata
+from orchestrator.fmubuild import locations, sources
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
@@ -108,7 +110,7 @@ def test_model_description_matches_the_declarations(built, name):
     assert md.coSimulation.needsExecutionTool is False
     assert md.coSimulation.canHandleVariableCommunicationStepSize is True
     assert md.coSimulation.canGetAndSetFMUstate is True and md.coSimulation.canSerializeFMUstate is True
-    assert md.generationTool == f"quadrotor-fmi {build_fmus._project_version()} (pythonfmu 0.7.0)"
+    assert md.generationTool == f"quadrotor-fmi {locations.project_version()} (pythonfmu 0.7.0)"
     assert md.generationDateAndTime == "2023-11-14T22:13:20Z"
     assert uuid.UUID(md.guid)
 
@@ -164,13 +166,13 @@ def test_unit_definitions_have_si_exponents(built):
     ("N/m", {"kg": 1, "s": -2}),
 ])
 def test_base_unit_exponents(unit, exponents):
-    assert build_fmus._base_unit_exponents(unit) == exponents
+    assert fmi_metadata.base_unit_exponents(unit) == exponents
 
 
 @pytest.mark.parametrize("unit", ["furlong", "m/s/s", "m^2", "m..s"])
 def test_unreadable_unit_is_refused(unit):
     with pytest.raises(ValueError, match="unit"):
-        build_fmus._base_unit_exponents(unit)
+        fmi_metadata.base_unit_exponents(unit)
 
 
 # ---------------------------------------------------------------------------- packaging
@@ -236,7 +238,7 @@ def test_import_rewriting():
               "TEXT = 'from quadmodel import X'\n"
               "from . import sibling\n"
               "ALPHA = '\u03b1'; import quadmodel as q\n").encode()
-    rewritten = build_fmus._rewrite_imports(source, "x.py", "P_").decode()
+    rewritten = sources.rewrite_imports(source, "x.py", "P_").decode()
     assert rewritten.splitlines() == [
         "import os",
         "import P_quadmodel as quadmodel",
@@ -249,9 +251,9 @@ def test_import_rewriting():
         "ALPHA = '\u03b1'; import P_quadmodel as q",
     ]
     with pytest.raises(build_fmus.BuildError, match="statement of its own"):
-        build_fmus._rewrite_imports(b"import os, quadmodel\n", "x.py", "P_")
+        sources.rewrite_imports(b"import os, quadmodel\n", "x.py", "P_")
     with pytest.raises(build_fmus.BuildError, match="import quadmodel.rotation as NAME"):
-        build_fmus._rewrite_imports(b"import quadmodel.rotation\n", "x.py", "P_")
+        sources.rewrite_imports(b"import quadmodel.rotation\n", "x.py", "P_")
 
 
 @pytest.mark.parametrize("body, problem", [
@@ -351,7 +353,7 @@ def registry(tmp_path, monkeypatch):
     script = tmp_path / "src" / "support_gain.py"
     script.parent.mkdir()
     shutil.copy(FIXTURE_SCRIPTS["SupportGain"], script)
-    monkeypatch.setattr(build_fmus, "FMU_NAMES", {"SupportGain": script})
+    monkeypatch.setattr(locations, "FMU_NAMES", {"SupportGain": script})
     return script
 
 

@@ -30,7 +30,9 @@ def parser() -> argparse.ArgumentParser:
                     "pythonfmu 0.7 (--fmi 2, the default), or FMI 3.0 co-simulation, made with pythonfmu3 0.3 "
                     "(--fmi 3). FMUs whose script does not exist yet are skipped.",
         epilog="FMUs: " + ", ".join(f"{name} ({show(path)})" for name, path in locations.FMU_NAMES.items())
-               + ". Set SOURCE_DATE_EPOCH to fix generationDateAndTime (default: commit time of git HEAD).",
+               + ". Set SOURCE_DATE_EPOCH to fix generationDateAndTime (default: "
+               + ("commit time of git HEAD)." if locations.CHECKOUT_ROOT is not None else
+                  "2000-01-01T00:00:00Z outside a source checkout)."),
     )
     result.add_argument("--only", nargs="+", action="extend", metavar="NAME",
                         help="build only these FMUs (names as listed below, case-insensitive)")
