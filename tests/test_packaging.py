@@ -8,6 +8,7 @@ byte-identical to those built from the checkout.
 import ast
 import csv
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -89,9 +90,13 @@ def test_a_non_editable_install_builds_the_fmus_and_flies(tmp_path, monkeypatch)
                                check=True, capture_output=True, text=True).stdout.strip())
     (site / "dependencies.pth").write_text(sysconfig.get_path("purelib") + "\n")
     # Built as pip builds it for a user: in an isolated build environment (setuptools and wheel
-    # from the package index), from the checkout, not editable.
+    # from the package index), not editable, from a copy of the checkout without build/ (where
+    # setuptools' build/lib of an earlier build would add files the configuration leaves out).
+    source = tmp_path / "source"
+    shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(".git", ".venv", "build", "runs", "*.egg-info",
+                                                                "__pycache__", ".pytest_cache"))
     install = subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps",
-                              str(ROOT)], capture_output=True, text=True)
+                              str(source)], capture_output=True, text=True)
     assert install.returncode == 0, install.stderr
 
     where = tmp_path / "elsewhere"

@@ -155,6 +155,23 @@ class _StagingFinder(importlib.abc.MetaPathFinder):
         self.prefix, self.folder = prefix, folder
 
     def find_spec(self, fullname, path=None, target=None):
+        """The spec of a staged top-level module.
+
+        Parameters
+        ----------
+        fullname : str
+            The module's full name.
+        path : list of str, optional
+            The parent package's ``__path__``; None for a top-level module.
+        target : module, optional
+            Unused (a reload target).
+
+        Returns
+        -------
+        importlib.machinery.ModuleSpec or None
+            The staged module's spec for a top-level ``<prefix>*`` name, else None (the
+            other finders decide).
+        """
         if path is None and fullname.startswith(self.prefix):
             return importlib.machinery.PathFinder.find_spec(fullname, [self.folder])
         return None

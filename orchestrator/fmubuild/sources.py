@@ -123,10 +123,7 @@ def rewrite_imports(source: bytes, filename: str, prefix: str, renames: dict[str
     except SyntaxError as error:
         raise BuildError(f"{filename}: syntax error: {error}") from None
     lines = text.splitlines(keepends=True)
-
-    def column(line: str, offset: int) -> int:  # ast offsets count UTF-8 bytes
-        return len(line.encode("utf-8")[:offset].decode("utf-8"))
-
+    column = _column
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom) and node.level == 0 and _shipped_root(node.module):
             line = lines[node.lineno - 1]
@@ -145,6 +142,11 @@ def rewrite_imports(source: bytes, filename: str, prefix: str, renames: dict[str
             statement = f"import {prefix}{_renamed(alias.name, renames)} as {alias.asname or alias.name}"
             lines[node.lineno - 1] = line[:start] + statement + line[end:]
     return "".join(lines).encode("utf-8")
+
+
+def _column(line: str, offset: int) -> int:
+    """The character column of an ast offset (which counts UTF-8 bytes) in ``line``."""
+    return len(line.encode("utf-8")[:offset].decode("utf-8"))
 
 
 def _shipped_root(module: str | None) -> bool:
