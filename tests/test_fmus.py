@@ -9,7 +9,6 @@ from fmpy.fmi2 import FMU2Slave
 from scipy.integrate import solve_ivp
 
 import independent as ind
-from quadmodel.controller import Controller as Law
 from quadmodel.parameters import DESIRED_NAMES, STATE_NAMES
 
 CORE = ("Quadrotor", "Controller", "Trajectory")
@@ -138,40 +137,48 @@ def test_quadrotor_parameters_are_tunable(real_fmus):
 
 
 # ---------------------------------------------------------------- Controller
-def _controller_inputs(rng):
+DIAGNOSTICS = ("phi_d", "theta_d", "mu1", "tau_x", "tau_y", "tau_z", "ex", "ez", "x_norm", "z_norm",
+               "y_norm", "y1_norm", "y2_norm", "y3_norm")
+
+
+def _controller_inputs(rng, psi_d_dot=None):
+    """Random measured states and desired signals; psi_d_dot, if given, makes the desired yaw
+    rotate fast, so that the -u psi_d'^2 terms of the desired-attitude derivatives matter."""
     s = dict(zip(STATE_NAMES, rng.normal(size=12) * 0.1))
     d = dict(zip(DESIRED_NAMES, rng.normal(size=18) * 0.2))
+    if psi_d_dot is not None:
+        d["psi_d_dot"] = psi_d_dot
     return s, d
 
 
 def test_controller_is_direct_feedthrough_and_matches_the_law(real_fmus):
+    """The FMU's outputs against the independent transcription (tests/independent.py), with the
+    filter states at zero after initialisation, including a fast-rotating desired yaw."""
     rng = np.random.default_rng(3)
     slave = Slave(real_fmus["Controller"], eps1=0.4, eps2=1.5)
-    law = Law(eps1=0.4, eps2=1.5)
-    for _ in range(3):
-        s, d = _controller_inputs(rng)
+    for psi_d_dot in (None, 2.0, -3.0):
+        s, d = _controller_inputs(rng, psi_d_dot)
         slave.set(**s, **d)
-        forces, _, diag = law.evaluate([0.0] * 9, list(s.values()), list(d.values()))
-        np.testing.assert_allclose(slave.get(["f1", "f2", "f3", "f4"]), forces, rtol=1e-14)
-        np.testing.assert_allclose(slave.get(["phi_d", "theta_d", "mu1", "tau_z", "ex", "y_norm"]),
-                                   [diag[0], diag[1], diag[2], diag[5], diag[6], diag[11]], rtol=1e-14)
+        forces, _, diag = ind.controller(np.zeros(9), list(s.values()), list(d.values()), 0.4, 1.5)
+        np.testing.assert_allclose(slave.get(["f1", "f2", "f3", "f4"]), forces, rtol=1e-12)
+        np.testing.assert_allclose(slave.get(DIAGNOSTICS), [diag[n] for n in DIAGNOSTICS], rtol=1e-12,
+                                   atol=1e-15)
     slave.close()
 
 
 @pytest.mark.parametrize("h", [1e-3, 0.02])
 def test_controller_states_integrate_with_held_inputs(real_fmus, h):
     rng = np.random.default_rng(5)
-    s, d = _controller_inputs(rng)
+    s, d = _controller_inputs(rng, psi_d_dot=1.5)
     slave = Slave(real_fmus["Controller"], eps1=0.7, eps2=2.5)
     slave.set(**s, **d)
     n = int(round(0.4 / h))
     for k in range(n):
         slave.fmu.doStep(k * h, h)
-    law = Law(eps1=0.7, eps2=2.5)
     sv, dv = list(s.values()), list(d.values())
-    sol = solve_ivp(lambda t, c: law.evaluate(list(c), sv, dv, full=False), (0, 0.4), np.zeros(9),
+    sol = solve_ivp(lambda t, c: ind.controller(c, sv, dv, 0.7, 2.5)[1], (0, 0.4), np.zeros(9),
                     method="DOP853", rtol=1e-12, atol=1e-14)
-    forces, _, _ = law.evaluate(list(sol.y[:, -1]), sv, dv)
+    forces, _, _ = ind.controller(sol.y[:, -1], sv, dv, 0.7, 2.5)
     np.testing.assert_allclose(slave.get(["f1", "f2", "f3", "f4"]), forces, rtol=1e-7, atol=1e-9)
     slave.close()
 
@@ -234,3 +241,45 @@ def test_closed_loop_reproduces_the_ideal_reference(real_fmus):
 def test_closed_loop_converges_to_the_trajectory(real_fmus):
     errors = fly(real_fmus, 60.0, 1e-3)
     assert errors[30] < 1e-5 and errors[60] < 1e-5
+
+
+def test_closed_loop_against_the_independent_loop(real_fmus):
+    """Controller <-> Quadrotor over 2 s of the RF flight (whose desired yaw, eq. (67), rotates)
+    against the same loop built from tests/independent.py: the same zero-order hold of the inputs
+    over each 2 ms step and RK4 on 1 ms sub-steps, the desired signals taken from the Trajectory
+    FMU (tested on its own above). The two agree to rounding, so a term missing from the law
+    (such as the -u psi_d'^2 terms of the desired-attitude derivatives) shows."""
+    h, n, sub = 2e-3, 1000, 2
+    traj = Slave(real_fmus["Trajectory"], "trajectory")
+    ctrl = Slave(real_fmus["Controller"], "controller")
+    plant = Slave(real_fmus["Quadrotor"], "plant")
+    s_vr = [plant.vr[n] for n in STATE_NAMES]
+    s = np.array(plant.fmu.getReal(s_vr))
+    c = np.zeros(9)
+
+    def rk4(f, y, dt):
+        k1 = f(y)
+        k2 = f(y + dt / 2 * k1)
+        k3 = f(y + dt / 2 * k2)
+        k4 = f(y + dt * k3)
+        return y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    worst = 0.0
+    for k in range(n):
+        d = traj.get(DESIRED_NAMES)
+        ctrl.set(**dict(zip(DESIRED_NAMES, d)), **dict(zip(STATE_NAMES, plant.get(STATE_NAMES))))
+        fmu_forces = ctrl.get(["f1", "f2", "f3", "f4"])
+        forces, _, _ = ind.controller(c, s, d)
+        worst = max(worst, np.abs(fmu_forces - forces).max())
+        plant.set(**dict(zip(("f1", "f2", "f3", "f4"), fmu_forces)))
+        for slave in (traj, ctrl, plant):
+            slave.fmu.doStep(k * h, h)
+        s_held = s
+        for _ in range(sub):
+            c = rk4(lambda y: ind.controller(y, s_held, d)[1], c, h / sub)
+            s = rk4(lambda y: np.asarray(ind.plant_rhs(0.0, y, forces)), s, h / sub)
+    for slave in (traj, ctrl):
+        slave.close()
+    np.testing.assert_allclose(plant.get(STATE_NAMES), s, rtol=1e-9, atol=1e-11)
+    plant.close()
+    assert worst < 1e-10

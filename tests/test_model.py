@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+import independent as ind
+
 from quadmodel import ModelError
 from quadmodel import rotation, trajectory
 from quadmodel.controller import Controller, desired_attitude, rotor_forces
@@ -97,16 +99,17 @@ def test_hover_stays_put():
 
 
 def test_plant_against_independent_numpy_model():
-    """Compare the plain-float right-hand side with a numpy transcription of eqs. (1)-(4)."""
+    """Compare the plain-float right-hand side with a numpy transcription of eqs. (1)-(4), using
+    the rotation matrix and W(eta) of tests/independent.py, not the package's."""
     plant = Plant()
     I = np.diag([P["Ixx"], P["Iyy"], P["Izz"]])
     for _ in range(5):
         s = rng.normal(size=12) * 0.5
         f = rng.uniform(0, 1, size=4)
         T, *tau = allocation_matrix() @ f
-        R = np.array(rotation.rotation_matrix(*s[6:9]))
+        R = ind.rotation(*s[6:9])
         acc = -P["g"] * np.array([0, 0, 1]) + T / P["m"] * R @ np.array([0, 0, 1])
-        eta_dot = np.array(rotation.euler_rate_matrix(s[6], s[7])) @ s[9:]
+        eta_dot = ind.euler_rate_matrix(s[6], s[7]) @ s[9:]
         w = s[9:]
         w_dot = np.linalg.solve(I, -np.cross(w, I @ w) + np.array(tau))
         np.testing.assert_allclose(plant.derivatives(list(s), *f),
@@ -136,7 +139,7 @@ def test_desired_attitude_solves_eq_31():
         forces, _, diag = law.evaluate(c, s, d)
         phi_d, theta_d, mu1 = diag[0], diag[1], diag[2]
         xi1 = np.array(d[6:9]) + np.array([0, 0, P["g"]]) - np.array(c[3:6])   # independent of the code
-        R = np.array(rotation.rotation_matrix(phi_d, theta_d, d[15]))
+        R = ind.rotation(phi_d, theta_d, d[15])
         np.testing.assert_allclose(mu1 / (P["m"] * R[2, 2]) * R[:, 2], xi1, rtol=1e-13, atol=1e-14)
         assert mu1 == pytest.approx(P["m"] * xi1[2], rel=1e-14)
 
