@@ -1,6 +1,7 @@
 """SSP 1.0 export and import (orchestrator.ssp): schema-valid archives, the round trip
 TOML -> .ssp -> run equal bit for bit, and SSDs from elsewhere validated like TOML scenarios."""
 import datetime
+import re
 import subprocess
 import time
 import zipfile
@@ -153,9 +154,80 @@ def test_overrides_apply_to_an_ssp(archive):
     assert (system.experiment.step, system.experiment.algorithm) == (5e-4, "jacobi")
 
 
-def test_extraction_is_cached_by_content(archive):
+def test_extraction_is_cached_by_content(fmu_dir, archive, tmp_path):
+    """The same archive extracts once; a different archive written to the same path gets its own
+    folder, and loading it back gives the new content (a cache keyed by path would hand back the
+    stale extraction)."""
     assert extract_ssp(archive) == extract_ssp(archive)
     assert (extract_ssp(archive) / SSD_NAME).is_file()
+    path = tmp_path / "same-name.ssp"
+    path.write_bytes(archive.read_bytes())
+    first = extract_ssp(path)
+    assert first == extract_ssp(archive)
+    changed = load_system("paper-ideal", stop_time=STOP, fmu_dirs=[fmu_dir], parameters={"controller.eps1": 0.35})
+    export_ssp(changed, path)
+    second = extract_ssp(path)
+    assert second != first
+    assert (second / SSD_NAME).read_bytes() != (first / SSD_NAME).read_bytes()
+    assert load_system(path).instances["controller"].parameters["eps1"] == 0.35
+    assert load_system(archive).instances["controller"].parameters["eps1"] == 0.7
+
+
+def test_extraction_refuses_members_outside_the_archive(archive, tmp_path):
+    for member in ("../escaped.txt", "resources/../../escaped.txt", "/tmp/escaped.txt"):
+        evil = tmp_path / "evil.ssp"
+        with zipfile.ZipFile(archive) as source, zipfile.ZipFile(evil, "w") as z:
+            for name in source.namelist():
+                z.writestr(name, source.read(name))
+            z.writestr(member, b"outside")
+        with pytest.raises(ValueError, match=f"archive member '{re.escape(member)}' points outside the archive"):
+            extract_ssp(evil)
+        assert not (tmp_path / "escaped.txt").exists() and not (tmp_path.parent / "escaped.txt").exists()
+
+
+def test_fmus_with_the_same_file_name_get_distinct_resources(tmp_path):
+    """Two instances whose FMUs are different files with the same name: both archived, each
+    instance bound to its own, and the round trip loads each from its own file."""
+    import c_test_fmus
+    from fixtures.fmus import write_scenario
+
+    first = c_test_fmus.build("Passthrough", 2, tmp_path / "one")
+    second = c_test_fmus.build("Passthrough", 2, tmp_path / "two")
+    assert first.name == second.name and first != second
+    toml = write_scenario(tmp_path, [("a", first, {}), ("b", second, {})], name="twins")
+    out = export_ssp(load_system(toml), tmp_path / "twins.ssp")
+    assert validate_ssp(out) == []
+    root = _ssd(out)
+    sources = {c.get("name"): c.get("source") for c in root.iterfind(".//ssd:Component", NS)}
+    assert len(set(sources.values())) == 2, sources
+    with zipfile.ZipFile(out) as z:
+        names = z.namelist()
+        assert len(names) == len(set(names))
+        assert {s for s in sources.values()} <= set(names)
+    loaded = load_system(out)
+    a, b = Path(loaded.instances["a"].fmu), Path(loaded.instances["b"].fmu)
+    assert a != b and a.is_file() and b.is_file()
+
+
+def test_boolean_and_string_values_round_trip(tmp_path):
+    """Boolean and String start values go out as ssv:Boolean / ssv:String and come back equal."""
+    import c_test_fmus
+    from fixtures.fmus import write_scenario
+
+    fmu = c_test_fmus.build("Passthrough", 2, tmp_path)
+    for flag, text in ((True, " h\u00e9llo, <world> & \"quotes\" "), (False, "")):
+        toml = write_scenario(tmp_path, [("p", fmu, {}, {"Boolean_in": flag, "String_in": text})], name="typed")
+        system = load_system(toml)
+        for parameter_values in ("inline", "ssv"):
+            out = export_ssp(system, tmp_path / f"typed-{parameter_values}.ssp", parameter_values=parameter_values)
+            assert validate_ssp(out) == []
+            with zipfile.ZipFile(out) as z:
+                xml = b"".join(z.read(n) for n in z.namelist() if n.endswith((".ssd", ".ssv")))
+            assert f'<ssv:Boolean value="{"true" if flag else "false"}"/>'.encode() in xml
+            assert b"<ssv:String " in xml
+            start = load_system(out).instances["p"].start_values
+            assert start["Boolean_in"] is flag
+            assert start["String_in"] == text
 
 
 def test_referenced_ssv_and_system_level_bindings(ideal, unpacked):
