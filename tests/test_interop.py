@@ -92,22 +92,26 @@ def test_orchestrator_without_feedthrough_resolution_is_the_plain_jacobi(fmu_dir
 
 # --------------------------------------------------------------------------- the parameter traps
 
-def test_tools_that_ignore_bindings_get_the_parameters_explicitly(fmu_dir, tmp_path):
+RUNNERS = {"libcosim": run_libcosim, "ecos": run_ecos, "fmpy-ssp": run_fmpy_ssp}
+
+
+@pytest.mark.parametrize("tool", TOOLS)
+def test_tools_that_ignore_bindings_get_the_parameters_explicitly(tool, fmu_dir, tmp_path):
     """ecos ignores inline ParameterBindings and fmpy.ssp ignores all of them: the runners pass
-    the values explicitly; libcosim applies them (each runner reads them back where it can)."""
+    the values explicitly; libcosim applies them (each runner reads them back where it can).
+    One test per tool: a missing tool skips it, or fails it under QUADROTOR_REQUIRE_INTEROP=1."""
+    _require(tool)
     system = _system(fmu_dir, "paper-ideal", 0.05, **{"controller.eps1": 0.4})
     archive = export_ssp(system, tmp_path / "ideal.ssp")
     columns = position_columns(system)
     ours = run_orchestrator(system, columns)
-    for tool, runner in (("libcosim", run_libcosim), ("ecos", run_ecos), ("fmpy-ssp", run_fmpy_ssp)):
-        try:
-            __import__(MODULES[tool])
-        except Exception:
-            continue
-        initial, clock, reread = TOOL_CALLING_ORDER[tool]
-        plain = plain_jacobi(system, columns, initial_inputs=initial, time=clock, reread=reread)
-        assert np.array_equal(runner(archive, system, columns).data, plain.data), tool
-        assert np.max(np.abs(plain.data - ours.data)) < 1e-3
+    initial, clock, reread = TOOL_CALLING_ORDER[tool]
+    plain = plain_jacobi(system, columns, initial_inputs=initial, time=clock, reread=reread)
+    assert np.array_equal(RUNNERS[tool](archive, system, columns).data, plain.data), tool
+    assert np.max(np.abs(plain.data - ours.data)) < 1e-3
+    # eps1 = 0.4 is not the default: the default flight differs, so a dropped value would show
+    default = _system(fmu_dir, "paper-ideal", 0.05)
+    assert np.max(np.abs(run_orchestrator(default, columns).data - ours.data)) > 0
 
 
 def test_ecos_ignores_inline_bindings(fmu_dir, tmp_path):
