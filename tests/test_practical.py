@@ -244,6 +244,19 @@ def test_robustness_map_cells_from_rows():
     assert [(c["scale"], c["survived"], c["runs"]) for c in cells] == [(0.0, 1, 1), (0.03, 1, 3)]
     assert cells[1]["survival"] == pytest.approx(1 / 3) and cells[1]["breakdown_time_median"] == 4.0
     assert cells[1]["rms"]["mean"] == 0.05 and cells[1]["conditions"] == {"mu1 <= 0": 2}
+    # two eps1 values by two scales, each cell told apart by its RMS: cells come eps1-major
+    # (scales inner, both in the order given); a run that raised ("error", no metrics) is neither
+    # a survivor nor a breakdown with a time, and is counted under its status
+    rms = {(0.2, 0.0): 0.01, (0.2, 0.5): 0.02, (0.4, 0.0): 0.03, (0.4, 0.5): 0.04}
+    rows = [row(s, e, 1, "completed", v) for (e, s), v in rms.items()]
+    rows.append(row(0.5, 0.4, 2, "error") | {"metrics": {}})
+    cells = robustness_map(rows, [0.0, 0.5], [0.2, 0.4])
+    assert [(c["eps1"], c["scale"]) for c in cells] == [(0.2, 0.0), (0.2, 0.5), (0.4, 0.0), (0.4, 0.5)]
+    assert [c["rms"]["mean"] for c in cells] == [0.01, 0.02, 0.03, 0.04]
+    last = cells[-1]
+    assert (last["runs"], last["survived"], last["survival"]) == (2, 1, 0.5)
+    assert last["conditions"] == {"error": 1} and last["breakdown_time_median"] is None
+    assert all(c["survival"] == 1.0 for c in cells[:-1])
 
 
 # ------------------------------------------------------------------ full flights vs paper-model.md §13(c)
