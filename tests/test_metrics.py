@@ -110,6 +110,26 @@ def test_saturation_fractions_and_force_extrema_along_the_chain():
     assert m["max_thrust"] == pytest.approx(0.9 * (1.0 + 3 * 0.345684 - 0.345684 + 0.3))
 
 
+def test_saturation_fractions_are_time_weighted_over_non_uniform_samples():
+    """Dense samples while rotor 1 saturates, sparse ones after, and a short last step (a run's
+    end, where the recorder adds the stop time): the fractions are of time, not of samples,
+    checked against the trapezoid rule of the indicator (np.trapezoid), an independent
+    quadrature. Counting samples would give about 0.42 instead of 0.05."""
+    t = np.concatenate([np.arange(0.0, 10.0, 0.01), np.arange(10.0, 100.0, 0.5), [100.0, 100.003]])
+    forces = _hover_forces(t.size)
+    forces["controller__f1"] = np.where(t < 5.0, 1.5, 0.3)
+    forces["controller__f2"] = np.where(t >= 99.9, -0.5, 0.3)     # only the last two samples
+    m = metrics.compute(Table(t, **forces))
+    duration = t[-1] - t[0]
+    expected = [np.trapezoid(((forces[f"controller__f{k}"] > 1.0) | (forces[f"controller__f{k}"] < 0.0)).astype(float), t)
+                / duration for k in range(1, 5)]
+    assert expected[0] == pytest.approx(0.05, abs=1e-3)
+    # np.gradient weights differ from the trapezoid's by half a sample spacing at each end
+    assert m["saturated_fraction_rotor"] == pytest.approx(expected, abs=5e-4)
+    assert m["saturated_fraction_any"] == pytest.approx(expected[0] + expected[1], abs=5e-4)
+    assert m["saturated_fraction_per_rotor"] == pytest.approx(np.mean(expected), abs=2e-4)
+
+
 def test_missing_and_non_finite_data_give_none_with_notes_never_nan():
     t = np.arange(0.0, 10.0, 0.01)
     ex = np.exp(-t)
