@@ -5,7 +5,8 @@ import shutil
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description, simulate_fmu
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave, fmi2Discard
 from scipy.integrate import solve_ivp
 
 import independent as ind
@@ -98,11 +99,14 @@ def test_trajectory_helix_and_hover(real_fmus):
     assert np.all(hover["x_d"] == 0.5) and np.all(hover["z_d"] == 2.0) and np.all(hover["vz_d"] == 0.0)
 
 
-def test_trajectory_rejects_unknown_kind(real_fmus):
+def test_trajectory_rejects_unknown_kind(real_fmus, capfd):
+    """The step is refused with fmi2Discard and the log names the parameter, its value and the choices."""
     slave = Slave(real_fmus["Trajectory"], kind=7)
-    with pytest.raises(Exception):
+    with pytest.raises(FMICallException, match="fmi2DoStep failed with status 2") as refused:
         slave.fmu.doStep(0.0, 0.01)
     slave.close()
+    assert refused.value.status == fmi2Discard
+    assert "parameter kind = 7 is not one of [1, 2, 3]" in capfd.readouterr().out
 
 
 # ---------------------------------------------------------------- Quadrotor
@@ -183,7 +187,7 @@ def test_controller_states_integrate_with_held_inputs(real_fmus, h):
     slave.close()
 
 
-def test_controller_reports_singular_thrust_instead_of_a_force(real_fmus):
+def test_controller_reports_singular_thrust_instead_of_a_force(real_fmus, capfd):
     slave = Slave(real_fmus["Controller"])
     s, d = _controller_inputs(np.random.default_rng(1))
     slave.set(**s, **d)
@@ -191,9 +195,12 @@ def test_controller_reports_singular_thrust_instead_of_a_force(real_fmus):
     slave.set(az_d=-25.0)           # commanded vertical acceleration below -g
     forces = slave.get(["f1", "f2", "f3", "f4"])
     assert np.all(np.isfinite(forces))
-    with pytest.raises(Exception):  # the next step is refused (fmi2Discard), the log names mu1
-        slave.fmu.doStep(1e-3, 1e-3)
+    with pytest.raises(FMICallException, match="fmi2DoStep failed with status 2") as refused:
+        slave.fmu.doStep(1e-3, 1e-3)      # the next step is refused (fmi2Discard), the log names mu1
     slave.close()
+    assert refused.value.status == fmi2Discard
+    log = capfd.readouterr().out
+    assert "at t = 0.001 s: mu1 = m*xi13 = " in log and "N <= 0: the desired-attitude construction" in log
 
 
 # ---------------------------------------------------------------- closed loop
