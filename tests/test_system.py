@@ -186,7 +186,15 @@ def test_no_false_loop_across_independent_channels(tmp_path, fx):
     path = write_scenario(tmp_path, [("clock", fx["FxIntegrator"], {}, {"u": 1.0}),
                                      ("g2", fx["FxGain2"], {}), ("g", fx["FxGain"], {})],
                           ["clock.x -> g2.u1", "g2.y1 -> g.u", "g.y -> g2.u2"])
-    load_system(path)
+    system = load_system(path)           # a reported loop would be a ConfigurationError here
+    assert find_algebraic_loops(system.instances, system.connections) == []
+    assert system.instances["g2"].dependencies == {"y1": ("u1",), "y2": ("u2",)}
+    # the same instances wired through one channel do form a loop, and it is reported
+    looped = write_scenario(tmp_path, [("clock", fx["FxIntegrator"], {}, {"u": 1.0}),
+                                       ("g2", fx["FxGain2"], {}), ("g", fx["FxGain"], {})],
+                            ["clock.x -> g2.u2", "g2.y1 -> g.u", "g.y -> g2.u1"], name="looped")
+    err = load_error(looped)
+    assert "algebraic loop among direct-feedthrough blocks: g2 -> g -> g2 (through g2.y1, g.y)" in str(err)
 
 
 def test_undeclared_dependencies_mean_feedthrough(tmp_path):
