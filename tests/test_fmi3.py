@@ -46,8 +46,7 @@ def test_default_folder_is_separate():
 
 @pytest.mark.parametrize("name", list(build_fmus.FMU_NAMES))
 def test_every_fmi3_fmu_validates(fmi3_fmus, name):
-    if name not in fmi3_fmus:
-        pytest.skip(f"{name}: its script does not exist yet")
+    assert name in fmi3_fmus, f"{name}: its script {build_fmus.FMU_NAMES[name]} is missing, so no FMU was built"
     md = read_model_description(str(fmi3_fmus[name]))
     assert md.fmiVersion == "3.0" and md.coSimulation.modelIdentifier == name
     assert validate_fmu(str(fmi3_fmus[name])) == []
