@@ -137,6 +137,27 @@ def test_failure_condition_names():
     assert breakdown({"status": "completed"}) is None
 
 
+def test_a_non_finite_output_stops_the_run_with_its_condition(fmu_dirs, tmp_path):
+    """Rotor forces of 1e308 N each: their sum, the thrust of eq. (5), overflows to infinity, so the
+    Quadrotor's velocity after the first step is not finite. The FMU refuses the step rather than
+    output it, and the run stops with the condition "non-finite output", at t = 0."""
+    from fixtures.fmus import write_scenario
+
+    fmu = next(iter(fmu_dirs)) / "Quadrotor.fmu"
+    path = write_scenario(tmp_path, [("plant", fmu, {}, {f"f{k}": 1e308 for k in range(1, 5)})], name="overflow",
+                          experiment={"stop_time": 0.1, "step": 0.01})
+    with pytest.raises(SimulationError) as stopped:
+        run(load_system(path), out_dir=tmp_path / "out")
+    metrics = stopped.value.results.metrics
+    assert metrics["status"] == "failed"
+    assert metrics["failure"]["instance"] == "plant" and metrics["failure"]["time_s"] == 0.0
+    assert "non-finite output(s)" in metrics["failure"]["fmu_message"]
+    assert breakdown(metrics) == {"time_s": 0.0, "instance": "plant", "condition": "non-finite output"}
+    assert np.all(np.isfinite(stopped.value.results.data))      # the infinite values were not recorded
+    report = describe_failure(stopped.value.results)
+    assert "[condition: non-finite output]" in report and "instance 'plant'" in report
+
+
 def test_describe_failure_without_a_quadrotor_names_the_instances_outputs():
     results = Results(np.array([0.0, 0.1]), ["gain.y"], np.array([[1.0], [2.0]]),
                       {"scenario": "toy", "stop_time_s": 1.0,
