@@ -1,5 +1,6 @@
 """The core FMUs (Quadrotor, Controller, Trajectory), each simulated through fmpy, against
-independent calculations; and the three in a minimal closed loop against the spec's figures."""
+independent calculations; and the three in a minimal closed loop against the reference values of an
+independent simulation and against a loop built from tests/independent.py."""
 import shutil
 
 import numpy as np
@@ -236,7 +237,9 @@ def fly(real_fmus, stop_time, h, eps1=1.0, eps2=0.5):
 
 
 def test_closed_loop_reproduces_the_ideal_reference(real_fmus):
-    """paper-model.md §13(a): ||p~|| = 1.116, 0.6884, 0.08772, 0.00677 m at t = 0, 1, 5, 10 s."""
+    """The reference values of the ideal RF flight (eps1 = 1, eps2 = 0.5), from an independent
+    monolithic simulation: ||p~|| = 1.116, 0.6884, 0.08772, 0.00677 m at t = 0, 1, 5, 10 s. Quoted
+    to 3-4 digits, they cannot see a term as small as -u psi_d'^2 (see the next test)."""
     errors = fly(real_fmus, 10.0, 1e-3)
     assert errors[0] == pytest.approx(1.116, abs=5e-4)
     assert errors[1] == pytest.approx(0.6884, rel=2e-3)

@@ -1,4 +1,5 @@
-"""orchestrator.metrics against hand-built signals with known answers and paper-model.md §13."""
+"""orchestrator.metrics against hand-built signals with known answers, and against the reference
+values of the ideal flight from an independent monolithic simulation of the paper's model."""
 import json
 import math
 
@@ -160,7 +161,8 @@ def ideal_12s():
 
 
 def test_ideal_rf_reference_values_of_the_spec(ideal_12s):
-    """paper-model.md §13(a): ||p~|| at 1, 5, 10 s and the force extrema at t ~ 0 (1 ms samples)."""
+    """The independent simulation's reference values of the ideal RF flight (eps1 = 1, eps2 = 0.5):
+    ||p~|| at 1, 5, 10 s and the force extrema at t ~ 0 (1 ms samples)."""
     r = ideal_12s
     m = metrics.compute(r)
     error = np.sqrt(r["controller.ex"] ** 2 + r["controller.ey"] ** 2 + r["controller.ez"] ** 2)
@@ -181,7 +183,8 @@ def test_ideal_rf_reference_values_of_the_spec(ideal_12s):
 
 
 def test_time_scales_reproduce_the_spec_grid_row():
-    """paper-model.md §13(b), row eps1 = 1.0, eps2 = 0.5 (60 s, 10 ms samples, as the spec)."""
+    """The independent simulation's time scales (t1%, lambda) of the ideal flight at eps1 = 1.0,
+    eps2 = 0.5 (60 s, 10 ms samples, as it was sampled)."""
     r = simulate(IdealLoop(controller={"eps1": 1.0, "eps2": 0.5}), 60.0, 0.01)
     m = metrics.compute(r)
     assert round(m["t5"], 2) == 6.10

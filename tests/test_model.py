@@ -20,7 +20,7 @@ rng = np.random.default_rng(7)
 
 
 def allocation_matrix(l=P["l"], kappa=P["kappa"]):
-    """A of paper-model.md §2, written out independently of the code under test."""
+    """The allocation matrix A of eq. (5), [T; tau] = A f, written out independently of the code under test."""
     return np.array([[1, 1, 1, 1], [0, l, 0, -l], [-l, 0, l, 0], [kappa, -kappa, kappa, -kappa]], float)
 
 
@@ -57,7 +57,8 @@ def test_W_and_inverse(eta):
 
 
 def test_W_is_consistent_with_rotation_kinematics():
-    """dR/dt = R S(omega) when eta' = W(eta) omega (decision §12.1)."""
+    """dR/dt = R S(omega) when eta' = W(eta) omega: W of eq. (3) takes the body rates omega (the
+    convention the project follows, docs/model.md)."""
     eta, omega, h = np.array([0.3, -0.2, 0.7]), np.array([0.4, -1.1, 0.6]), 1e-6
     eta_dot = np.array(rotation.euler_rate_matrix(eta[0], eta[1])) @ omega
     R = lambda e: np.array(rotation.rotation_matrix(*e))
@@ -264,7 +265,8 @@ def test_rate_error_dynamics_eq_20():
 
 # ---------------------------------------------------------------- trajectories
 def test_rf_check_values_at_t0():
-    """The check values of paper-model.md §9."""
+    """p_d and its four derivatives at t = 0 from the RF state (0.16, 0.1, 0.1), eqs. (65)-(66),
+    computed independently (by hand from the RF equations) to 10 digits."""
     expected = [
         [0.16, 0.1, 1.1],
         [-1.4288e-02, 4.27808e-02, -1.264e-02],

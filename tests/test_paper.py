@@ -33,14 +33,14 @@ def test_paper_quick_writes_a_report_naming_every_figure_it_draws(fmu_dirs, tmp_
                  "fig9_path_speed", "fig11_rotor_forces", "sweep_errors", "sweep_time_scales", "sweep_grid_rms",
                  "robustness_survival", "robustness_rms"):
         assert any(rel.endswith(f"/{stem}.png") for rel in linked), stem
-    # every table it claims, with measured numbers: the spec's §13(a) values for the ideal flight
+    # every table it claims, with measured numbers: the reference values of the ideal flight
     # (an independent monolithic simulation: ||p~|| = 1.116 m at 0 s, 0.6884 m at 1 s)
     reference, cosim = _row(report, "‖p~‖ at 0 s [m]")
     assert float(reference) == pytest.approx(1.116, abs=5e-4) and float(cosim) == pytest.approx(1.116, abs=5e-4)
     reference, cosim = _row(report, "‖p~‖ at 1 s [m]")
     assert float(reference) == pytest.approx(0.6884, abs=5e-4)
     assert report.count("| ε1, ε2 | t5 [s] |") == 2          # the reference's and the co-simulation's decay tables
-    # the printed Section 6 noise breaks every seed down, by mu1 <= 0 (spec §14.1)
+    # the noise as printed in Section 6 breaks every seed down, by mu1 <= 0
     for case in ("rf", "helix"):
         seeds, broken, _, conditions = _row(report, f"paper-practical-{case}")
         assert broken == f"{QUICK.breakdown_seeds} of {QUICK.breakdown_seeds}"

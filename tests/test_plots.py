@@ -9,7 +9,7 @@ from orchestrator.reference import IdealLoop, simulate
 
 
 def write_run(folder, time, columns, data, **extra_json):
-    """A run folder as the interface spec describes: results.csv (+ metrics.json)."""
+    """A run folder as the recorder writes it: results.csv (+ metrics.json)."""
     folder.mkdir(parents=True, exist_ok=True)
     np.savetxt(folder / "results.csv", np.column_stack([time, data]), delimiter=",",
                header=",".join(["time"] + list(columns)), comments="", fmt="%.12g")

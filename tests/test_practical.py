@@ -1,6 +1,7 @@
 """Paper Section 6 (issue 4): the practical scenarios, the breakdown report, Monte Carlo and the
 robustness map. Fast tests fly fractions of a second; the @slow ones fly the full 300 s and
-compare with paper-model.md §13(c), the spec's independent monolithic simulation."""
+compare with the figures of the practical flights from an independent monolithic simulation of
+the paper's model."""
 import json
 import math
 
@@ -19,7 +20,7 @@ WIND = 0.141 * 9.80665 / 80.0                     # N, wind amplitude per rotor
 CHAIN = ("controller", "saturation", "lag", "wind", "plant")
 PRACTICAL = ("practical-rf", "practical-helix", "practical-nonoise-rf", "practical-nonoise-helix",
              "paper-practical-rf", "paper-practical-helix")
-# p_d(0), p_d'(0): paper-model.md §9 (RF check values) and eq. (72) (helix)
+# p_d(0), p_d'(0): the RF trajectory, eqs. (65)-(66), at its initial state, and the helix, eq. (72)
 ON_TRAJECTORY = {1: ((0.16, 0.1, 1.1), (-1.4288e-02, 4.27808e-02, -1.264e-02)),
                  2: ((1.7, 0.0, 1.0), (0.0, 1.7 / 12.0, 1.0 / 320.0))}
 
@@ -280,14 +281,14 @@ def test_robustness_map_cells_from_rows():
     assert all(c["survival"] == 1.0 for c in cells[:-1])
 
 
-# ------------------------------------------------------------------ full flights vs paper-model.md §13(c)
+# ------------------------------------------------------------------ full flights vs the independent simulation
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name, spec_rms", [("practical-nonoise-rf", 0.0137), ("practical-nonoise-helix", 0.0133)])
 def test_nonoise_flights_reproduce_the_spec_rms(name, spec_rms, fmu_dirs):
-    """§13(c) rows "no noise, start on trajectory, actuator mg/4": RMS ||p~|| over [50, 300] s, max f_cmd
-    1.006 N, max f_act 0.779 N, no saturation, min mu1 0.887 N. Tolerance 3 % on the RMS: the spec
-    integrates every block at every RK4 stage, the co-simulation holds signals over each 1 ms step."""
+    """The independent simulation's rows "no noise, start on trajectory, actuator mg/4": RMS ||p~||
+    over [50, 300] s, max f_cmd 1.006 N, max f_act 0.779 N, no saturation, min mu1 0.887 N. Tolerance
+    3 % on the RMS: that simulation integrates every block at every RK4 stage, the co-simulation holds signals over each 1 ms step."""
     # every master step recorded (the force peak 1.006 N lasts a few ms at t = 0.02 s), few columns
     record = (["plant.x", "plant.y", "plant.z", "trajectory.x_d", "trajectory.y_d", "trajectory.z_d", "controller.mu1"]
               + [f"{i}.f{k}" for i in ("controller", "saturation", "lag", "wind") for k in range(1, 5)])
@@ -297,7 +298,7 @@ def test_nonoise_flights_reproduce_the_spec_rms(name, spec_rms, fmu_dirs):
     assert m["rms_position_error_window"] == pytest.approx(spec_rms, rel=0.03)
     assert m["max_force"] == pytest.approx(1.006, abs=0.005)
     assert m["max_force_lag"] == pytest.approx(0.779, abs=0.005)
-    assert m["saturated_fraction_any"] < 0.0015                   # the spec's 0.000 (3 decimals)
+    assert m["saturated_fraction_any"] < 0.0015                   # the independent simulation's 0.000 (3 decimals)
     assert m["min_mu1"] == pytest.approx(0.887, abs=0.01)
     saturated, applied = forces(results, "saturation"), forces(results, "wind")
     assert np.all((saturated >= 0.0) & (saturated <= 1.0))

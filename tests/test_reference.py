@@ -17,7 +17,8 @@ def position_difference(a, b):
 
 
 def test_reference_reproduces_the_spec_table_a():
-    """paper-model.md §13(a): ||p~|| at 0, 1, 5, 10, 30, 60 s, and the force extremes."""
+    """The reference values of the ideal RF flight (eps1 = 1, eps2 = 0.5) from an independent
+    monolithic simulation: ||p~|| at 0, 1, 5, 10, 30, 60 s, and the force extremes."""
     ref = simulate(IdealLoop(controller={"eps1": 1.0, "eps2": 0.5}), 60.0, 0.001)
     e = np.sqrt(ref["controller.ex"] ** 2 + ref["controller.ey"] ** 2 + ref["controller.ez"] ** 2)
     at = lambda t: e[int(round(t * 1000))]  # noqa: E731
@@ -29,7 +30,7 @@ def test_reference_reproduces_the_spec_table_a():
     assert at(60) < 1e-12
     forces = np.column_stack([ref[f"controller.f{i}"] for i in range(1, 5)])
     assert forces.max() == pytest.approx(1.3151, abs=1e-3) and forces.min() == pytest.approx(-0.4983, abs=1e-3)
-    # the spec's 0.3754 N is the maximum over [5, 300] s, so over [5, 60] s it is a bound
+    # the independent simulation's 0.3754 N is the maximum over [5, 300] s, so over [5, 60] s it is a bound
     assert 0.3 < np.abs(forces[5000:]).max() <= 0.3754 + 1e-4
 
 

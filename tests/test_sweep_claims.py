@@ -1,12 +1,13 @@
-"""The paper's Section 5 claims over the eps grid, measured by sweeps (paper-model.md §13(b), §14.3).
+"""The paper's Section 5 claims over the eps grid, measured by sweeps.
 
-The expected numbers are the spec's table (b), from an independent monolithic simulation.
+The expected numbers are the time scales (t1% of the fast, medium and slow states) over the eps
+grid from an independent monolithic simulation of the paper's model.
 """
 import pytest
 
 from orchestrator.sweep import run_sweep
 
-# paper-model.md §13(b): (eps1, eps2) -> (t1%_y, t1%_z, t1%_x) [s]
+# the independent simulation's time scales: (eps1, eps2) -> (t1%_y, t1%_z, t1%_x) [s]
 SPEC = {(0.4, 0.5): (0.16, 2.88, 9.08), (0.4, 4.5): (0.16, 6.08, 9.08),
         (1.0, 0.5): (0.68, 3.24, 9.00), (1.0, 4.5): (0.68, 6.17, 9.00)}
 GRID = {"controller.eps1": [0.4, 1.0], "controller.eps2": [0.5, 4.5]}

@@ -302,7 +302,7 @@ def test_shipped_scenarios_are_well_formed():
     assert ideal["experiment"]["stop_time"] == 300.0 and ideal["experiment"]["step"] == 1e-3
     assert len(ideal["connections"]) == 18 + 12 + 4
     assert "controller.f4 -> plant.f4" in ideal["connections"]
-    for connection in ideal["connections"]:        # the naming rule of the interface spec
+    for connection in ideal["connections"]:        # the naming rule: an output feeds the input of the same name
         source, target = (side.strip().split(".", 1)[1] for side in connection.split("->"))
         assert source == target
     with open(SCENARIO_DIR / "paper-ideal-sweep.toml", "rb") as f:
