@@ -11,6 +11,7 @@ from fmpy.fmi2 import FMU2Slave, fmi2Discard
 from scipy.integrate import solve_ivp
 
 import independent as ind
+from orchestrator import fmi_logging
 from quadmodel.parameters import DESIRED_NAMES, STATE_NAMES
 
 CORE = ("Quadrotor", "Controller", "Trajectory")
@@ -23,10 +24,12 @@ class Slave:
         self.md = read_model_description(path)
         self.unzipdir = extract(path)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.log = []
+        self.log = []           # (status, message) of every message the FMU logs
+        self.instance = instance
+        fmi_logging.add_handler(instance, self._on_log)
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance)
-        self.fmu.instantiate(loggingOn=True, callbacks=None)
+        self.fmu.instantiate(loggingOn=True, callbacks=fmi_logging.callbacks())
         self.fmu.setupExperiment(startTime=0.0)
         self.fmu.enterInitializationMode()
         for name, value in parameters.items():
@@ -43,9 +46,13 @@ class Slave:
     def get(self, names):
         return np.array(self.fmu.getReal([self.vr[n] for n in names]))
 
+    def _on_log(self, instance, status, category, message):
+        self.log.append((status, message))
+
     def close(self):
         self.fmu.terminate()
         self.fmu.freeInstance()
+        fmi_logging.remove_handler(self.instance, self._on_log)
         shutil.rmtree(self.unzipdir, ignore_errors=True)
 
 
@@ -100,14 +107,14 @@ def test_trajectory_helix_and_hover(real_fmus):
     assert np.all(hover["x_d"] == 0.5) and np.all(hover["z_d"] == 2.0) and np.all(hover["vz_d"] == 0.0)
 
 
-def test_trajectory_rejects_unknown_kind(real_fmus, capfd):
+def test_trajectory_rejects_unknown_kind(real_fmus):
     """The step is refused with fmi2Discard and the log names the parameter, its value and the choices."""
     slave = Slave(real_fmus["Trajectory"], kind=7)
     with pytest.raises(FMICallException, match="fmi2DoStep failed with status 2") as refused:
         slave.fmu.doStep(0.0, 0.01)
     slave.close()
     assert refused.value.status == fmi2Discard
-    assert "parameter kind = 7 is not one of [1, 2, 3]" in capfd.readouterr().out
+    assert any("parameter kind = 7 is not one of [1, 2, 3]" in text for _, text in slave.log)
 
 
 # ---------------------------------------------------------------- Quadrotor
@@ -188,7 +195,7 @@ def test_controller_states_integrate_with_held_inputs(real_fmus, h):
     slave.close()
 
 
-def test_controller_reports_singular_thrust_instead_of_a_force(real_fmus, capfd):
+def test_controller_reports_singular_thrust_instead_of_a_force(real_fmus):
     slave = Slave(real_fmus["Controller"])
     s, d = _controller_inputs(np.random.default_rng(1))
     slave.set(**s, **d)
@@ -200,7 +207,7 @@ def test_controller_reports_singular_thrust_instead_of_a_force(real_fmus, capfd)
         slave.fmu.doStep(1e-3, 1e-3)      # the next step is refused (fmi2Discard), the log names mu1
     slave.close()
     assert refused.value.status == fmi2Discard
-    log = capfd.readouterr().out
+    log = " | ".join(text for _, text in slave.log)
     assert "at t = 0.001 s: mu1 = m*xi13 = " in log and "N <= 0: the desired-attitude construction" in log
 
 
