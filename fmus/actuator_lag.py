@@ -1,4 +1,4 @@
-"""ActuatorLag FMU: first-order rotor dynamics a/(s+a) per rotor (paper-model.md §11, Fig. 8).
+"""ActuatorLag FMU: first-order rotor dynamics a/(s+a) per rotor (docs/model.md §11, Fig. 8).
 
 Inputs: rotor force commands f1_in..f4_in [N], held over each communication step. Outputs:
 the actuator forces f1..f4 [N], f_i' = a (f_i_in - f_i), f_i(start) = f_start. No direct

@@ -1,7 +1,7 @@
 """Controller FMU: the singular-perturbation motion controller, Section 3.3 Steps 1-8.
 
 Inputs: the measured state (12) and the 18 desired signals. Outputs: rotor forces f1..f4
-and the diagnostics of fmu-interfaces.md. Direct feedthrough: the outputs at a time
+and the diagnostics of docs/blocks.md. Direct feedthrough: the outputs at a time
 instant depend on the inputs set at that instant. The 9 controller states (xi, nu_p1,
 nu_p2) are integrated with RK4 sub-steps of at most 1 ms over each communication step,
 with the inputs held. Where the law is singular (mu1 <= 0, tilt beyond 1.5 rad) the FMU

@@ -1,4 +1,4 @@
-"""Quadrotor FMU: the plant of eqs. (1)-(5) (paper-model.md §2).
+"""Quadrotor FMU: the plant of eqs. (1)-(5) (docs/model.md §2).
 
 Inputs: rotor lift forces f1..f4 [N], held over each communication step. Outputs: the
 12-state at the end of the step. No direct feedthrough. The state is integrated with RK4
@@ -11,7 +11,7 @@ from quadmodel.plant import Plant
 
 
 class Quadrotor(QuadFmuSlave):
-    """Rigid-body quadrotor, Z-Y-X Euler angles, rotor layout of paper-model.md §2."""
+    """Rigid-body quadrotor, Z-Y-X Euler angles, rotor layout of docs/model.md §2."""
 
     author = "quadrotor-fmi"
     description = ("Quadrotor plant of Gonzalez-Vazquez & Moreno-Valenzuela (2013), eqs. (1)-(5): "

@@ -1,4 +1,4 @@
-"""Saturation FMU: each rotor force clipped to [f_min, f_max] (paper-model.md §11, Fig. 8).
+"""Saturation FMU: each rotor force clipped to [f_min, f_max] (docs/model.md §11, Fig. 8).
 
 Inputs: commanded rotor forces f1_in..f4_in [N]. Outputs: f1..f4 = clip(f_in, f_min, f_max).
 Direct feedthrough, no states. A NaN input is not clipped: it gives a non-finite output,

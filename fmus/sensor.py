@@ -1,7 +1,7 @@
-"""Sensor FMU: sampled, noisy measurement of the 12-state (paper-model.md §11, §12.9, §12.11).
+"""Sensor FMU: sampled, noisy measurement of the 12-state (docs/model.md §11, §12.9, §12.11).
 
 Inputs: the true state x_in .. wz_in. Outputs: the measured state x .. wz (the names of
-fmu-interfaces.md). Sample instants t_k = t_start + k / sample_rate (t_start = the start
+docs/blocks.md). Sample instants t_k = t_start + k / sample_rate (t_start = the start
 time, normally 0). On [t_k, t_(k+1)) the output is input(t_k) + n_k, held (zero-order hold),
 with n_k bounded uniform noise U(-A, A) per component: A = noise_p on x y z, noise_v on
 vx vy vz, noise_eta on phi theta psi, noise_w on wx wy wz.
@@ -28,9 +28,8 @@ at the communication point where the sample was taken, a new input value re-take
 n_k): the last input set at t is the input at t. Between samples the output does not change
 when the inputs (or the noise amplitudes) change; new amplitudes apply from the next sample.
 
-Direct feedthrough (a deliberate deviation from fmu-interfaces.md, which names only
-Controller, Saturation and Wind). The output really depends on the input at the same
-instant at every sample instant: y(t_k) = u(t_k) + n_k. Declared without feedthrough, a
+Direct feedthrough (declared deliberately; docs/blocks.md). The output really depends on the
+input at the same instant at every sample instant: y(t_k) = u(t_k) + n_k. Declared without feedthrough, a
 master would have to step the sensor before giving it u(t_k), so the output on
 [t_k, t_(k+1)) could only be the sample of an input one master step old; the measured
 state would lag by a master step and differ between master steps, which the issue forbids

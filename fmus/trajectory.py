@@ -1,4 +1,4 @@
-"""Trajectory FMU: the desired signals of paper-model.md §9 (18 outputs, no inputs).
+"""Trajectory FMU: the desired signals of docs/model.md §9 (18 outputs, no inputs).
 
 kind = 1: Rabinovich-Fabrikant (65)-(66), its state advanced with exact Taylor steps and the
 desired signals between expansion points from the Taylor polynomials (dense output: the
@@ -48,7 +48,7 @@ class Trajectory(QuadFmuSlave):
                              f"({', '.join(TRAJECTORY_KINDS.values())})", condition="bad kind")
         if self.kind == 1 and not self.zr0 > 0.0:
             raise ModelError(f"parameter zr0 = {self.zr0} must be > 0 (zr = 0 is invariant and "
-                             "zr < 0 escapes, paper-model.md §12.5)", condition="bad zr0")
+                             "zr < 0 escapes, docs/model.md §12.5)", condition="bad zr0")
         if self._coefficients is not None and self._expanded_with != self._rf_parameters():
             # a tuned sigma_o, gamma, alpha or a_o: expand again at the current time with the new values
             r = rf_taylor_sum(*self._coefficients, self._time - self._expansion_time)

@@ -1,4 +1,4 @@
-"""Wind FMU: the paper's per-propeller wind force along the thrust (paper-model.md §11, Fig. 8).
+"""Wind FMU: the paper's per-propeller wind force along the thrust (docs/model.md §11, Fig. 8).
 
 Inputs: rotor forces f1_in..f4_in [N]. Outputs: f_i = f_i_in + w(t), with
 w(t) = amplitude sin(2 pi t / period) the same on all four rotors, t the current

@@ -1,14 +1,15 @@
-"""Cross-check of paper-model.md §13(c)/§14.1: breakdown times by the spec's divergence criterion.
+"""Cross-check of docs/model.md §13(c)/§14.1: breakdown times by the reference's divergence criterion.
 
-The Controller FMU stops at the first mu1 <= 0 (eq. (32) is singular there; fmu-interfaces.md).
-The spec's reference instead evaluated the law *through* that point and called a run diverged when
-|phi| or |theta| > 1.5 rad or a value became non-finite. To compare like with like, this script
-re-implements the practical loop monolithically as the spec describes its reference (RK4, h = 1 ms,
-every block at every RK stage, sensor ZOH at 100 Hz with U(-A, A) noise from numpy's default_rng),
-with the model package's controller copied into a temporary folder and its two singularity checks
-removed, and prints per variant of §13(c) the first time mu1 <= 0 and the divergence time, over seeds.
+The Controller FMU stops at the first mu1 <= 0 (eq. (32) is singular there; docs/blocks.md).
+The independent reference of docs/model.md §13 instead evaluated the law *through* that point and
+called a run diverged when |phi| or |theta| > 1.5 rad or a value became non-finite. To compare like
+with like, this script re-implements the practical loop monolithically as docs/model.md §13
+describes that reference (RK4, h = 1 ms, every block at every RK stage, sensor ZOH at 100 Hz with
+U(-A, A) noise from numpy's default_rng), with the model package's controller copied into a
+temporary folder and its two singularity checks removed, and prints per variant of §13(c) the
+first time mu1 <= 0 and the divergence time, over seeds.
 
-    python tools/relaxed_divergence.py [N_SEEDS] [T_MAX]       # default 20 seeds, 20 s
+    python3 tools/relaxed_divergence.py [N_SEEDS] [T_MAX]       # default 20 seeds, 20 s
 
 A development tool: the shipped FMUs never evaluate the law past mu1 <= 0.
 """

@@ -1,4 +1,4 @@
-"""The singular-perturbation motion controller, Section 3.3 Steps 1-8 (paper-model.md §4-§10).
+"""The singular-perturbation motion controller, Section 3.3 Steps 1-8 (docs/model.md §4-§10).
 
 Controller state (9): ``[xi_x, xi_y, xi_z, nu1_x, nu1_y, nu1_z, nu2_x, nu2_y, nu2_z]``:
 the integral of the angular-rate error, eq. (17), and the two filter states of eqs. (35)-(36).
@@ -12,7 +12,7 @@ from .parameters import CONTROLLER, defaults
 
 TILT_LIMIT_COS = cos(1.5)
 """cos of the largest measured |roll| or |pitch| (1.5 rad) at which B(eta) and W(eta) are still
-evaluated; beyond it the controller reports a singularity (paper-model.md §13 divergence criterion)."""
+evaluated; beyond it the controller reports a singularity (docs/model.md §13 divergence criterion)."""
 
 DIAGNOSTIC_NAMES = (
     "phi_d", "theta_d", "mu1", "tau_x", "tau_y", "tau_z", "ex", "ey", "ez",
@@ -48,7 +48,7 @@ def desired_attitude(xi1, xi1_dot, xi1_ddot, psi: float, psi_dot: float, psi_ddo
 
     Returns:
         ``(phi_d, phi_d', phi_d'', theta_d, theta_d', theta_d'')``. Includes the ``-u psi'^2``
-        terms that the printed appendix omits (paper-model.md §6). Requires xi13 > 0.
+        terms that the printed appendix omits (docs/model.md §6). Requires xi13 > 0.
     """
     x0, x1, s2 = xi1
     a0, a1, s2_d = xi1_dot

@@ -1,4 +1,4 @@
-"""The Figure 8 disturbance blocks (paper-model.md §11): saturation, actuator lag, wind, sensor noise.
+"""The Figure 8 disturbance blocks (docs/model.md §11): saturation, actuator lag, wind, sensor noise.
 
 Plain Python, no FMI; the FMU scripts ``saturation.py``, ``actuator_lag.py``, ``wind.py`` and
 ``sensor.py`` are thin wrappers around these functions. Parameter defaults and units are in

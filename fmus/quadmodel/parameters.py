@@ -1,6 +1,6 @@
 """Default parameters of the paper (Table 1, eqs. (65)-(72), Section 6), with units and descriptions.
 
-Each table maps a parameter name (the FMU parameter name of fmu-interfaces.md) to
+Each table maps a parameter name (the FMU parameter name, docs/blocks.md) to
 ``(default, unit, description)``. The unit string ``""`` means dimensionless.
 """
 
@@ -86,7 +86,7 @@ TRAJECTORY = {
 }
 
 
-# The Figure 8 disturbance blocks (paper-model.md §11, §12.9-§12.11; fmu-interfaces.md).
+# The Figure 8 disturbance blocks (docs/model.md §11, §12.9-§12.11; docs/blocks.md).
 SATURATION = {
     "f_min": (0.0, "N", "lower limit of every rotor force"),
     "f_max": (1.0, "N", "upper limit of every rotor force (must be >= f_min)"),

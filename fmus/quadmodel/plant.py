@@ -1,4 +1,4 @@
-"""The quadrotor plant, eqs. (1)-(5), paper-model.md §2.
+"""The quadrotor plant, eqs. (1)-(5), docs/model.md §2.
 
 State (12): ``[x, y, z, vx, vy, vz, phi, theta, psi, wx, wy, wz]``; input: the four
 rotor lift forces ``f1..f4`` [N]. Inertial frame z up, gravity ``-g e3``.

@@ -1,4 +1,4 @@
-"""Attitude kinematics, paper-model.md §2 (Z-Y-X Euler angles, decision §12.1).
+"""Attitude kinematics, docs/model.md §2 (Z-Y-X Euler angles, decision §12.1).
 
 Plain-Python 3x3 matrices (tuples of rows). The hot paths (plant and controller) inline
 the few entries they need; these functions are the readable reference used by tests,

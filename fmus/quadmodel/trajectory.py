@@ -1,4 +1,4 @@
-"""Desired trajectories, paper-model.md §9: Rabinovich-Fabrikant (65)-(66), helix (72), yaw (67).
+"""Desired trajectories, docs/model.md §9: Rabinovich-Fabrikant (65)-(66), helix (72), yaw (67).
 
 All derivatives are analytic. The Rabinovich-Fabrikant (RF) system is handled through its
 Taylor coefficients (the exact recursion of §9), which give the derivatives up to the 4th
