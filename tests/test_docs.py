@@ -79,6 +79,13 @@ def test_the_link_helpers_find_links_and_anchors():
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_relative_link_resolves(page):
+    """Every relative link of a page names an existing file in the repository, and a heading there.
+
+    Parameters
+    ----------
+    page : Path
+        README.md or a page of docs/.
+    """
     broken = []
     for target in markdown_links(page.read_text(encoding="utf-8")):
         if re.match(r"[a-z][a-z0-9+.-]*:", target) or target.startswith("//"):
