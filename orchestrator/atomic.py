@@ -17,7 +17,26 @@ from typing import IO, Iterator
 
 @contextlib.contextmanager
 def open_atomic(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator[IO]:
-    """``with open_atomic(path) as f: ...`` writes ``path`` atomically (text mode ``"w"`` or ``"wb"``)."""
+    """Open ``path`` for writing so that it appears complete or not at all.
+
+    ``with open_atomic(path) as f: ...`` writes to a temporary file in the same folder, flushes and
+    fsyncs it, then renames it onto ``path``; if the block raises, the temporary file is removed and
+    an existing ``path`` is left as it was.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write; its folder must exist.
+    mode : str, optional
+        The ``open`` mode of the temporary file: ``"w"`` (text, the default) or ``"wb"``.
+    **kwargs
+        Passed on to ``os.fdopen`` (``encoding``, ``newline``, ...).
+
+    Yields
+    ------
+    file object
+        The open temporary file.
+    """
     target = Path(path)
     fd, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
@@ -33,6 +52,14 @@ def open_atomic(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator[
 
 
 def write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` atomically."""
+    """Write ``text`` to ``path`` atomically (see ``open_atomic``).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write.
+    text : str
+        Its whole content.
+    """
     with open_atomic(path, "w") as f:
         f.write(text)

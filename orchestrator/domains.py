@@ -40,7 +40,18 @@ def _bound(text: Any) -> float | None:
 
 
 def bounds_of(model_variable) -> tuple[float | None, float | None]:
-    """``(min, max)`` of an fmpy ModelVariable: its own attributes, else its declared type's."""
+    """The FMI ``min`` / ``max`` of a variable: its own attributes, else its declared type's.
+
+    Parameters
+    ----------
+    model_variable : fmpy.model_description.ScalarVariable
+        The variable, as fmpy reads it (``min``/``max`` as text, ``declaredType``).
+
+    Returns
+    -------
+    min, max : float or None
+        The bounds; None where absent or unreadable (NaN counts as absent).
+    """
     low, high = _bound(getattr(model_variable, "min", None)), _bound(getattr(model_variable, "max", None))
     declared = getattr(model_variable, "declaredType", None)
     if declared is not None:
@@ -58,7 +69,20 @@ def _number(value: float) -> str:
 
 
 def range_text(low: float | None, high: float | None) -> str:
-    """``(5e-324, None)`` -> ``"> 0"``; ``(0, 3)`` -> ``"in [0, 3]"``; ``(None, None)`` -> ``""``."""
+    """A valid range in words, for messages.
+
+    Parameters
+    ----------
+    low, high : float or None
+        The bounds (None: unbounded). The smallest positive double as ``low`` (or its negative as
+        ``high``) is a strict bound, ``> 0`` (``< 0``).
+
+    Returns
+    -------
+    str
+        ``(5e-324, None)`` -> ``"> 0"``; ``(0, 3)`` -> ``"in [0, 3]"``; ``(None, 2)`` ->
+        ``"<= 2"``; ``(None, None)`` -> ``""``.
+    """
     if low is not None and low == _TINY:
         lower = "> 0"
     elif low is not None:
@@ -87,8 +111,26 @@ def _type_range(kind: str, fmi_version: str) -> tuple[int, int] | None:
 
 
 def check_value(variable, value: Any, fmi_version: str = "2.0") -> str | None:
-    """The problem with setting ``variable`` (system.Variable, with its FMI ``min`` / ``max``) to
-    the converted ``value``, or None. ``fmi_version``: the FMU's (sizes its Enumeration)."""
+    """The problem with setting ``variable`` to ``value``, or None.
+
+    Checked: a Real must be finite; an Integer (and an Enumeration: 32-bit in FMI 2.0, 64-bit in
+    FMI 3.0) must fit its C type; a Real, Integer or Enumeration must lie within the variable's
+    FMI ``min`` / ``max``.
+
+    Parameters
+    ----------
+    variable : orchestrator.system.Variable
+        The variable (its name, FMI type, ``min``, ``max`` and unit).
+    value : object
+        The value, already converted to the variable's type.
+    fmi_version : str, optional
+        The FMU's FMI version (default ``"2.0"``); it sizes the Enumeration type.
+
+    Returns
+    -------
+    str or None
+        One message naming the variable, the value and the valid range; None if the value is valid.
+    """
     kind = variable.type
     if kind == "Real":
         if not math.isfinite(value):
@@ -119,13 +161,40 @@ def _parameters_module():
 
 
 def is_project_fmu(model_description) -> bool:
-    """True for an FMU built by this project's build_fmus.py."""
+    """True for an FMU built by this project's build_fmus.py (its ``generationTool`` starts with ``PROJECT_TOOL``).
+
+    Parameters
+    ----------
+    model_description : fmpy.model_description.ModelDescription
+        The FMU's model description.
+
+    Returns
+    -------
+    bool
+    """
     return (getattr(model_description, "generationTool", None) or "").startswith(PROJECT_TOOL)
 
 
 def relation_problems(instance) -> Iterator[tuple[str, str]]:
-    """``(variable, message)`` for every relation of ``quadmodel.parameters.RELATIONS`` that the
-    start values of ``instance`` (system.Instance; set or default) break. Project FMUs only."""
+    """The relations between parameters that the start values of ``instance`` break.
+
+    The relations are ``quadmodel.parameters.RELATIONS`` of the instance's block (e.g. ``f_min <=
+    f_max``), checked on the values it starts with (set in the scenario, else the FMU default).
+    Only the project's own FMUs are checked; a relation with a value that is not a number is
+    skipped.
+
+    Parameters
+    ----------
+    instance : orchestrator.system.Instance
+        The instance (its model description, variables and set parameters).
+
+    Yields
+    ------
+    variable : str
+        The parameter to blame: the left one if the scenario set it, else the right one.
+    message : str
+        The relation and the two values.
+    """
     md = instance.model_description
     if not is_project_fmu(md):
         return

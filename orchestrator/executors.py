@@ -39,6 +39,23 @@ EXECUTORS = ("process", "dask")
 
 
 def check_executor(executor: str) -> str:
+    """Check that ``executor`` is one of ``EXECUTORS``.
+
+    Parameters
+    ----------
+    executor : str
+        ``"process"`` or ``"dask"``.
+
+    Returns
+    -------
+    str
+        ``executor``, unchanged.
+
+    Raises
+    ------
+    ConfigurationError
+        For any other value, naming the accepted ones.
+    """
     if executor not in EXECUTORS:
         raise ConfigurationError(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
     return executor
@@ -47,7 +64,19 @@ def check_executor(executor: str) -> str:
 # --------------------------------------------------------------------------- client side
 
 def scenario_files(scenario: str | os.PathLike) -> list[Path]:
-    """The scenario file and the files of its ``base`` chain (TOML scenarios; an .ssp/.ssd is one file)."""
+    """The scenario file and the files of its ``base`` chain.
+
+    Parameters
+    ----------
+    scenario : str or os.PathLike
+        A scenario name or path (as ``resolve_scenario`` takes it).
+
+    Returns
+    -------
+    list of pathlib.Path
+        The scenario first, then each ``base`` it names in turn (TOML scenarios; an .ssp/.ssd is
+        one file). A chain that comes back to a file already listed stops there.
+    """
     path = resolve_scenario(scenario)
     files = [path]
     while path.suffix.lower() == ".toml":
@@ -63,8 +92,19 @@ def scenario_files(scenario: str | os.PathLike) -> list[Path]:
 
 
 def bundle(system) -> dict[str, bytes]:
-    """``{absolute client path: bytes}`` of every file the runs of ``system`` read: its scenario
-    files and the FMU of each instance."""
+    """Every file the runs of ``system`` read, to ship to the Dask workers.
+
+    Parameters
+    ----------
+    system : orchestrator.system.System
+        The sweep's base system.
+
+    Returns
+    -------
+    dict of str to bytes
+        ``{absolute client path: content}`` of its scenario files (``scenario_files``) and the
+        FMU of each instance.
+    """
     files = scenario_files(system.file) + sorted({Path(inst.fmu).resolve() for inst in system.instances.values()})
     return {str(Path(f).resolve()): Path(f).read_bytes() for f in files}
 
@@ -112,12 +152,33 @@ def run_on_dask(tasks: list[dict], system, *, workers: int, scheduler: str | Non
                 announce: Callable[[str], None] | None = _announce) -> Iterator[dict]:
     """Run the sweep's ``tasks`` on a Dask cluster; yield each point's row as it finishes.
 
-    tasks      the task dicts of ``sweep.run_sweep`` (paths as seen by this client)
-    system     the sweep's base System (which files to ship: ``bundle``)
-    workers    LocalCluster size (ignored with ``scheduler``)
-    scheduler  address of a running scheduler (``tcp://host:8786``), else a LocalCluster
-    announce   called with one line naming the cluster and its dashboard
-    The point folders are written here, by the client, from what the tasks return.
+    The point folders are written here, by the client, from the files the tasks return. A task
+    that raises, or whose worker dies, yields an ``error`` row for its point.
+
+    Parameters
+    ----------
+    tasks : list of dict
+        The task dicts of ``sweep.run_sweep`` (paths as seen by this client).
+    system : orchestrator.system.System
+        The sweep's base system (which files to ship: ``bundle``).
+    workers : int
+        Worker processes of the LocalCluster (ignored with ``scheduler``).
+    scheduler : str, optional
+        Address of a running scheduler (``tcp://host:8786``); default: start a LocalCluster.
+    announce : callable, optional
+        Called with one line naming the cluster, its worker count and its dashboard (once per
+        scheduler address; every time for a LocalCluster); None for silence. Default: a line on
+        stderr.
+
+    Yields
+    ------
+    dict
+        The summary row of one point, in the order the points finish.
+
+    Raises
+    ------
+    ConfigurationError
+        If ``scheduler`` cannot be reached.
     """
     from distributed import Client, LocalCluster, as_completed
 

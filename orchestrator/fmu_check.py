@@ -38,10 +38,22 @@ def _platform_folder(fmi_version: str) -> str:
 
 
 def archive_problems(fmu: str | os.PathLike, model_description) -> list[str]:
-    """What would stop ``fmu`` from loading, as messages (empty: none found).
+    """What would stop ``fmu`` from loading, as messages; the archive is read, not extracted.
 
-    model_description   the fmpy ModelDescription the system was validated with (its GUID,
-                        fmiVersion and Co-Simulation modelIdentifier are expected in the archive)
+    Parameters
+    ----------
+    fmu : str or os.PathLike
+        The FMU archive.
+    model_description : fmpy.model_description.ModelDescription
+        The model description the system was validated with: its GUID (FMI 3.0 instantiation
+        token), ``fmiVersion`` and Co-Simulation ``modelIdentifier`` are expected in the archive.
+
+    Returns
+    -------
+    list of str
+        One message per problem (not a zip, no modelDescription.xml, another GUID, no binary for
+        this platform or not a shared library of it, a pythonfmu FMU without its module); empty
+        when none is found.
     """
     import fmpy
 
@@ -88,7 +100,12 @@ def archive_problems(fmu: str | os.PathLike, model_description) -> list[str]:
 
 @contextlib.contextmanager
 def kept_working_directory() -> Iterator[None]:
-    """Restore the working directory after the block, whatever happens in it."""
+    """Restore the working directory after the block, whatever happens in it.
+
+    Yields
+    ------
+    None
+    """
     cwd = os.getcwd()
     try:
         yield
@@ -102,7 +119,20 @@ class BrokenFmu(Exception):
 
 
 def check_before_load(fmu: str | os.PathLike, model_description) -> None:
-    """Raise BrokenFmu with every problem of ``archive_problems`` (one line each, '; '-joined)."""
+    """Refuse an FMU that ``archive_problems`` finds broken.
+
+    Parameters
+    ----------
+    fmu : str or os.PathLike
+        The FMU archive.
+    model_description : fmpy.model_description.ModelDescription
+        The model description the system was validated with.
+
+    Raises
+    ------
+    BrokenFmu
+        With every problem found, ``"; "``-joined.
+    """
     problems = archive_problems(fmu, model_description)
     if problems:
         raise BrokenFmu("; ".join(problems))

@@ -29,8 +29,15 @@ NON_INTERACTIVE = {"agg", "cairo", "pdf", "pgf", "ps", "svg", "template"}
 
 
 def display_available() -> bool:
-    """True if matplotlib can open a window: a display (on Linux, $DISPLAY or $WAYLAND_DISPLAY) and an
-    interactive backend (not Agg, e.g. ``MPLBACKEND=Agg``)."""
+    """True if matplotlib can open a window.
+
+    That needs a display (on Linux, ``$DISPLAY`` or ``$WAYLAND_DISPLAY``) and an interactive
+    backend (not Agg, e.g. not ``MPLBACKEND=Agg``).
+
+    Returns
+    -------
+    bool
+    """
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         return False
     requested = os.environ.get("MPLBACKEND", "").lower()
@@ -92,6 +99,21 @@ class TerminalView:
         self.last = ""
 
     def line(self, t: float, master) -> str | None:
+        """The status line for the last recorded row.
+
+        Parameters
+        ----------
+        t : float
+            The current simulated time [s].
+        master : orchestrator.master.Master
+            The running master (its recorder).
+
+        Returns
+        -------
+        str or None
+            Time, position, rotor forces (when recorded), ||p~|| and the overruns so far; None before
+            the first row is recorded.
+        """
         results = _latest(master)
         if results is None:
             return None
@@ -106,6 +128,17 @@ class TerminalView:
         return text
 
     def update(self, t: float, master) -> None:
+        """Write the status line, at most every ``interval`` s of wall time and always at the stop time.
+
+        On a terminal the line is rewritten in place, otherwise a new line is written.
+
+        Parameters
+        ----------
+        t : float
+            The current simulated time [s].
+        master : orchestrator.master.Master
+            The running master.
+        """
         now = time.monotonic()
         final = t >= self.stop_time - self.half_step
         if now < self.next_wall and not final:
@@ -123,6 +156,7 @@ class TerminalView:
         self.last = text
 
     def close(self) -> None:
+        """End the rewritten status line with a newline (on a terminal, if anything was written)."""
         if self.tty and self.lines:
             self.stream.write("\n")
             self.stream.flush()
@@ -133,7 +167,17 @@ class WindowView:
 
     Redrawn every ``interval`` s of wall time, or less often when a redraw is slow: the next one
     comes at least ``DRAW_SHARE**-1`` times the last redraw's duration later, so that drawing takes at
-    most about ``DRAW_SHARE`` of the wall time.
+    most about ``DRAW_SHARE`` of the wall time. The window opens (non-blocking) when the view is
+    made.
+
+    Parameters
+    ----------
+    system : orchestrator.system.System
+        The running system (its name, parameters, step and stop time).
+    pacer : orchestrator.realtime.Pacer, optional
+        For the overrun count shown with the clock.
+    interval : float, optional
+        Wall-clock seconds between redraws when drawing is fast (default 0.25).
     """
 
     terminal = False
@@ -157,6 +201,15 @@ class WindowView:
         plt.show(block=False)
 
     def update(self, t: float, master) -> None:
+        """Redraw if the next redraw is due (``interval``, ``DRAW_SHARE``) or the stop time is reached.
+
+        Parameters
+        ----------
+        t : float
+            The current simulated time [s].
+        master : orchestrator.master.Master
+            The running master.
+        """
         if self.closed:
             return
         now = time.monotonic()
@@ -169,7 +222,18 @@ class WindowView:
         self.next_wall = done + max(self.interval - spent, spent * (1.0 / self.DRAW_SHARE - 1.0))
 
     def draw(self, t: float, master) -> None:
-        """Redraw the window with the rows recorded so far."""
+        """Redraw the window with the rows recorded so far.
+
+        If the user has closed the window, the view marks itself closed and the flight goes on
+        without it.
+
+        Parameters
+        ----------
+        t : float
+            The current simulated time [s].
+        master : orchestrator.master.Master
+            The running master (its recorder).
+        """
         if not self.plt.fignum_exists(self.fig.number):
             self.closed = True          # the user closed the window: fly on without it
             return
@@ -191,6 +255,7 @@ class WindowView:
         self.fig.canvas.flush_events()
 
     def close(self) -> None:
+        """Leave the window up until the user closes it (stdin a terminal), else close it."""
         if self.closed or not self.plt.fignum_exists(self.fig.number):
             return
         if sys.stdin is not None and sys.stdin.isatty():
@@ -201,8 +266,21 @@ class WindowView:
 
 
 def open_live_view(system, pacer=None):
-    """A WindowView where a display and an interactive matplotlib backend exist, else a TerminalView
-    (with a note saying why when a window was asked for but could not be opened)."""
+    """The live view for this machine.
+
+    Parameters
+    ----------
+    system : orchestrator.system.System
+        The running system.
+    pacer : orchestrator.realtime.Pacer, optional
+        For the overrun count.
+
+    Returns
+    -------
+    WindowView or TerminalView
+        A WindowView where a display and an interactive matplotlib backend exist (``display_available``)
+        and the window opens, else a TerminalView (with a note on stderr when the window failed to open).
+    """
     if display_available():
         try:
             return WindowView(system, pacer)

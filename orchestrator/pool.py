@@ -39,7 +39,17 @@ _WATCHDOG_S = 0.5
 
 @dataclass(frozen=True)
 class Crash:
-    """A task whose process ended without an answer (``exitcode``: its exit status, -N for signal N)."""
+    """A task whose process ended without an answer.
+
+    Parameters
+    ----------
+    description : str
+        How the process ended, in words (``describe_exit``).
+    exitcode : int or None
+        Its exit status, -N for signal N; None if it did not end.
+    attempts : int, optional
+        How many times the task was run (default 1).
+    """
 
     description: str
     exitcode: int | None
@@ -48,14 +58,35 @@ class Crash:
 
 @dataclass(frozen=True)
 class Raised:
-    """A task whose function raised: ``kind`` ("interrupted" or the exception's class name) and text."""
+    """A task whose function raised.
+
+    Parameters
+    ----------
+    kind : str
+        ``"interrupted"`` (a signal ended the run) or the exception's class name.
+    message : str
+        The exception's text.
+    """
 
     kind: str
     message: str
 
 
 def describe_exit(exitcode: int | None) -> str:
-    """``-9`` -> ``"the worker process was killed by SIGKILL"``, ``-11`` -> ``"... crashed (SIGSEGV)"``."""
+    """How a worker process ended, in words, from its exit code.
+
+    Parameters
+    ----------
+    exitcode : int or None
+        ``multiprocessing.Process.exitcode``: the exit status, -N for signal N, None if still running.
+
+    Returns
+    -------
+    str
+        E.g. ``-9`` -> ``"the worker process was killed by SIGKILL"``, ``-11`` ->
+        ``"the worker process crashed (SIGSEGV)"`` (SIGSEGV, SIGBUS, SIGILL, SIGFPE and SIGABRT count
+        as crashes).
+    """
     if exitcode is None:
         return "the worker process did not end"
     if exitcode < 0:
@@ -138,16 +169,34 @@ def run_tasks(function: Callable[[Any], Any], tasks: Sequence[Any], *, workers: 
               on_retry: Callable[[int, Crash], None] | None = None, fork_server: bool = False) -> list:
     """Run ``function(task)`` for every task in its own child process; return the answers in task order.
 
-    function    a module-level function (pickled to the child), its return value picklable
-    workers     children running at the same time (>= 1)
-    retries     how often a task whose process died is run again
-    on_result   called with (index, answer) as each task ends: the function's return value, a
-                :class:`Crash` or a :class:`Raised`
-    on_retry    called with (index, Crash) before a task is run again
-    fork_server fork the children from a fork server (``_context``) instead of spawning each: far
-                cheaper per task, for sweeps of many short runs
+    On an interrupt of the parent, the queued tasks are dropped and the running children are
+    stopped and collected as the module docstring says, then the interrupt is raised again.
 
-    On an interrupt of the parent: see the module docstring.
+    Parameters
+    ----------
+    function : callable
+        A module-level function (pickled to the child) taking one task; its return value must be
+        picklable.
+    tasks : sequence
+        The tasks (each pickled to its child).
+    workers : int
+        Children running at the same time (values below 1 count as 1).
+    retries : int, optional
+        How often a task whose process died is run again (default 1).
+    on_result : callable, optional
+        Called with ``(index, answer)`` as each task ends: the function's return value, a
+        :class:`Crash` or a :class:`Raised`.
+    on_retry : callable, optional
+        Called with ``(index, crash)`` before a task is run again.
+    fork_server : bool, optional
+        Fork the children from a fork server (``forkserver`` start method, where the platform
+        has one) instead of spawning each: far cheaper per task, for sweeps of many short runs.
+
+    Returns
+    -------
+    list
+        One answer per task, in task order: the function's return value, a :class:`Crash` or a
+        :class:`Raised`.
     """
     context = _context(fork_server)
     queue = deque((index, 1) for index in range(len(tasks)))

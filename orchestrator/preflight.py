@@ -23,10 +23,25 @@ class OutputError(Exception):
 
 
 def check_output_dir(path: str | os.PathLike, option: str = "--out") -> Path:
-    """Create ``path`` (with parents) and check that a file can be written in it; returns it.
+    """Create ``path`` (with parents) and check that a file can be written in it.
 
-    Raises OutputError naming ``option`` and the path: it is a file, or it cannot be created or
-    written (permissions, read-only file system, ...).
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The output folder.
+    option : str, optional
+        The command-line option or setting that named it, for the message (default ``"--out"``).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``, created.
+
+    Raises
+    ------
+    OutputError
+        Naming ``option`` and the path: it or one of its parents is a file, or it cannot be
+        created or written (permissions, read-only file system, ...).
     """
     out = Path(path)
     if out.exists() and not out.is_dir():
@@ -44,7 +59,14 @@ def check_output_dir(path: str | os.PathLike, option: str = "--out") -> Path:
 
 
 def available_memory() -> int | None:
-    """Bytes of memory available to a new allocation (MemAvailable of /proc/meminfo), or None."""
+    """Bytes of memory available to a new allocation.
+
+    Returns
+    -------
+    int or None
+        MemAvailable of /proc/meminfo, else the available physical pages times the page size
+        (``os.sysconf``), else None.
+    """
     try:
         with open("/proc/meminfo") as f:
             for line in f:
@@ -59,7 +81,20 @@ def available_memory() -> int | None:
 
 
 def recording_rows(n_steps: int, steps_per_output: int) -> int:
-    """Rows the master records: every ``steps_per_output`` steps, the start and the stop time."""
+    """Rows the master records: every ``steps_per_output`` steps, the start and the stop time.
+
+    Parameters
+    ----------
+    n_steps : int
+        Communication steps of the run.
+    steps_per_output : int
+        Steps between two recorded rows (>= 1).
+
+    Returns
+    -------
+    int
+        ``n_steps // steps_per_output + 1``, plus one when the stop time is not on the output grid.
+    """
     return n_steps // steps_per_output + 1 + (1 if n_steps % steps_per_output else 0)
 
 
@@ -72,11 +107,29 @@ def _size(n: float) -> str:
 
 def recording_problem(n_steps: int, steps_per_output: int, columns: int,
                       memory: int | None = None) -> tuple[str | None, str | None]:
-    """``(problem, note)`` for a recording of ``columns`` outputs (plus time).
+    """Whether a recording of ``columns`` outputs (plus time) fits in memory.
 
-    problem   the text of a refusal if ``rows x (columns + 1) x 8`` bytes exceed MEMORY_FRACTION of
-              ``memory`` (default: ``available_memory()``), else None
-    note      a warning text for a recording above LARGE_RECORDING bytes, else None
+    The recording needs ``rows x (columns + 1) x 8`` bytes (float64), with ``rows`` from
+    ``recording_rows``.
+
+    Parameters
+    ----------
+    n_steps : int
+        Communication steps of the run.
+    steps_per_output : int
+        Steps between two recorded rows (>= 1).
+    columns : int
+        Recorded outputs, time not counted.
+    memory : int, optional
+        Bytes available; default ``available_memory()`` (no check when that is None).
+
+    Returns
+    -------
+    problem : str or None
+        The text of a refusal if the recording needs more than ``MEMORY_FRACTION`` of ``memory``,
+        else None.
+    note : str or None
+        A warning text if it needs more than ``LARGE_RECORDING`` bytes (and is not refused), else None.
     """
     rows = recording_rows(n_steps, steps_per_output)
     need = rows * (columns + 1) * 8

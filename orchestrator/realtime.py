@@ -68,7 +68,18 @@ class Pacer:
         self.wall_last = 0.0
 
     def target(self, t: float) -> float:
-        """Scheduled wall-clock time [s, on ``clock``] of simulated time ``t``."""
+        """Scheduled wall-clock time of simulated time ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Simulated time [s]; the origin must have been fixed by a first call of the pacer.
+
+        Returns
+        -------
+        float
+            ``wall_0 + (t - t_0) / speed`` [s, on ``clock``].
+        """
         return self.wall0 + (t - self.t0) / self.speed
 
     def __call__(self, t: float, master=None) -> float:
@@ -94,7 +105,15 @@ class Pacer:
         return lateness
 
     def report(self) -> dict:
-        """The pacing figures, as ``metrics.json["realtime"]`` holds them."""
+        """The pacing figures, as ``metrics.json["realtime"]`` holds them.
+
+        Returns
+        -------
+        dict
+            ``speed``, ``paced_points``, ``overruns``, ``overrun_fraction``, ``max_lateness_s``,
+            ``final_lateness_s``, ``simulated_time_s``, ``paced_wall_time_s``, ``achieved_speed``
+            (None before any wall time passed), ``slept_s`` and the tolerance and clock used.
+        """
         simulated = (self.t_last - self.t0) if self.t0 is not None else 0.0
         wall = (self.wall_last - self.wall0) if self.t0 is not None else 0.0
         return {
@@ -113,7 +132,12 @@ class Pacer:
         }
 
     def summary(self) -> str:
-        """One line for the screen."""
+        """One line for the screen: late points, the largest lateness and the achieved speed.
+
+        Returns
+        -------
+        str
+        """
         r = self.report()
         achieved = f", achieved x{r['achieved_speed']:.3g}" if r["achieved_speed"] else ""
         return (f"real time x{self.speed:g}: {self.overruns} of {self.points} communication points late"
@@ -121,8 +145,25 @@ class Pacer:
 
 
 def add_to_metrics(run_dir: str | Path, key: str, value) -> Path:
-    """Set ``metrics[key] = value`` in ``run_dir``/metrics.json (written by the run), replacing the file
-    atomically (a temporary file, then ``os.replace``); returns its path."""
+    """Set ``metrics[key] = value`` in the run's metrics.json, replacing the file atomically.
+
+    The file is read (an absent one counts as ``{}``), updated, written to a temporary file and
+    renamed into place with ``os.replace``.
+
+    Parameters
+    ----------
+    run_dir : str or pathlib.Path
+        The run folder holding metrics.json.
+    key : str
+        The top-level key to set.
+    value : object
+        Its JSON-serialisable value (NaN and infinities are refused).
+
+    Returns
+    -------
+    pathlib.Path
+        The path of metrics.json.
+    """
     path = Path(run_dir) / "metrics.json"
     metrics = json.loads(path.read_text()) if path.is_file() else {}
     metrics[key] = value

@@ -34,7 +34,24 @@ _CALLBACK_FILES = {str(Path(__file__).with_name("fmi_logging.py"))}
 
 
 class Interrupted(KeyboardInterrupt):
-    """The process got SIGINT, SIGTERM or SIGHUP. ``signum``, ``signal_name``, ``exit_code`` (128 + signum)."""
+    """The process got SIGINT, SIGTERM or SIGHUP.
+
+    A KeyboardInterrupt, so every ``except KeyboardInterrupt`` path handles all three.
+
+    Parameters
+    ----------
+    signum : int
+        The signal number.
+
+    Attributes
+    ----------
+    signum : int
+        The signal number.
+    signal_name : str
+        Its name (``"SIGTERM"``).
+    exit_code : int
+        ``128 + signum``, the command line's exit status.
+    """
 
     def __init__(self, signum: int):
         self.signum = int(signum)
@@ -44,12 +61,34 @@ class Interrupted(KeyboardInterrupt):
 
 
 def signal_name(exc: BaseException) -> str:
-    """The signal behind an interrupt: ``Interrupted.signal_name``, else SIGINT (a plain KeyboardInterrupt)."""
+    """The signal behind an interrupt.
+
+    Parameters
+    ----------
+    exc : BaseException
+        An :class:`Interrupted` or a plain KeyboardInterrupt.
+
+    Returns
+    -------
+    str
+        ``Interrupted.signal_name``, else ``"SIGINT"``.
+    """
     return getattr(exc, "signal_name", "SIGINT")
 
 
 def exit_code(exc: BaseException) -> int:
-    """128 + the signal number of an interrupt (130 for a plain KeyboardInterrupt)."""
+    """The exit status for an interrupt: 128 + its signal number.
+
+    Parameters
+    ----------
+    exc : BaseException
+        An :class:`Interrupted` or a plain KeyboardInterrupt.
+
+    Returns
+    -------
+    int
+        ``Interrupted.exit_code``, else 130 (SIGINT).
+    """
     return getattr(exc, "exit_code", 128 + int(signal.SIGINT))
 
 
@@ -97,7 +136,13 @@ def _arm_retry() -> None:
 
 
 def raise_pending() -> None:
-    """Raise a signal that arrived while FMU code was running (call from the master's side)."""
+    """Raise a signal that arrived while FMU code was running (call from the master's side).
+
+    Raises
+    ------
+    Interrupted
+        If a signal is pending; it is then no longer pending.
+    """
     if _pending:
         pending = _pending[0]
         _pending.clear()
@@ -106,8 +151,14 @@ def raise_pending() -> None:
 
 @contextlib.contextmanager
 def deferred() -> Iterator[None]:
-    """Within the block a signal is only recorded; it is raised when the block ends (for
-    bookkeeping that must not be cut in half, e.g. taking a child's answer and recording it)."""
+    """Within the block a signal is only recorded; it is raised when the outermost block ends.
+
+    For bookkeeping that must not be cut in half, e.g. taking a child's answer and recording it.
+
+    Yields
+    ------
+    None
+    """
     _deferring[0] += 1
     try:
         yield
@@ -119,8 +170,20 @@ def deferred() -> Iterator[None]:
 
 @contextlib.contextmanager
 def handled(signals: tuple[int, ...] = HANDLED) -> Iterator[None]:
-    """Within the block, ``signals`` raise :class:`Interrupted` (see the module docstring); the
-    previous handlers come back after it. A no-op outside the main thread."""
+    """Within the block, ``signals`` raise :class:`Interrupted` (see the module docstring).
+
+    The previous handlers come back after it, and a pending signal is forgotten. A no-op outside
+    the main thread.
+
+    Parameters
+    ----------
+    signals : tuple of int, optional
+        The signals to handle (default ``HANDLED``: SIGINT, SIGTERM and SIGHUP where they exist).
+
+    Yields
+    ------
+    None
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return

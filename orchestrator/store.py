@@ -43,19 +43,53 @@ _format: contextvars.ContextVar[str] = contextvars.ContextVar("results_format", 
 
 
 def check_format(results_format: str) -> str:
+    """Check that ``results_format`` is one of ``FORMATS``.
+
+    Parameters
+    ----------
+    results_format : str
+        ``"csv"`` or ``"parquet"``.
+
+    Returns
+    -------
+    str
+        ``results_format``, unchanged.
+
+    Raises
+    ------
+    ValueError
+        For any other value, naming the accepted ones.
+    """
     if results_format not in FORMATS:
         raise ValueError(f"results format must be one of {', '.join(FORMATS)}, got {results_format!r}")
     return results_format
 
 
 def current_format() -> str:
-    """The format ``Results.write`` uses when it is not given one (default ``"csv"``)."""
+    """The format ``Results.write`` uses when it is not given one (default ``"csv"``).
+
+    Returns
+    -------
+    str
+    """
     return _format.get()
 
 
 @contextlib.contextmanager
 def use_format(results_format: str) -> Iterator[None]:
-    """``with use_format("parquet"): run(system, out_dir=...)`` writes results.parquet."""
+    """Make ``results_format`` the current format inside the ``with`` block.
+
+    ``with use_format("parquet"): run(system, out_dir=...)`` writes results.parquet.
+
+    Parameters
+    ----------
+    results_format : str
+        ``"csv"`` or ``"parquet"`` (checked by ``check_format``).
+
+    Yields
+    ------
+    None
+    """
     token = _format.set(check_format(results_format))
     try:
         yield
@@ -64,7 +98,18 @@ def use_format(results_format: str) -> Iterator[None]:
 
 
 def results_file(folder: str | os.PathLike) -> Path | None:
-    """The results file of a run folder (results.parquet, else results.csv), or None."""
+    """The results file of a run folder (results.parquet, else results.csv), or None.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The run folder.
+
+    Returns
+    -------
+    pathlib.Path or None
+        None when the folder holds neither file.
+    """
     folder = Path(folder)
     for name in (FILES["parquet"], FILES["csv"]):
         if (folder / name).is_file():
@@ -83,7 +128,23 @@ def _replace_atomically(path: Path, write) -> None:
 
 
 def results_table(time: np.ndarray, columns: Sequence[str], data: np.ndarray):
-    """A pyarrow Table: ``time`` then the columns, float64 (no copy of contiguous columns)."""
+    """The results as a pyarrow Table: ``time`` then the columns, float64.
+
+    Contiguous float64 columns are not copied.
+
+    Parameters
+    ----------
+    time : numpy.ndarray
+        The recorded times [s], shape ``(rows,)``.
+    columns : sequence of str
+        The column names, ``"<instance>.<variable>"``.
+    data : numpy.ndarray
+        The values, shape ``(rows, len(columns))``.
+
+    Returns
+    -------
+    pyarrow.Table
+    """
     import pyarrow as pa
 
     arrays = [pa.array(np.ascontiguousarray(time, dtype=np.float64))]
@@ -92,7 +153,21 @@ def results_table(time: np.ndarray, columns: Sequence[str], data: np.ndarray):
 
 
 def parquet_bytes(time: np.ndarray, columns: Sequence[str], data: np.ndarray) -> bytes:
-    """The results as the bytes of a results.parquet file."""
+    """The results as the bytes of a results.parquet file (``PARQUET_OPTIONS``).
+
+    Parameters
+    ----------
+    time : numpy.ndarray
+        The recorded times [s], shape ``(rows,)``.
+    columns : sequence of str
+        The column names.
+    data : numpy.ndarray
+        The values, shape ``(rows, len(columns))``.
+
+    Returns
+    -------
+    bytes
+    """
     import pyarrow.parquet as pq
 
     sink = io.BytesIO()
@@ -102,9 +177,32 @@ def parquet_bytes(time: np.ndarray, columns: Sequence[str], data: np.ndarray) ->
 
 def write_results(folder: str | os.PathLike, time: np.ndarray, columns: Sequence[str], data: np.ndarray,
                   results_format: str | None = None, integer_columns: Sequence[str] = ()) -> Path:
-    """Write results.csv or results.parquet into ``folder`` (which must exist); returns the file.
-    ``integer_columns``: columns of an integer or Boolean FMI type, written to CSV as integers
-    (``%d``; Parquet keeps float64, their type is in metrics.json)."""
+    """Write results.csv or results.parquet into ``folder``, atomically.
+
+    The other format's file, if the folder has one, is removed, so a folder never holds two
+    disagreeing copies.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The run folder; it must exist.
+    time : numpy.ndarray
+        The recorded times [s], shape ``(rows,)``.
+    columns : sequence of str
+        The column names, ``"<instance>.<variable>"``.
+    data : numpy.ndarray
+        The values, shape ``(rows, len(columns))``.
+    results_format : str, optional
+        ``"csv"`` or ``"parquet"``; default ``current_format()``.
+    integer_columns : sequence of str, optional
+        Columns of an integer or Boolean FMI type, written to CSV as integers (``%d``); Parquet
+        keeps float64 (their type is in metrics.json).
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+    """
     results_format = check_format(results_format or current_format())
     folder = Path(folder)
     path = folder / FILES[results_format]
@@ -129,10 +227,30 @@ def write_results(folder: str | os.PathLike, time: np.ndarray, columns: Sequence
 
 def read_results(path: str | os.PathLike, columns: Iterable[str] | None = None
                  ) -> tuple[np.ndarray, list[str], np.ndarray]:
-    """``(time, columns, data)`` from a run folder or a results.csv / results.parquet file.
+    """Read ``(time, columns, data)`` from a run folder or a results.csv / results.parquet file.
 
-    ``columns`` keeps only those (in the file's order; unknown names are ignored). Raises
-    FileNotFoundError for a folder without results, ValueError if the first column is not time.
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A run folder (its ``results_file``) or a results file (``.parquet``, else read as CSV).
+    columns : iterable of str, optional
+        Keep only these columns, in the file's order; unknown names are ignored. Default: all.
+
+    Returns
+    -------
+    time : numpy.ndarray
+        The times [s], shape ``(rows,)``.
+    columns : list of str
+        The names of the columns kept.
+    data : numpy.ndarray
+        Their values, shape ``(rows, len(columns))``.
+
+    Raises
+    ------
+    FileNotFoundError
+        For a folder without results.
+    ValueError
+        If the first column of the file is not ``time``.
     """
     path = Path(path)
     if path.is_dir():
@@ -212,7 +330,23 @@ def _csv_cell(value) -> Any:
 
 
 def write_table(out: str | os.PathLike, stem: str, columns: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
-    """Write ``<stem>.parquet`` and ``<stem>.csv`` (same columns, one line per row) into ``out``."""
+    """Write ``<stem>.parquet`` and ``<stem>.csv`` (same columns, one line per row) into ``out``.
+
+    Each column is stored as int64, float64, bool or string, whichever holds all its values
+    (None is null; text that all parses as numbers is stored as numbers). In the CSV, None and
+    non-finite floats are empty cells and floats are written with ``repr``.
+
+    Parameters
+    ----------
+    out : str or os.PathLike
+        The folder; it must exist.
+    stem : str
+        The file name without suffix (``"summary"``).
+    columns : sequence of str
+        The column names.
+    rows : sequence of sequence
+        The rows, one value per column each.
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
