@@ -12,7 +12,7 @@ Keys (units in brackets):
 
 * run: ``samples``, ``t_start``, ``t_end`` [s], ``stop_time`` [s] (the argument, or ``t_end``),
   ``completed`` (the samples reach ``stop_time``).
-* position error ``||p~|| = ||p_d - p||`` [m], paper-model.md §1:
+* position error ``||p~|| = ||p_d - p||`` [m] (the paper's tracking error p~ = p_d - p):
   ``position_error_source``; ``rms_position_error`` (whole run), ``max_position_error``,
   ``final_position_error`` (last sample), ``rms_window`` [a, b] [s] and
   ``rms_position_error_window`` (RMS over the samples with a <= t <= b). RMS is the root of the
@@ -20,9 +20,10 @@ Keys (units in brackets):
   Source: ``controller.ex/ey/ez`` when present; ``trajectory.x_d - plant.x`` (etc.) when the
   controller's errors are absent **or a ``sensor`` instance is in the run** (then the
   controller sees the measured position, and its error contains the sensor noise).
-  Default window: ``[min(100, T/3), T]`` for ideal runs (paper-model.md §13(a) uses
-  [100, 300] s), ``[min(50, T/3), T]`` for practical runs (any ``saturation``, ``lag``,
-  ``wind`` or ``sensor`` column; §13(c) uses [50, 300] s), with ``T = stop_time``.
+  Default window: ``[min(100, T/3), T]`` for ideal runs (the reference values of the ideal
+  flight of the paper's Section 5 use [100, 300] s), ``[min(50, T/3), T]`` for practical runs
+  (any ``saturation``, ``lag``, ``wind`` or ``sensor`` column; the practical reference values
+  of Section 6 use [50, 300] s), with ``T = stop_time``.
 * rotor forces [N]: ``max_force``/``min_force`` (commanded, ``controller.f1..f4``), and
   ``max_force_<instance>``/``min_force_<instance>`` for every instance with ``f1..f4`` columns
   (controller, saturation, lag, wind, plant). ``plant_force_source`` names the forces that act
@@ -30,28 +31,31 @@ Keys (units in brackets):
   or ``plant.f1..f4`` if recorded.
 * saturation: ``saturated_fraction_any`` (fraction of time with at least one commanded force
   outside [f_min, f_max]), ``saturated_fraction_rotor`` (list, per rotor f1..f4) and
-  ``saturated_fraction_per_rotor`` (their mean; §13(c)'s "per rotor" figure). Time-weighted with
+  ``saturated_fraction_per_rotor`` (their mean; the "per rotor" figure of the Section 6
+  reference values). Time-weighted with
   ``numpy.gradient(time)``.
 * attitude and thrust: ``max_abs_phi``, ``max_abs_theta`` [rad] (plant); ``min_thrust``,
   ``max_thrust`` [N] (T = f1 + f2 + f3 + f4, eq. (5), of the forces acting on the plant);
   ``min_mu1`` [N] (controller).
-* time scales, paper-model.md §13(b), exactly its definitions:
+* time scales of the Section 5 epsilon grid (Figs. 4-6, eqs. (69)-(70)), defined as follows:
   ``t5`` [s]: time after which ``||p~||`` stays < 0.05 m;
   ``lambda_y``, ``lambda_z``, ``lambda_x`` [1/s]: minus the slope of a least-squares fit of
   ``log ||.||`` against t, over the samples after the peak whose value lies between 1e-4 and 1e-1
   of the peak (``None`` if the norm never falls to 1e-4 of its peak);
   ``t1pct_y``, ``t1pct_z``, ``t1pct_x`` [s]: time after which the norm stays below 1 % of its
-  peak. The norms are the controller's ``y_norm``, ``z_norm``, ``x_norm`` (§8). "Time after
+  peak. The norms are the controller's ``y_norm``, ``z_norm``, ``x_norm`` (the norms of the
+  fast states y, the medium states z and the slow states x of the paper's Section 4). "Time after
   which it stays below" is the time of the first sample of the final run of samples below the
-  threshold (resolution: the output interval; with 10 ms samples this reproduces the §13(b)
-  table); ``None`` if the last sample is not below it.
+  threshold (resolution: the output interval; with 10 ms samples the monolithic reference
+  reproduces the time-scale table of README/docs to its printed digits); ``None`` if the last
+  sample is not below it.
 * high-frequency content of the commanded forces (issue 4): ``force_hf_fraction`` = power of the
   linearly detrended ``controller.f1..f4`` above ``force_hf_cutoff`` (5 Hz) divided by their
   total power, from ``scipy.signal.welch`` PSDs summed over the rotors; ``force_hf_power`` [N^2]
   the power above the cutoff (per rotor, mean over rotors). Computed over the RMS window (the
   steady flight, not the initial transient), with segments of about 4 s (0.25 Hz resolution).
 
-``decay_table(rows)`` renders §13(b)-style Markdown from ``(eps1, eps2, metrics)`` rows.
+``decay_table(rows)`` renders the time scales as a Markdown table from ``(eps1, eps2, metrics)`` rows.
 """
 from __future__ import annotations
 
@@ -61,12 +65,12 @@ from collections.abc import Mapping
 import numpy as np
 from scipy.signal import welch
 
-F_MIN = 0.0          # N, saturation limits of paper-model.md §11
+F_MIN = 0.0          # N, the saturation limits of the paper's Section 6 (Fig. 8)
 F_MAX = 1.0          # N
 HF_CUTOFF = 5.0      # Hz
-T5_THRESHOLD = 0.05  # m, §13(b)
-FIT_BAND = (1e-4, 1e-1)   # fraction of the peak, §13(b)
-SETTLE_FRACTION = 0.01    # "1 % of its peak", §13(b)
+T5_THRESHOLD = 0.05  # m, the t5 threshold of the time scales
+FIT_BAND = (1e-4, 1e-1)   # fraction of the peak, the decay-rate fit
+SETTLE_FRACTION = 0.01    # "1 % of its peak", the t1% time scales
 
 FORCE_CHAIN = ("controller", "saturation", "lag", "wind")   # Fig. 8 order, controller -> plant
 PRACTICAL_INSTANCES = ("saturation", "lag", "wind", "sensor")
@@ -152,7 +156,19 @@ def _finite_rows(report: _Report, label: str, *arrays: np.ndarray) -> np.ndarray
 def time_stays_below(time: np.ndarray, values: np.ndarray, threshold: float) -> float | None:
     """Time of the first sample from which ``values`` stays ``< threshold`` to the end [s].
 
-    None if the last sample is not below the threshold; ``time[0]`` if every sample is.
+    Parameters
+    ----------
+    time : numpy.ndarray
+        The sample times [s].
+    values : numpy.ndarray
+        The samples, same length.
+    threshold : float
+        The bound (strict: a sample equal to it is not below).
+
+    Returns
+    -------
+    float or None
+        None if the last sample is not below the threshold; ``time[0]`` if every sample is.
     """
     above = np.flatnonzero(~(values < threshold))
     if above.size == 0:
@@ -164,10 +180,26 @@ def time_stays_below(time: np.ndarray, values: np.ndarray, threshold: float) -> 
 
 
 def decay_rate(time: np.ndarray, values: np.ndarray, band=FIT_BAND) -> tuple[float | None, str]:
-    """Exponential decay rate [1/s] of a norm, §13(b): log-linear fit between band*peak.
+    """Exponential decay rate [1/s] of a norm: minus the slope of a log-linear least-squares fit.
 
-    Uses the samples at or after the peak with ``band[0]*peak <= v <= band[1]*peak``.
-    Returns ``(rate, "")`` or ``(None, reason)``.
+    Uses the samples at or after the peak with ``band[0]*peak <= v <= band[1]*peak``; the norm
+    must fall to ``band[0]*peak`` after the peak, and at least three samples must lie in the band.
+
+    Parameters
+    ----------
+    time : numpy.ndarray
+        The sample times [s].
+    values : numpy.ndarray
+        The norm's samples (finite), same length.
+    band : tuple of float, optional
+        The fit band as fractions of the peak (default ``FIT_BAND``, 1e-4 to 1e-1).
+
+    Returns
+    -------
+    rate : float or None
+        The decay rate [1/s], or None if it cannot be fitted.
+    reason : str
+        Why not (empty when ``rate`` is a number).
     """
     if values.size == 0:
         return None, "no samples"
@@ -187,7 +219,20 @@ def decay_rate(time: np.ndarray, values: np.ndarray, band=FIT_BAND) -> tuple[flo
 
 
 def default_window(stop_time: float, practical: bool) -> tuple[float, float]:
-    """RMS window [s]: [min(50, T/3), T] for practical runs, [min(100, T/3), T] otherwise."""
+    """The default RMS window [s]: ``[min(50, T/3), T]`` for practical runs, ``[min(100, T/3), T]`` otherwise.
+
+    Parameters
+    ----------
+    stop_time : float
+        The run's stop time T [s].
+    practical : bool
+        True for a run with any Figure 8 disturbance block (saturation, lag, wind, sensor).
+
+    Returns
+    -------
+    tuple of float
+        ``(a, b)`` [s].
+    """
     start = 50.0 if practical else 100.0
     return (min(start, stop_time / 3.0), stop_time)
 
@@ -243,14 +288,34 @@ def compute(results, stop_time: float | None = None, *, window: tuple[float, flo
             f_min: float = F_MIN, f_max: float = F_MAX, hf_cutoff: float = HF_CUTOFF) -> dict:
     """Metrics of one run (see the module docstring for every key, definition and unit).
 
-    Args:
-        results: recorded outputs (``.time``, ``.columns``, ``[column]``) or a mapping.
-        stop_time: the run's intended stop time [s]; a run that ended early (``t_end <
-            stop_time``) has ``completed = False`` and its window metrics refer to this T.
-            Default: the last sample time.
-        window: RMS window ``(a, b)`` [s]; default ``default_window(T, practical)``.
-        f_min, f_max: saturation limits of the commanded forces [N] (paper: 0 and 1 N).
-        hf_cutoff: cutoff frequency of the force spectral metric [Hz] (5 Hz).
+    Parameters
+    ----------
+    results : object or mapping
+        Recorded outputs: anything with ``.time``, ``.columns`` and ``[column]``, or a mapping
+        ``{"time": ..., "<instance>.<variable>": ...}``.
+    stop_time : float, optional
+        The run's intended stop time [s]; a run that ended early (``t_end < stop_time``) has
+        ``completed = False`` and its default window refers to this T. Default: the last sample time.
+    window : tuple of float, optional
+        RMS window ``(a, b)`` [s]; default ``default_window(T, practical)``.
+    f_min, f_max : float, optional
+        Saturation limits of the commanded forces [N] for the saturated fractions (default 0 and
+        1 N, the paper's).
+    hf_cutoff : float, optional
+        Cutoff frequency of the force spectral metric [Hz] (default 5 Hz).
+
+    Returns
+    -------
+    dict
+        JSON-serialisable metrics: floats, lists, strings, booleans and None (never NaN or
+        infinity), with ``notes`` (list of str) saying why any metric is None.
+
+    Raises
+    ------
+    TypeError
+        If ``results`` is neither a results object (with ``.columns``) nor a mapping.
+    ValueError
+        If its time is not one-dimensional.
     """
     cols = _Columns(results)
     report = _Report()
@@ -370,7 +435,7 @@ def compute(results, stop_time: float | None = None, *, window: tuple[float, flo
     else:
         report.set("min_mu1", None, "no controller.mu1 column")
 
-    # time scales of §13(b)
+    # time scales (t1%, decay rates)
     for name in ("y", "z", "x"):
         column = f"controller.{name}_norm"
         if not cols.has(column):
@@ -403,10 +468,19 @@ DECAY_COLUMNS = (("t5", "t5 [s]", 2), ("lambda_y", "λ_y", 2), ("lambda_z", "λ_
 
 
 def decay_table(rows) -> str:
-    """Markdown table of the §13(b) time scales from ``[(eps1, eps2, metrics), ...]``.
+    """Markdown table of the time scales (t5, decay rates, t1%) from ``[(eps1, eps2, metrics), ...]``.
 
     Rows are printed in the given order; a missing or None metric prints as "–".
-    λ in 1/s, times in s.
+
+    Parameters
+    ----------
+    rows : iterable of tuple
+        ``(eps1, eps2, metrics)`` per point, ``metrics`` a dict of ``compute``.
+
+    Returns
+    -------
+    str
+        The table, λ in 1/s, times in s.
     """
     header = "| ε1, ε2 | " + " | ".join(title for _, title, _ in DECAY_COLUMNS) + " |"
     lines = [header, "|" + "---|" * (len(DECAY_COLUMNS) + 1)]

@@ -6,7 +6,7 @@ is a point of ``sweep.run_sweep``, so the process pool or Dask runs them all):
 Section 5 (ideal case)
   ``s5-ideal``            the ideal flight ``paper-ideal`` (co-simulation) and
   ``s5-ideal-reference``  its monolithic reference (``orchestrator.reference``): ||p~|| at the
-                          spec's times, the largest co-simulation - reference difference
+                          times of the reference table (``SPEC_TIMES``), the largest co-simulation - reference difference
   ``s5-grid-reference``   the (eps1, eps2) grid of ``paper-ideal-sweep`` through the reference
                           (its ``decay_table.md``)
   ``s5-grid``             the same grid co-simulated (``decay_table.md``, sweep figures)
@@ -39,12 +39,38 @@ from .recorder import Results
 from .sweep import run_sweep, seed_statistics
 
 EPS = ("controller.eps1", "controller.eps2")
-SPEC_TIMES = (0.0, 1.0, 5.0, 10.0, 30.0, 60.0)      # s, the rows of the spec's §13(a) table
+SPEC_TIMES = (0.0, 1.0, 5.0, 10.0, 30.0, 60.0)      # s, the rows of the ideal flight's reference table (README, Section 5)
 
 
 @dataclass(frozen=True)
 class Plan:
-    """What ``run_paper`` runs (stop times in s; None: the scenario's)."""
+    """What ``run_paper`` runs (stop times in s; None: the scenario's).
+
+    Parameters
+    ----------
+    ideal_stop : float or None
+        Stop time of the ideal flight ``paper-ideal`` (the scenario's: 300 s).
+    grid_stop : float or None
+        Stop time of each point of the eps grid ``paper-ideal-sweep`` (the scenario's: 60 s).
+    ideal_grid : dict
+        The eps grid of Section 5, ``{"controller.eps1": [...], "controller.eps2": [...]}``.
+    practical_stop : float or None
+        Stop time of ``practical-rf``, ``practical-helix`` and ``practical-sweep`` (300 s).
+    practical_grid : dict
+        The eps grid of the practical sweep, keyed like ``ideal_grid``.
+    breakdown_stop : float or None
+        Stop time of ``paper-practical-rf`` / ``-helix`` (300 s; they break down within seconds).
+    breakdown_seeds : int
+        Seeds of each of the two breakdown stages.
+    robustness_scales : tuple of float
+        Noise scales of the robustness map (``robustness.run_robustness``).
+    robustness_eps1 : tuple of float
+        Values of ``controller.eps1`` of the robustness map.
+    robustness_seeds : int
+        Seeds per cell of the robustness map.
+    robustness_stop : float or None, optional
+        Stop time of the robustness runs (default None, the scenario's).
+    """
 
     ideal_stop: float | None                 # paper-ideal (300 s)
     grid_stop: float | None                  # paper-ideal-sweep (60 s)
@@ -73,6 +99,23 @@ QUICK = Plan(ideal_stop=2.0, grid_stop=2.0, ideal_grid={EPS[0]: [0.4, 1.0], EPS[
 
 @dataclass
 class Stage:
+    """One stage of ``run_paper``, for the report's table of wall times.
+
+    Parameters
+    ----------
+    key : str
+        The stage folder, e.g. ``"s5-grid"``.
+    title : str
+        Its title in the report.
+    runs : int
+        Runs planned (``planned_runs``).
+    wall_s : float, optional
+        Wall time of the stage [s].
+    run_wall_s : float, optional
+        Sum of the wall times of its runs [s] (their metrics' ``wall_time_s``).
+    failed : int, optional
+        Runs that did not complete.
+    """
     key: str
     title: str
     runs: int
@@ -82,7 +125,18 @@ class Stage:
 
 
 def planned_runs(plan: Plan) -> dict[str, int]:
-    """Number of runs of every stage, in order."""
+    """Number of runs of every stage, in order.
+
+    Parameters
+    ----------
+    plan : Plan
+        ``FULL``, ``QUICK`` or another plan.
+
+    Returns
+    -------
+    dict of str to int
+        ``{stage folder: runs}``.
+    """
     n_ideal = math.prod(len(v) for v in plan.ideal_grid.values())
     n_practical = 2 * math.prod(len(v) for v in plan.practical_grid.values())
     return {"s5-ideal": 1, "s5-ideal-reference": 1, "s5-grid-reference": n_ideal, "s5-grid": n_ideal,
@@ -146,12 +200,39 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
               progress: Callable[[dict], None] | None = None) -> Path:
     """Run Sections 5 and 6 and write ``out_dir/report.md``; returns its path.
 
-    quick       the minutes-long version (``QUICK``) instead of the full one (``FULL``); ``plan``
-                replaces both
-    executor, scheduler, workers: where the runs execute (as for ``sweep.run_sweep``); with
-                ``executor="dask"`` and no scheduler one LocalCluster serves every stage
-    on_start    called once with the total number of runs; on_stage with each stage's title;
-                progress with every finished run's row
+    Every run is a point of ``sweep.run_sweep`` (the robustness map: ``robustness.run_robustness``);
+    each stage writes its sweep folder into ``out_dir`` (see the module docstring).
+
+    Parameters
+    ----------
+    out_dir : str or os.PathLike
+        The report folder (created).
+    quick : bool, optional
+        The minutes-long version (``QUICK``) instead of the full one (``FULL``).
+    executor : str, optional
+        ``"process"`` (default) or ``"dask"``, as for ``sweep.run_sweep``; with ``"dask"`` and no
+        ``scheduler`` one LocalCluster of ``workers`` processes serves every stage.
+    scheduler : str, optional
+        Address of a running Dask scheduler.
+    workers : int, optional
+        Worker processes (default: the number of CPUs).
+    fmu_dirs : iterable of os.PathLike, optional
+        Folders to look for the FMUs in.
+    fmt : str, optional
+        Figure format (default ``"png"``).
+    plan : Plan, optional
+        Replaces both ``FULL`` and ``QUICK`` (``quick`` is then ignored).
+    on_start : callable, optional
+        Called once with the total number of runs.
+    on_stage : callable, optional
+        Called with each stage's title as it starts.
+    progress : callable, optional
+        Called with every finished run's row.
+
+    Returns
+    -------
+    pathlib.Path
+        The path of report.md.
     """
     from . import plots
     from .robustness import run_robustness

@@ -56,7 +56,24 @@ STATISTICS_METRICS = (
 
 
 def parse_grid(specs: Iterable[str]) -> dict[str, list[str]]:
-    """``["controller.eps1=0.1,0.4", ...]`` -> ``{"controller.eps1": ["0.1", "0.4"]}`` (values as text)."""
+    """Parse ``--grid`` assignments into a grid.
+
+    Parameters
+    ----------
+    specs : iterable of str
+        ``"instance.parameter=v1,v2,..."`` each.
+
+    Returns
+    -------
+    dict of str to list of str
+        ``["controller.eps1=0.1,0.4"]`` -> ``{"controller.eps1": ["0.1", "0.4"]}`` (values as text);
+        a later assignment of the same key replaces an earlier one.
+
+    Raises
+    ------
+    ConfigurationError
+        For an assignment that is not ``instance.parameter=values``, or an empty value in a list.
+    """
     grid: dict[str, list[str]] = {}
     for spec in specs:
         instance, variable, values = parse_assignment(spec)
@@ -68,19 +85,61 @@ def parse_grid(specs: Iterable[str]) -> dict[str, list[str]]:
 
 
 def grid_points(grid: Mapping[str, list]) -> list[dict[str, Any]]:
-    """Cartesian product of the grid, the last key varying fastest."""
+    """Cartesian product of the grid, the last key varying fastest.
+
+    Parameters
+    ----------
+    grid : mapping of str to list
+        ``{"instance.parameter": [values]}``.
+
+    Returns
+    -------
+    list of dict
+        One ``{"instance.parameter": value}`` per point.
+    """
     keys = list(grid)
     return [dict(zip(keys, values)) for values in itertools.product(*(grid[k] for k in keys))]
 
 
 def point_folder(index: int, point: Mapping[str, Any]) -> str:
-    """Folder name of one point: ``003_controller.eps1=0.1_controller.eps2=2.5``."""
+    """Folder name of one point: ``003_controller.eps1=0.1_controller.eps2=2.5``.
+
+    Parameters
+    ----------
+    index : int
+        The point's index (written with at least three digits).
+    point : mapping of str to object
+        Its parameter values, in grid order.
+
+    Returns
+    -------
+    str
+        The name, with any path separator in it replaced by ``-``.
+    """
     parts = [f"{key}={value}" for key, value in point.items()]
     return "_".join([f"{index:03d}"] + parts).replace(os.sep, "-")
 
 
 def seed_list(seeds: int | Iterable[int] | None, first: int = 1) -> list[int] | None:
-    """``N`` -> the seeds first, first + 1, ..., first + N - 1; a list is taken as given."""
+    """The seeds of a Monte Carlo sweep.
+
+    Parameters
+    ----------
+    seeds : int or iterable of int or None
+        A number N, or a list of seeds (taken as given), or None (no seed axis).
+    first : int, optional
+        The first seed when ``seeds`` is a number (default 1).
+
+    Returns
+    -------
+    list of int or None
+        ``first, first + 1, ..., first + N - 1`` for a number, the list for a list, None for None.
+
+    Raises
+    ------
+    ConfigurationError
+        For a number below 1 or an empty list.
+    """
     if seeds is None:
         return None
     if isinstance(seeds, int) and not isinstance(seeds, bool):
@@ -137,34 +196,77 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
               progress: Callable[[dict], None] | None = None,
               control: Mapping[str, Any] | None = None,
               resume: bool = False, isolate: bool = False) -> list[dict]:
-    """Run every point of ``grid`` (default: the scenario's ``[sweep] grid``; keys given here
-    replace or extend it), once per case of the scenario's ``[sweep] cases`` if it has any, and
-    return one summary row per run, in case and grid order.
+    """Run every point of a grid, once per case of the scenario; return one summary row per run.
 
-    scenario     shipped name or path; out_dir: folder of the point folders and the summaries
-    workers      worker processes (default: the number of CPUs; 1: run in this process)
-    parameters   overrides applied to every point (``{"i.p": v}`` or ``["i.p=v", ...]``)
-    stop_time, step, algorithm, output_interval, record: experiment overrides for every point
-    control      more experiment overrides for every point: ``tolerance``, ``min_step``, ``max_step``,
-                 ``corrector_iterations`` (see ``system.load_system``)
-    reference    run the monolithic reference (orchestrator.reference) at each point instead of the
-                 co-simulation (ideal scenarios only)
-    results_format  each point's time series: "parquet" (results.parquet, default) or "csv"
-    executor     "process" (worker processes of this machine, default) or "dask" (a Dask cluster:
-                 ``scheduler``'s, else a LocalCluster of ``workers`` processes; orchestrator.executors)
-    seeds        Monte Carlo: a number N (the seeds seed_start .. seed_start + N - 1) or a list
-                 of seeds; adds the grid axis ``sensor.seed`` (varying fastest) and the
-                 ``statistics`` of the summary (see ``seed_statistics``)
-    points       an explicit list of points ``[{"i.p": v, ...}, ...]`` instead of the grid product
-                 (for axes that move together); the scenario's grid is then not used
-    on_start     called with the number of runs once they are validated
-    progress     called with each finished row (e.g. to advance a progress bar)
-    resume       keep the points of ``out_dir`` that already hold a finished run of the same
-                 parameters and experiment (``finished_row``), run only the others
-    isolate      run every point in a child process even with one worker (with two or more
-                 they always are, see ``execute``)
+    The grid is the scenario's ``[sweep] grid``, with the keys of ``grid`` replacing or extending
+    it, or ``points``. Every point is validated before the first one runs. The summaries
+    (``write_summary``) are written into ``out_dir`` also when the sweep is interrupted.
 
-    Every point is validated before the first one runs (ConfigurationError lists all problems).
+    Parameters
+    ----------
+    scenario : str or os.PathLike
+        A shipped scenario name or a scenario path.
+    grid : mapping of str to list, optional
+        ``{"instance.parameter": [values]}`` added to (or replacing keys of) the scenario's grid.
+    out_dir : str or os.PathLike
+        Folder of the point folders and the summaries (created).
+    workers : int, optional
+        Worker processes (default: the number of CPUs; never more than runs to do); 1 runs the
+        points in this process (unless ``isolate``).
+    parameters : mapping of str to object or iterable of str, optional
+        Overrides applied to every point: ``{"i.p": v}`` or ``["i.p=v", ...]`` (``--set``).
+    stop_time, step, output_interval : float, optional
+        Experiment overrides for every point [s].
+    algorithm : str, optional
+        Master algorithm override for every point.
+    record : list of str, optional
+        The outputs to record (``experiment.record``) for every point.
+    fmu_dirs : iterable of os.PathLike, optional
+        Folders to look for the FMUs in (default: ``system.default_fmu_dirs()``).
+    seeds : int or iterable of int, optional
+        Monte Carlo: a number N (the seeds ``seed_start .. seed_start + N - 1``) or a list of seeds;
+        adds the grid axis ``sensor.seed`` (varying fastest) and the ``statistics`` of the summary
+        (``seed_statistics``).
+    seed_start : int, optional
+        The first seed when ``seeds`` is a number (default 1).
+    points : list of mapping, optional
+        An explicit list of points ``[{"i.p": v, ...}, ...]`` instead of the grid product (for axes
+        that move together); the scenario's grid is then not used.
+    reference : bool, optional
+        Run the monolithic reference (``orchestrator.reference``) at each point instead of the
+        co-simulation (ideal scenarios only).
+    results_format : str, optional
+        Each point's time series: ``"parquet"`` (results.parquet, the default) or ``"csv"``.
+    executor : str, optional
+        ``"process"`` (worker processes of this machine, the default) or ``"dask"`` (a Dask cluster:
+        ``scheduler``'s, else a LocalCluster of ``workers`` processes; ``orchestrator.executors``).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``executor="dask"`` only).
+    on_start : callable, optional
+        Called with the number of runs once they are validated.
+    progress : callable, optional
+        Called with each finished row (e.g. to advance a progress bar), resumed ones included.
+    control : mapping of str to object, optional
+        More experiment overrides for every point: ``tolerance``, ``min_step``, ``max_step``,
+        ``corrector_iterations``, ``predictor`` (see ``system.load_system``); None values are ignored.
+    resume : bool, optional
+        Keep the points of ``out_dir`` that already hold a finished run of the same parameters and
+        experiment (``finished_row``), run only the others.
+    isolate : bool, optional
+        Run every point in a child process even with one worker (with two or more they always
+        are, see ``execute``).
+
+    Returns
+    -------
+    list of dict
+        One row per run, in case and grid order: ``index``, ``folder``, ``parameters`` (the
+        point), ``case`` (with cases), ``status``, ``error``, ``metrics`` (and ``breakdown`` for a
+        failed run).
+
+    Raises
+    ------
+    ConfigurationError
+        Listing every problem of every point, or when there is nothing to sweep.
     """
     if parameters is not None and not isinstance(parameters, Mapping):
         parsed = {}
@@ -281,6 +383,17 @@ def execute(tasks: list[dict], workers: int, finished: Callable[[dict], None], i
     (killed, segfault) fails only its point, which is run once more and then reported with
     status "crashed"; on an interrupt the queued points are dropped and the running ones
     stopped (their rows say "interrupted").
+
+    Parameters
+    ----------
+    tasks : list of dict
+        The task dicts made by ``run_sweep``.
+    workers : int
+        Points running at the same time (>= 1).
+    finished : callable
+        Called with each point's summary row.
+    isolate : bool, optional
+        Use child processes also with one worker (default False).
     """
     if workers == 1 and not isolate:
         for task in tasks:
@@ -342,8 +455,21 @@ def finished_row(task: dict, identity: Mapping[str, Any]) -> dict | None:
     """The summary row of a point whose folder already holds a finished run (``--resume``), or None.
 
     Finished: metrics.json (written last, atomically) says "completed" or "failed" (an FMU
-    failure, not an interruption), and its parameter values, start, stop time and step are
-    those of this point (``identity``); its results file (csv or parquet) is there.
+    failure, not an interruption), its parameter values, start, stop time and step are those of
+    this point, and its results file (csv or parquet) is there. A folder holding a run of other
+    values is run again (with a warning).
+
+    Parameters
+    ----------
+    task : dict
+        The point's task (its ``out_dir``, ``index``, ``folder``, ``point``, ``case``).
+    identity : mapping of str to object
+        The metrics.json entries the finished run must have: ``parameters``, ``start_time_s``,
+        ``stop_time_s``, ``step_s``.
+
+    Returns
+    -------
+    dict or None
     """
     folder = Path(task["out_dir"])
     try:
@@ -375,8 +501,19 @@ def _number(value) -> float | None:
 
 
 def describe_values(values: list[float]) -> dict:
-    """``{"n", "mean", "std", "min", "max"}`` of finite values; std is the sample standard
-    deviation (ddof = 1; None for fewer than two values)."""
+    """Count, mean, sample standard deviation, min and max of finite values.
+
+    Parameters
+    ----------
+    values : list of float
+        The values (the caller leaves out the non-finite ones).
+
+    Returns
+    -------
+    dict
+        ``{"n", "mean", "std", "min", "max"}``; ``std`` uses ddof = 1 and is None for fewer than two
+        values; all but ``n`` are None for no values.
+    """
     v = np.array(values, float)
     if v.size == 0:
         return {"n": 0, "mean": None, "std": None, "min": None, "max": None}
@@ -385,13 +522,25 @@ def describe_values(values: list[float]) -> dict:
 
 
 def seed_statistics(rows: list[dict], metrics: Iterable[str] | None = None) -> list[dict]:
-    """Monte Carlo summary: rows that differ only in ``sensor.seed`` form a group; per group
-    its case, parameters (without the seed), seeds, ``runs``, ``completed`` (how many reached
-    the stop time), ``breakdown_times`` (s, of the others, in seed order; a run that stopped on
-    an FMU failure) and ``breakdown_conditions``, and for every metric of ``metrics`` (default
-    STATISTICS_METRICS) ``describe_values`` over the runs that have a finite value of it.
+    """Monte Carlo summary: the rows that differ only in ``sensor.seed`` form a group.
 
     Groups are in the order of their first row.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The sweep's summary rows.
+    metrics : iterable of str, optional
+        The metrics to describe (default: the keys of ``STATISTICS_METRICS``).
+
+    Returns
+    -------
+    list of dict
+        Per group: its ``case``, ``parameters`` (without the seed), ``seeds``, ``runs``,
+        ``completed`` (how many reached the stop time), ``breakdown_times`` (s, of the runs that
+        stopped on an FMU failure, in seed order) and ``breakdown_conditions`` (count per
+        condition), and ``metrics``: ``describe_values`` of each metric over the runs that have a
+        finite value of it.
     """
     keys = [k for k, _, _ in STATISTICS_METRICS] if metrics is None else list(metrics)
     groups: dict[tuple, list[dict]] = {}
@@ -425,7 +574,21 @@ def _fmt(value, digits: int = 4) -> str:
 
 def statistics_table(statistics: list[dict], metrics: Iterable[str] = ("rms_position_error_window", "max_force",
                                                                       "saturated_fraction_any")) -> str:
-    """Plain-text table of ``seed_statistics``: one line per group, ``mean ± std [min, max]`` per metric."""
+    """Plain-text table of ``seed_statistics``: one line per group.
+
+    Parameters
+    ----------
+    statistics : list of dict
+        The result of ``seed_statistics``.
+    metrics : iterable of str, optional
+        The metrics shown, ``mean ± std [min, max]`` each (default: the RMS position error over
+        the window, the largest commanded force and the saturated fraction).
+
+    Returns
+    -------
+    str
+        The table: parameters, completed runs, median breakdown time, and the metrics.
+    """
     metrics = list(metrics)
     labels = {k: f"{label} [{unit}]" for k, label, unit in STATISTICS_METRICS}
     names = sorted({k for s in statistics for k in s["parameters"]})
@@ -475,7 +638,7 @@ EPSILONS = ("controller.eps1", "controller.eps2")
 
 
 def _write_decay_table(out: Path, grid: Mapping[str, list], rows: list[dict]) -> None:
-    """decay_table.md: the §13(b) time scales per (eps1, eps2) point, when the grid has both."""
+    """decay_table.md: the decay time scales (``metrics.decay_table``) per (eps1, eps2) point, when the grid has both."""
     if not all(key in grid for key in EPSILONS):
         return
     from .metrics import decay_table
@@ -491,10 +654,30 @@ def _write_decay_table(out: Path, grid: Mapping[str, list], rows: list[dict]) ->
 def write_summary(out: Path, scenario: str, grid: Mapping[str, list], rows: list[dict], *,
                   case: str | None = None, case_parameters: Mapping[str, Any] | None = None,
                   cases: Mapping[str, Mapping[str, Any]] | None = None) -> None:
-    """summary.json (everything), summary.parquet and summary.csv (one line per point: index,
+    """Write the summaries of a sweep (or of one case of it) into ``out``.
+
+    summary.json holds everything; summary.parquet and summary.csv one line per point (index,
     folder, case, the grid parameters, status, error and the scalar metrics; the same columns in
-    both, see ``store.write_table``); with a seed axis also the ``statistics`` (summary.json) and
-    statistics.csv."""
+    both, see ``store.write_table``). With a seed axis also the ``statistics`` (summary.json) and
+    statistics.csv; with both epsilons on the grid also decay_table.md (``metrics.decay_table``).
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The folder (created).
+    scenario : str
+        The scenario's name.
+    grid : mapping of str to list
+        The sweep's grid (the seed axis included).
+    rows : list of dict
+        The summary rows.
+    case : str, optional
+        The case these rows are of (a case's own summary).
+    case_parameters : mapping of str to object, optional
+        That case's parameter values.
+    cases : mapping of str to mapping, optional
+        All cases and their parameter values (the summary of all of them).
+    """
     out.mkdir(parents=True, exist_ok=True)
     summary: dict[str, Any] = {"scenario": scenario, "grid": dict(grid)}
     if case is not None:
