@@ -33,22 +33,29 @@ DIAGNOSTIC_DESCRIPTIONS = (
 
 
 def _arctan_derivatives(u: float, s: float, u1: float, s1: float, u2: float, s2: float) -> tuple:
-    """alpha = arctan(u/s) and its first two time derivatives (Appendix, §6)."""
+    """alpha = arctan(u/s) and its first two time derivatives (the paper's Appendix)."""
     q = u * u + s * s
     num1 = s * u1 - u * s1
     return atan(u / s), num1 / q, (q * (s * u2 - u * s2) - 2.0 * num1 * (u * u1 + s * s1)) / (q * q)
 
 
 def desired_attitude(xi1, xi1_dot, xi1_ddot, psi: float, psi_dot: float, psi_ddot: float) -> tuple:
-    """Desired roll and pitch, eq. (32), and their first two derivatives (Appendix, §6).
+    """Desired roll and pitch, eq. (32), and their first two derivatives (the paper's Appendix).
 
-    Args:
-        xi1, xi1_dot, xi1_ddot: the 3-vector xi1 of eq. (31) and its first two time derivatives.
-        psi, psi_dot, psi_ddot: desired yaw and its derivatives.
+    Includes the ``-u psi'^2`` terms of the second derivatives that the printed appendix omits
+    (docs/model.md §6). Requires xi13 > 0.
 
-    Returns:
-        ``(phi_d, phi_d', phi_d'', theta_d, theta_d', theta_d'')``. Includes the ``-u psi'^2``
-        terms that the printed appendix omits (docs/model.md §6). Requires xi13 > 0.
+    Parameters
+    ----------
+    xi1, xi1_dot, xi1_ddot : sequence of float
+        The 3-vector xi1 of eq. (31) and its first two time derivatives [m/s^2, m/s^3, m/s^4].
+    psi, psi_dot, psi_ddot : float
+        The desired yaw [rad] and its first two derivatives [rad/s, rad/s^2].
+
+    Returns
+    -------
+    tuple of float
+        ``(phi_d, phi_d', phi_d'', theta_d, theta_d', theta_d'')``.
     """
     x0, x1, s2 = xi1
     a0, a1, s2_d = xi1_dot
@@ -70,7 +77,26 @@ def desired_attitude(xi1, xi1_dot, xi1_ddot, psi: float, psi_dot: float, psi_ddo
 
 def rotor_forces(mu1: float, mu2: float, mu3: float, mu4: float, cos_phi: float, cos_theta: float,
                  l: float, kappa: float) -> list:
-    """f = B(eta) mu, eqs. (9)-(10), the exact inverse of diag(c_phi c_theta, 1, 1, 1) A (§3)."""
+    """Rotor forces f = B(eta) mu, eqs. (9)-(10): the exact inverse of diag(c_phi c_theta, 1, 1, 1) A.
+
+    Parameters
+    ----------
+    mu1 : float
+        Thrust input [N], eq. (33).
+    mu2, mu3, mu4 : float
+        Commanded torques about x_b, y_b, z_b [N m], eq. (16).
+    cos_phi, cos_theta : float
+        Cosines of the measured roll and pitch.
+    l : float
+        Distance from the centre of mass to a rotor axis [m].
+    kappa : float
+        Reactive torque to thrust ratio of a propeller [m].
+
+    Returns
+    -------
+    list of float
+        ``[f1, f2, f3, f4]`` [N].
+    """
     thrust_share = 0.25 * mu1 / (cos_phi * cos_theta)
     roll_share = 0.5 * mu2 / l
     pitch_share = 0.5 * mu3 / l
@@ -88,6 +114,19 @@ class Controller:
 
     ``evaluate`` is the one implementation of the control law; it is used by the FMU, the
     monolithic reference and the tests.
+
+    Parameters
+    ----------
+    **params : float
+        Values of the ``CONTROLLER`` parameters (eps1, eps2, the base gains and the plant
+        parameters) replacing their defaults.
+
+    Raises
+    ------
+    KeyError
+        For a name that is not a controller parameter.
+    ValueError
+        As ``set_parameters``.
     """
 
     def __init__(self, **params: float):
@@ -99,7 +138,19 @@ class Controller:
         self.set_parameters(p)
 
     def set_parameters(self, p: dict) -> None:
-        """Derive the gains of eqs. (37)-(39) from eps1, eps2 and the base gains."""
+        """Derive the gains of eqs. (37)-(39) from eps1, eps2 and the base gains.
+
+        Parameters
+        ----------
+        p : dict
+            A value for every ``CONTROLLER`` parameter.
+
+        Raises
+        ------
+        ValueError
+            If eps1 or eps2 is not > 0, the mass or an inertia is not positive, ``l`` or ``kappa``
+            is zero, or an entry of Kpw is zero.
+        """
         eps1, eps2 = p["eps1"], p["eps2"]
         if not eps1 > 0 or not eps2 > 0:
             raise ValueError(f"eps1 and eps2 must be > 0 (got eps1={eps1}, eps2={eps2})")
@@ -125,21 +176,31 @@ class Controller:
     def evaluate(self, c, s, d, full: bool = True, time: float | None = None):
         """One evaluation of the control law.
 
-        Args:
-            c: controller state (9) ``[xi (3), nu_p1 (3), nu_p2 (3)]``.
-            s: measured plant state (12) ``[p, pdot, eta, omega]``.
-            d: desired signals (18) ``[p_d, p_d', p_d'', p_d''', p_d'''', psi_d, psi_d', psi_d'']``.
-            full: if False, return only the state derivatives (what the integrator needs);
-                if True, also the rotor forces and the diagnostics.
-            time: simulation time [s], only used in error messages.
+        Parameters
+        ----------
+        c : sequence of float
+            Controller state (9) ``[xi (3), nu_p1 (3), nu_p2 (3)]``.
+        s : sequence of float
+            Measured plant state (12) ``[p, pdot, eta, omega]``.
+        d : sequence of float
+            Desired signals (18) ``[p_d, p_d', p_d'', p_d''', p_d'''', psi_d, psi_d', psi_d'']``.
+        full : bool, optional
+            If False, return only the state derivatives (what the integrator needs); if True (the
+            default), also the rotor forces and the diagnostics.
+        time : float, optional
+            Simulation time [s], only used in error messages.
 
-        Returns:
-            ``derivatives`` (9) if not full, else ``(forces (4), derivatives (9), diagnostics (15))``
-            with diagnostics ordered as ``DIAGNOSTIC_NAMES``.
+        Returns
+        -------
+        list or tuple
+            ``derivatives`` (9) if not ``full``, else ``(forces (4), derivatives (9), diagnostics
+            (15))`` with the diagnostics ordered as ``DIAGNOSTIC_NAMES``.
 
-        Raises:
-            ModelError: where the law is singular: mu1 <= 0 (eq. (32), xi13 <= 0) or a measured
-                |roll| or |pitch| beyond 1.5 rad (B(eta), W(eta)).
+        Raises
+        ------
+        ModelError
+            Where the law is singular: mu1 <= 0 (eq. (32), xi13 <= 0) or a measured |roll| or
+            |pitch| beyond 1.5 rad (B(eta), W(eta)).
         """
         Kpp, Kdp, Kf1, Kf2 = self.Kpp, self.Kdp, self.Kf1, self.Kf2
         # Step 2: position and velocity errors, desired minus actual.
@@ -214,7 +275,7 @@ class Controller:
         mu4 = Iz * wdd2 + (wx * Iy * wd1 - wy * Ix * wd0) + Kpw[2] * ew2 + Kiw[2] * xi2
         # Step 8: f = B(eta) mu, eq. (10), with the measured attitude.
         forces = rotor_forces(mu1, mu2, mu3, mu4, cf, ct, self.l, self.kappa)
-        # Time-scale states, §8.
+        # Time-scale states: y1, y2, y3 and the norms of x, z, y (Section 4).
         y10 = ew0 + Kiw[0] / Kpw[0] * xi0
         y11 = ew1 + Kiw[1] / Kpw[1] * xi1
         y12 = ew2 + Kiw[2] / Kpw[2] * xi2
@@ -238,14 +299,28 @@ class Controller:
     def state_rates(self, s, d, time: float | None = None):
         """The controller-state derivatives for inputs held over a step, as a function of the state.
 
-        Returns ``rates(c)``, which equals ``evaluate(c, s, d, full=False, time=time)`` bit for
-        bit (the same operations in the same order) but does once per step what does not
-        depend on the state ``c``: the errors p~ and p~', the products of gains and errors,
-        sin and cos of the measured attitude and of the desired yaw, the yaw terms of
-        omega_d, and the tilt check. It computes only what the rates need (the first
-        derivatives of phi_d and theta_d, not the second, which only the torques use). An
-        RK4 step evaluates it four times with the same held inputs. Raises ModelError as
-        ``evaluate`` does (mu1 <= 0 first, then the tilt).
+        The function returned, ``rates(c)``, equals ``evaluate(c, s, d, full=False, time=time)`` bit
+        for bit (the same operations in the same order) but does once per step what does not depend
+        on the state ``c``: the errors p~ and p~', the products of gains and errors, sin and cos of
+        the measured attitude and of the desired yaw, the yaw terms of omega_d, and the tilt check.
+        It computes only what the rates need (the first derivatives of phi_d and theta_d, not the
+        second, which only the torques use). An RK4 step evaluates it four times with the same held
+        inputs.
+
+        Parameters
+        ----------
+        s : sequence of float
+            Measured plant state (12), held over the step.
+        d : sequence of float
+            Desired signals (18), held over the step.
+        time : float, optional
+            Simulation time [s], only used in error messages.
+
+        Returns
+        -------
+        callable
+            ``rates(c)`` -> the 9 state derivatives; it raises ModelError as ``evaluate`` does
+            (mu1 <= 0 first, then the tilt).
         """
         Kpp, Kdp, Kf1, Kf2, Kpo = self.Kpp, self.Kdp, self.Kf1, self.Kf2, self.Kpo
         ep0, ep1, ep2 = d[0] - s[0], d[1] - s[1], d[2] - s[2]

@@ -40,7 +40,18 @@ SAMPLE_TOLERANCE = 1e-6               # [sample periods]
 
 # ---------------------------------------------------------------- saturation
 def check_saturation(f_min: float, f_max: float) -> None:
-    """Raise ValueError naming the parameter unless f_min <= f_max (infinite limits are allowed)."""
+    """Check the saturation limits (infinite limits are allowed).
+
+    Parameters
+    ----------
+    f_min, f_max : float
+        The lower and upper limits of every rotor force [N].
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter: a limit is NaN, or ``f_min > f_max``.
+    """
     if math.isnan(f_min):
         raise ValueError(f"parameter f_min = {f_min} must be a number")
     if math.isnan(f_max):
@@ -50,13 +61,39 @@ def check_saturation(f_min: float, f_max: float) -> None:
 
 
 def saturate(forces: list[float], f_min: float, f_max: float) -> list[float]:
-    """Each force clipped to [f_min, f_max] [N]; NaN stays NaN."""
+    """Each force clipped to [f_min, f_max]; NaN stays NaN.
+
+    Parameters
+    ----------
+    forces : list of float
+        The rotor forces [N].
+    f_min, f_max : float
+        The limits [N] (``check_saturation``).
+
+    Returns
+    -------
+    list of float
+        The clipped forces [N].
+    """
     return [f if f != f else min(max(f, f_min), f_max) for f in forces]
 
 
 # ---------------------------------------------------------------- actuator lag
 def check_lag(a: float, f_start: float) -> None:
-    """Raise ValueError naming the parameter unless 0 < a < inf and f_start is finite."""
+    """Check the actuator-lag parameters.
+
+    Parameters
+    ----------
+    a : float
+        The bandwidth [1/s]; must be finite and > 0.
+    f_start : float
+        The initial output of every rotor [N]; must be finite.
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter that is out of range.
+    """
     if not (a > 0.0 and math.isfinite(a)):
         raise ValueError(f"parameter a = {a} 1/s must be finite and > 0")
     if not math.isfinite(f_start):
@@ -64,14 +101,44 @@ def check_lag(a: float, f_start: float) -> None:
 
 
 def lag_step(forces: list[float], inputs: list[float], a: float, h: float) -> list[float]:
-    """Exact solution of f' = a (u - f) after a time h [s] with each input u held [N]."""
+    """Exact solution of f' = a (u - f) after a time ``h`` with each input u held.
+
+    Parameters
+    ----------
+    forces : list of float
+        The lag outputs f at the start of the step [N].
+    inputs : list of float
+        The held inputs u, one per output [N].
+    a : float
+        The bandwidth [1/s].
+    h : float
+        The step [s].
+
+    Returns
+    -------
+    list of float
+        ``u + (f - u) exp(-a h)`` per rotor [N].
+    """
     decay = math.exp(-a * h)
     return [u + (f - u) * decay for f, u in zip(forces, inputs)]
 
 
 # ---------------------------------------------------------------- wind
 def check_wind(amplitude: float, period: float) -> None:
-    """Raise ValueError naming the parameter unless 0 <= amplitude < inf and 0 < period < inf."""
+    """Check the wind parameters.
+
+    Parameters
+    ----------
+    amplitude : float
+        The wind force amplitude [N]; must be finite and >= 0.
+    period : float
+        Its period [s]; must be finite and > 0.
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter that is out of range.
+    """
     if not (amplitude >= 0.0 and math.isfinite(amplitude)):
         raise ValueError(f"parameter amplitude = {amplitude} N must be finite and >= 0")
     if not (period > 0.0 and math.isfinite(period)):
@@ -79,14 +146,41 @@ def check_wind(amplitude: float, period: float) -> None:
 
 
 def wind_force(t: float, amplitude: float, period: float) -> float:
-    """Wind force on each rotor at time t [s]: amplitude sin(2 pi t / period) [N]."""
+    """Wind force on each rotor at time ``t``: amplitude sin(2 pi t / period).
+
+    Parameters
+    ----------
+    t : float
+        Time [s].
+    amplitude : float
+        The amplitude [N].
+    period : float
+        The period [s].
+
+    Returns
+    -------
+    float
+        The force [N].
+    """
     return amplitude * math.sin(2.0 * math.pi * t / period)
 
 
 # ---------------------------------------------------------------- sensor
 def check_sensor(amplitudes: dict[str, float], sample_rate: float) -> None:
-    """Raise ValueError naming the parameter unless every amplitude is finite and >= 0 and
-    0 < sample_rate < inf. ``amplitudes``: {noise_p, noise_v, noise_eta, noise_w: value}."""
+    """Check the sensor parameters.
+
+    Parameters
+    ----------
+    amplitudes : dict of str to float
+        ``{"noise_p", "noise_v", "noise_eta", "noise_w": amplitude}``; each must be finite and >= 0.
+    sample_rate : float
+        The sampling rate [Hz]; must be finite and > 0.
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter that is out of range.
+    """
     for name, value in amplitudes.items():
         if not (value >= 0.0 and math.isfinite(value)):
             raise ValueError(f"parameter {name} = {value} must be finite and >= 0 (a noise amplitude)")
@@ -95,30 +189,94 @@ def check_sensor(amplitudes: dict[str, float], sample_rate: float) -> None:
 
 
 def noise_amplitudes(amplitudes: dict[str, float]) -> list[float]:
-    """The 12 per-component amplitudes (STATE_NAMES order) from {noise_p, noise_v, noise_eta, noise_w}."""
+    """The 12 per-component noise amplitudes, in ``STATE_NAMES`` order.
+
+    Parameters
+    ----------
+    amplitudes : dict of str to float
+        ``{"noise_p", "noise_v", "noise_eta", "noise_w": amplitude}`` (``SENSOR_NOISE_GROUPS``).
+
+    Returns
+    -------
+    list of float
+    """
     by_component = {name: amplitudes[group] for group, names in SENSOR_NOISE_GROUPS.items() for name in names}
     return [by_component[name] for name in STATE_NAMES]
 
 
 def sample_index(t: float, start_time: float, sample_rate: float) -> int:
-    """Index k of the latest sample instant t_k = start_time + k / sample_rate at or before t
-    (within SAMPLE_TOLERANCE sample periods)."""
+    """Index k of the latest sample instant t_k = start_time + k / sample_rate at or before ``t``.
+
+    A time less than ``SAMPLE_TOLERANCE`` sample periods before t_k counts as t_k.
+
+    Parameters
+    ----------
+    t : float
+        Time [s].
+    start_time : float
+        The time of sample 0 [s].
+    sample_rate : float
+        Samples per second [Hz].
+
+    Returns
+    -------
+    int
+        k (negative before ``start_time``).
+    """
     return math.floor((t - start_time) * sample_rate + SAMPLE_TOLERANCE)
 
 
 def make_generator(seed: int) -> random.Random:
-    """The noise generator of ``seed``, positioned before sample 0."""
+    """The noise generator of ``seed``, positioned before sample 0.
+
+    Parameters
+    ----------
+    seed : int
+        The seed (``random.Random(seed)``).
+
+    Returns
+    -------
+    random.Random
+    """
     return random.Random(seed)
 
 
 def unit_noise(rng: random.Random) -> list[float]:
-    """The 12 unit draws of the next sample, each uniform on [-1, 1)."""
+    """The 12 unit draws of the next sample, each uniform on [-1, 1).
+
+    Parameters
+    ----------
+    rng : random.Random
+        The generator (advanced by 12 values).
+
+    Returns
+    -------
+    list of float
+    """
     r = rng.random
     return [2.0 * r() - 1.0 for _ in range(NOISE_COMPONENTS)]
 
 
 def advance_noise(rng: random.Random, samples: int) -> list[float]:
-    """Draw ``samples`` >= 1 samples from ``rng`` and return the unit draws of the last one."""
+    """Draw ``samples`` samples from ``rng`` and return the unit draws of the last one.
+
+    Parameters
+    ----------
+    rng : random.Random
+        The generator (advanced by ``12 * samples`` values).
+    samples : int
+        How many samples to draw (>= 1).
+
+    Returns
+    -------
+    list of float
+        The 12 unit draws of the last sample drawn.
+
+    Raises
+    ------
+    ValueError
+        If ``samples < 1``.
+    """
     if samples < 1:
         raise ValueError(f"advance_noise needs samples >= 1, got {samples}")
     for _ in range(samples - 1):
@@ -127,6 +285,19 @@ def advance_noise(rng: random.Random, samples: int) -> list[float]:
 
 
 def noise_sequence(seed: int, count: int) -> list[list[float]]:
-    """Reference: the unit draws of samples 0 .. count-1 for ``seed``."""
+    """Reference: the unit draws of samples 0 .. count-1 for ``seed``.
+
+    Parameters
+    ----------
+    seed : int
+        The seed.
+    count : int
+        Number of samples.
+
+    Returns
+    -------
+    list of list of float
+        ``count`` lists of 12 unit draws.
+    """
     rng = make_generator(seed)
     return [unit_noise(rng) for _ in range(count)]

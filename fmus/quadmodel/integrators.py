@@ -12,7 +12,23 @@ DEFAULT_MAX_SUBSTEP = 1e-3  # [s]
 
 
 def substeps(h: float, max_substep: float = DEFAULT_MAX_SUBSTEP) -> tuple[int, float]:
-    """Number of equal sub-steps of at most ``max_substep`` covering ``h``, and their length."""
+    """Number of equal sub-steps of at most ``max_substep`` covering ``h``, and their length.
+
+    Parameters
+    ----------
+    h : float
+        The step to cover [s].
+    max_substep : float, optional
+        The longest sub-step [s] (default ``DEFAULT_MAX_SUBSTEP``, 1 ms); a step up to
+        ``max_substep * (1 + 1e-9)`` is one sub-step.
+
+    Returns
+    -------
+    n : int
+        Number of sub-steps (>= 1).
+    dt : float
+        Their length, ``h / n`` [s].
+    """
     if h <= max_substep * (1.0 + 1e-9):      # the common case: one sub-step
         return 1, h
     n = max(1, ceil(h / max_substep - 1e-9))
@@ -20,7 +36,26 @@ def substeps(h: float, max_substep: float = DEFAULT_MAX_SUBSTEP) -> tuple[int, f
 
 
 def rk4(derivatives, y: list, h: float, max_substep: float = DEFAULT_MAX_SUBSTEP, args: tuple = ()) -> list:
-    """Integrate the autonomous ODE ``y' = derivatives(y, *args)`` over ``h`` with RK4 sub-steps."""
+    """Integrate the autonomous ODE ``y' = derivatives(y, *args)`` over ``h`` with RK4 sub-steps.
+
+    Parameters
+    ----------
+    derivatives : callable
+        ``derivatives(y, *args)`` -> the rates, a sequence as long as ``y``.
+    y : list of float
+        The state at the start of the step.
+    h : float
+        The step [s].
+    max_substep : float, optional
+        The longest RK4 sub-step [s] (``substeps``; default 1 ms).
+    args : tuple, optional
+        Further arguments of ``derivatives``, held over the step.
+
+    Returns
+    -------
+    list of float
+        The state at the end of the step.
+    """
     n, dt = substeps(h, max_substep)
     half = 0.5 * dt
     sixth = dt / 6.0

@@ -118,7 +118,18 @@ SENSOR_NOISE_GROUPS = {
 }
 
 def defaults(table: dict) -> dict:
-    """Return ``{name: default}`` of a parameter table."""
+    """The defaults of a parameter table.
+
+    Parameters
+    ----------
+    table : dict
+        ``{name: (default, unit, description)}``, e.g. ``PLANT``.
+
+    Returns
+    -------
+    dict
+        ``{name: default}``.
+    """
     return {name: entry[0] for name, entry in table.items()}
 
 
@@ -133,7 +144,14 @@ def defaults(table: dict) -> dict:
 class Domain:
     """Valid values of one parameter: ``low`` / ``high`` (None: unbounded), strict or not.
 
-    ``low_strict``: the value must be > low (else >= low); ``high_strict`` likewise.
+    Parameters
+    ----------
+    low, high : float or int, optional
+        The bounds (default None: unbounded).
+    low_strict : bool, optional
+        The value must be > ``low`` (else >= ``low``; default False).
+    high_strict : bool, optional
+        The value must be < ``high`` (else <= ``high``; default False).
     """
 
     __slots__ = ("low", "high", "low_strict", "high_strict")
@@ -145,7 +163,17 @@ class Domain:
         return f"Domain({self.text()})"
 
     def contains(self, value) -> bool:
-        """True if ``value`` lies in the domain (NaN never does)."""
+        """True if ``value`` lies in the domain (NaN never does).
+
+        Parameters
+        ----------
+        value : float or int
+            The value to check.
+
+        Returns
+        -------
+        bool
+        """
         if value != value:
             return False
         if self.low is not None and not (value > self.low if self.low_strict else value >= self.low):
@@ -155,7 +183,12 @@ class Domain:
         return True
 
     def text(self) -> str:
-        """``"> 0"``, ``">= 0"``, ``"[1, 3]"``, ``"any finite value"``."""
+        """The domain in words: ``"> 0"``, ``">= 0"``, ``"[1, 3]"``, ``"any finite value"``.
+
+        Returns
+        -------
+        str
+        """
         def show(v):
             return str(v) if isinstance(v, int) else f"{v:g}"
 
@@ -216,7 +249,24 @@ RELATIONS = {
 
 
 def relation_holds(left: float, operator: str, right: float) -> bool:
-    """``left operator right`` for the operators of RELATIONS."""
+    """``left operator right`` for the operators of RELATIONS.
+
+    Parameters
+    ----------
+    left, right : float
+        The two values.
+    operator : str
+        ``"<"`` or ``"<="``.
+
+    Returns
+    -------
+    bool
+
+    Raises
+    ------
+    ValueError
+        For another operator.
+    """
     if operator == "<":
         return left < right
     if operator == "<=":
@@ -225,7 +275,18 @@ def relation_holds(left: float, operator: str, right: float) -> bool:
 
 
 def fmi_bounds(domain: Domain) -> tuple[float | None, float | None]:
-    """The FMI ``min`` and ``max`` of a domain (a strict bound: the next double inside)."""
+    """The FMI ``min`` and ``max`` of a domain (a strict bound: the next double inside).
+
+    Parameters
+    ----------
+    domain : Domain
+        The domain.
+
+    Returns
+    -------
+    min, max : float or None
+        The bounds (None: unbounded), e.g. ``(5e-324, None)`` for ``> 0``.
+    """
     import math
 
     low = domain.low
