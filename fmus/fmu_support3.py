@@ -96,26 +96,34 @@ _STATE_FORMAT = "quadrotor-fmi FMI 3 FMU state 2"
 class QuadFmuSlave(FmuBlock, Fmi3Slave):
     """Base class of the project's FMI 3.0 co-simulation FMUs (see the module docstring).
 
-    Class attributes a block sets:
-        DIRECT_FEEDTHROUGH: True when every output depends on every input at the same time
-            instant (declared in ModelStructure); the output getters then call
-            ``compute_outputs`` whenever inputs or parameters changed since the last call.
-        STATE_ATTRIBUTES: names of attributes that are not FMI variables but belong to the
-            FMU state (lists of floats, ``random.Random``, ...). Get/set FMU state saves deep
-            copies of them; a ``random.Random`` is saved with ``getstate`` and restored in
-            place with ``setstate``.
-
-    Attributes a block may read:
-        time: the current communication point [s]: the start time until the first step,
-            ``t`` during ``step(t, h)``, then the end of the last successful step.
-        start_time: the start time [s]: 0 until the first step, then the time of the first
-            fmi3DoStep (see the module docstring).
-        variable_units: ``{variable name: unit}`` of every Float64 that has a unit (read by
-            the build).
-
     Every variable is a plain instance attribute of its own name, created by ``real`` or
-    ``integer``; a block reads and writes it as ``self.<name>``. The hooks are documented
-    in :class:`fmu_block.FmuBlock`.
+    ``integer``; a block reads and writes it as ``self.<name>``. The hooks are documented in
+    :class:`fmu_block.FmuBlock`. The independent variable ``time`` is declared here, first.
+
+    Class attributes a block sets: ``DIRECT_FEEDTHROUGH``, True when every output depends on
+    every input at the same time instant (declared in ModelStructure; the output getters then
+    call ``compute_outputs`` whenever inputs or parameters changed since the last call), and
+    ``STATE_ATTRIBUTES``, the names of attributes that are not FMI variables but belong to the
+    FMU state (lists of floats, ``random.Random``, ...): getting and setting the FMU state saves
+    deep copies of them, and a ``random.Random`` is saved with ``getstate`` and restored in place
+    with ``setstate``.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed on to pythonfmu3's ``Fmi3Slave``, as its FMU wrapper gives them
+        (``instance_name``, and optionally ``resources`` and ``visible``).
+
+    Attributes
+    ----------
+    time : float
+        The current communication point [s]: the start time until the first step, ``t`` during
+        ``step(t, h)``, then the end of the last successful step.
+    start_time : float
+        The start time [s]: 0 until the first step, then the time of the first fmi3DoStep (see
+        the module docstring).
+    variable_units : dict of str to str
+        ``{variable name: unit}`` of every Float64 that has a unit (read by the build).
     """
 
     _REAL_TYPE = "Float64"
@@ -140,15 +148,42 @@ class QuadFmuSlave(FmuBlock, Fmi3Slave):
 
     # ------------------------------------------------------------------ declaration
     def real(self, name: str, causality: str, unit: str, description: str, start: float = 0.0) -> None:
-        """Declare a Float64 variable stored in ``self.<name>`` with initial value ``start``
-        (arguments as for ``fmu_support.QuadFmuSlave.real``)."""
+        """Declare a Float64 variable stored in ``self.<name>`` with initial value ``start``.
+
+        Parameters
+        ----------
+        name : str
+            Variable name, a Python identifier.
+        causality : str
+            ``"input"``, ``"output"``, ``"parameter"`` (tunable, initial exact) or ``"local"``.
+        unit : str
+            SI unit string such as ``"m/s2"`` or ``"N.m"``; ``""`` or ``"1"`` for none (then not
+            recorded in ``variable_units``).
+        description : str
+            What the variable is, written to modelDescription.xml.
+        start : float, optional
+            Start value [unit] (default 0); written to the XML for inputs and parameters. Outputs
+            are ``initial="calculated"`` and have no start value in the XML.
+        """
         has_unit = unit not in ("", "1")
         self._declare(Float64, name, causality, description, float(start), unit if has_unit else None)
         if has_unit:
             self.variable_units[name] = unit
 
     def integer(self, name: str, causality: str, description: str, start: int = 0) -> None:
-        """Declare an Int32 variable stored in ``self.<name>``; arguments as for ``real``."""
+        """Declare an Int32 variable stored in ``self.<name>`` with initial value ``start``.
+
+        Parameters
+        ----------
+        name : str
+            Variable name, a Python identifier.
+        causality : str
+            ``"input"``, ``"output"``, ``"parameter"`` or ``"local"``.
+        description : str
+            What the variable is, written to modelDescription.xml.
+        start : int, optional
+            Start value (default 0).
+        """
         self._declare(Int32, name, causality, description, int(start), None)
 
     def _declare(self, kind: type, name: str, causality: str, description: str, start: Any,
@@ -170,12 +205,38 @@ class QuadFmuSlave(FmuBlock, Fmi3Slave):
 
     # ------------------------------------------------------------------ FMI: mode changes
     def setup_experiment(self, start_time: float) -> None:
-        """Set the start time [s] (pythonfmu3's wrapper never calls this; for Python use)."""
+        """Set the start time (pythonfmu3's wrapper never calls this; for Python use).
+
+        Parameters
+        ----------
+        start_time : float
+            The start time [s]; also the current time.
+        """
         self.start_time = self.time = float(start_time)
 
     def do_step(self, current_time: float, step_size: float) -> Fmi3StepResult:
         # Kept here, not in FmuBlock, so the hot path has no extra call (FMI 3 result objects,
         # and the first step's start time).
+        """fmi3DoStep: advance the block from ``current_time`` by ``step_size``.
+
+        The first step of a run that does not start at the assumed start time initializes the
+        block again there first (module docstring). Parameters changed since the last step are
+        applied, then the block's ``step`` runs. On any error the outputs are put back, the error is
+        logged and the instance becomes failed; a failed instance (or one not in step mode) refuses
+        every step.
+
+        Parameters
+        ----------
+        current_time : float
+            The communication point the step starts at [s].
+        step_size : float
+            The communication step [s].
+
+        Returns
+        -------
+        pythonfmu3.Fmi3StepResult
+            Status ok, or status discard for a failed or refused step.
+        """
         if self._mode is not _Mode.STEPPING or self._failure is not None:
             return self._refuse_step(current_time)
         if not self._started:
@@ -211,6 +272,7 @@ class QuadFmuSlave(FmuBlock, Fmi3Slave):
         self._initialize_block(final=True)
 
     def terminate(self) -> None:
+        """fmi3Terminate: nothing to do."""
         pass
 
     # ------------------------------------------------------------------ FMI: getters and setters
@@ -222,27 +284,111 @@ class QuadFmuSlave(FmuBlock, Fmi3Slave):
     # The FMUs declare no variables of the other FMI 3.0 types; pythonfmu3's base class
     # would raise (and so crash the host) for a value reference of another type.
     def get_int64(self, vrs: list[int]) -> list[int]:
+        """No Int64 variables: log the call as an error, fail the instance, return zeros.
+
+        Parameters
+        ----------
+        vrs : list of int
+            The value references asked for.
+
+        Returns
+        -------
+        list of int
+            ``0`` per value reference.
+        """
         return self._get_no_such_type(vrs, "Int64", 0)
 
     def get_uint64(self, vrs: list[int]) -> list[ctypes.c_uint64]:
+        """No UInt64 variables: log the call as an error, fail the instance, return zeros.
+
+        Parameters
+        ----------
+        vrs : list of int
+            The value references asked for.
+
+        Returns
+        -------
+        list of ctypes.c_uint64
+            ``c_uint64(0)`` per value reference.
+        """
         return self._get_no_such_type(vrs, "UInt64", ctypes.c_uint64(0))
 
     def get_boolean(self, vrs: list[int]) -> list[bool]:
+        """No Boolean variables: log the call as an error, fail the instance, return False.
+
+        Parameters
+        ----------
+        vrs : list of int
+            The value references asked for.
+
+        Returns
+        -------
+        list of bool
+            ``False`` per value reference.
+        """
         return self._get_no_such_type(vrs, "Boolean", False)
 
     def get_string(self, vrs: list[int]) -> list[str]:
+        """No String variables: log the call as an error, fail the instance, return empty strings.
+
+        Parameters
+        ----------
+        vrs : list of int
+            The value references asked for.
+
+        Returns
+        -------
+        list of str
+            ``""`` per value reference.
+        """
         return self._get_no_such_type(vrs, "String", "")
 
     def set_int64(self, vrs: list[int], values: list[int]) -> None:
+        """No Int64 variables: log the call as an error and fail the instance; nothing is set.
+
+        Parameters
+        ----------
+        vrs : list of int
+            The value references given.
+        values : list of int
+            The values (ignored).
+        """
         self._set_no_such_type(vrs, "Int64")
 
     def set_uint64(self, vrs: list[int], values: list[int]) -> None:
+        """No UInt64 variables: log the call as an error and fail the instance; nothing is set.
+
+        Parameters
+        ----------
+        vrs : list of int
+            The value references given.
+        values : list of int
+            The values (ignored).
+        """
         self._set_no_such_type(vrs, "UInt64")
 
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        """No Boolean variables: log the call as an error and fail the instance; nothing is set.
+
+        Parameters
+        ----------
+        vrs : list of int
+            The value references given.
+        values : list of bool
+            The values (ignored).
+        """
         self._set_no_such_type(vrs, "Boolean")
 
     def set_string(self, vrs: list[int], values: list[str]) -> None:
+        """No String variables: log the call as an error and fail the instance; nothing is set.
+
+        Parameters
+        ----------
+        vrs : list of int
+            The value references given.
+        values : list of str
+            The values (ignored).
+        """
         self._set_no_such_type(vrs, "String")
 
     def _get_no_such_type(self, vrs: list[int], type_name: str, default: Any) -> list:
