@@ -59,7 +59,6 @@ import math
 import os
 import platform
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -72,37 +71,15 @@ if str(REPO_ROOT) not in sys.path:          # run as a script: the checkout's pa
     sys.path.insert(0, str(REPO_ROOT))
 
 from benchmarks import bridging, breakdown, floor, peers  # noqa: E402
+from benchmarks.summary import (ALGORITHMS, SCENARIOS, STEP, aggregate, ratios, report,  # noqa: E402,F401
+                                targets)
 
-SCENARIOS = ("paper-ideal", "practical-nonoise-rf")
-ALGORITHMS = ("gauss-seidel", "jacobi", "predictor-corrector")
 SECTIONS = ("speed", "floor", "bridging", "breakdown", "peers", "sweep", "main_job")
-STEP = 1e-3
 WARM_UP = 0.05                              # s, one untimed flight of each system before the rounds
 SWEEP_SCENARIO = "paper-ideal"
 SWEEP_GRID = {"controller.eps1": [0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3]}
 CALLS_PER_SIMULATED_SECOND = 2000           # bridging: calls timed per call kind and round
 DEFAULT_OUT = REPO_ROOT / "benchmarks" / "results" / "latest.json"
-#: issue 8's targets: (label, path of the measured figure, "min" or "max", target value)
-TARGETS = (
-    ("ideal loop, stepping, Gauss-Seidel [sim s / wall s]",
-     ("speed", "paper-ideal", "gauss-seidel", "stepping", "sim_s_per_wall_s"), "min", 12.0),
-    ("practical chain, stepping, Gauss-Seidel [sim s / wall s]",
-     ("speed", "practical-nonoise-rf", "gauss-seidel", "stepping", "sim_s_per_wall_s"), "min", 8.0),
-    ("ideal loop: physics floor / co-simulation", ("ratios", "paper-ideal gauss-seidel: floor / stepping"),
-     "max", 1.5),
-    ("practical chain: physics floor / co-simulation",
-     ("ratios", "practical-nonoise-rf gauss-seidel: floor / stepping"), "max", 1.5),
-    ("ideal loop: orchestrator / libcosim", ("ratios", "paper-ideal: orchestrator / libcosim"), "min", 3.0),
-    ("ideal loop: orchestrator / ecos", ("ratios", "paper-ideal: orchestrator / ecos"), "min", 3.0),
-    ("practical chain: orchestrator / libcosim", ("ratios", "practical-nonoise-rf: orchestrator / libcosim"),
-     "min", 3.0),
-    ("practical chain: orchestrator / ecos", ("ratios", "practical-nonoise-rf: orchestrator / ecos"), "min", 3.0),
-    ("sweep parallel efficiency on 2 workers", ("ratios", "sweep: parallel efficiency t1 / (2 t2)"), "min", 0.85),
-    ("ideal loop: predictor-corrector / Gauss-Seidel wall per step (issue 9)",
-     ("ratios", "paper-ideal wall per step: predictor-corrector / gauss-seidel"), "max", 2.5),
-    ("main job (300 s flight, figures) [wall s]", ("main_job", "wall_s"), "max", 40.0),
-)
-
 
 class BenchmarkError(RuntimeError):
     """A measurement could not be made (the message says which and why)."""
@@ -159,7 +136,24 @@ def _completed(results, what: str):
 
 
 def stepping(system) -> dict:
-    """One ``orchestrator.master.run``: simulated time and stepping wall time."""
+    """One ``orchestrator.master.run``: simulated time and stepping wall time.
+
+    Parameters
+    ----------
+    system : orchestrator.system.System
+        The system to fly.
+
+    Returns
+    -------
+    dict
+        ``{"simulated_s", "wall_s"}`` (the stepping loop's wall time, metrics'
+        ``stepping_wall_time_s``).
+
+    Raises
+    ------
+    BenchmarkError
+        If the run did not complete.
+    """
     from orchestrator.master import run
 
     m = _completed(run(system), f"{system.name} ({system.experiment.algorithm})").metrics
@@ -167,7 +161,29 @@ def stepping(system) -> dict:
 
 
 def whole_command(scenario: str, algorithm: str, sim_time: float, work: Path) -> dict:
-    """Wall clock of ``python -m orchestrator run`` in a child process."""
+    """Wall clock of ``python -m orchestrator run`` in a child process.
+
+    Parameters
+    ----------
+    scenario : str
+        The scenario name.
+    algorithm : str
+        The master algorithm.
+    sim_time : float
+        The stop time [s].
+    work : pathlib.Path
+        Scratch folder (the run's output folder is made in it and removed).
+
+    Returns
+    -------
+    dict
+        ``{"simulated_s", "wall_s"}``.
+
+    Raises
+    ------
+    BenchmarkError
+        If the command fails.
+    """
     out = Path(tempfile.mkdtemp(prefix="run-", dir=work))
     command = [sys.executable, "-m", "orchestrator", "-q", "run", scenario, "--stop-time", repr(sim_time),
                "--step", repr(STEP), "--algorithm", algorithm, "--no-plot", "--out", str(out)]
@@ -185,7 +201,27 @@ def whole_command(scenario: str, algorithm: str, sim_time: float, work: Path) ->
 
 
 def sweep(workers: int, flight: float, work: Path) -> dict:
-    """Wall time of ``run_sweep`` of SWEEP_SCENARIO over SWEEP_GRID on ``workers`` workers."""
+    """Wall time of ``run_sweep`` of ``SWEEP_SCENARIO`` over ``SWEEP_GRID`` on ``workers`` workers.
+
+    Parameters
+    ----------
+    workers : int
+        Worker processes.
+    flight : float
+        Stop time of each run [s].
+    work : pathlib.Path
+        Scratch folder (the sweep's folder is made in it and removed).
+
+    Returns
+    -------
+    dict
+        ``{"runs", "wall_s"}``.
+
+    Raises
+    ------
+    BenchmarkError
+        If a run did not complete.
+    """
     from orchestrator.sweep import run_sweep
 
     out = Path(tempfile.mkdtemp(prefix=f"sweep{workers}-", dir=work))
@@ -203,8 +239,25 @@ def sweep(workers: int, flight: float, work: Path) -> dict:
 
 
 def main_job(work: Path, stop_time: float | None = None) -> dict:
-    """Wall time of the Quick start's main job (paper-ideal, 300 s, figures), in a child process
-    (``stop_time``: a shorter flight, for the tests)."""
+    """Wall time of the Quick start's main job (paper-ideal, 300 s, figures), in a child process.
+
+    Parameters
+    ----------
+    work : pathlib.Path
+        Scratch folder (the run's output folder is made in it and removed).
+    stop_time : float, optional
+        A shorter flight [s], for the tests (default: the scenario's).
+
+    Returns
+    -------
+    dict
+        ``{"wall_s", "simulated_s", "stepping_wall_s", "figures"}`` (figures: PNG files drawn).
+
+    Raises
+    ------
+    BenchmarkError
+        If the command fails or draws no figures.
+    """
     out = Path(tempfile.mkdtemp(prefix="main-job-", dir=work))
     command = [sys.executable, "-m", "orchestrator", "-q", "run", "paper-ideal", "--out", str(out)]
     if stop_time is not None:
@@ -228,7 +281,25 @@ def main_job(work: Path, stop_time: float | None = None) -> dict:
 # --------------------------------------------------------------------------- plan
 
 def plan(args, work: Path, notes: list[str]) -> list[tuple[tuple, callable]]:
-    """The measurements of one round: ``[(key, function returning a dict of figures)]``."""
+    """The measurements of one round.
+
+    Loads the systems (and runs an untimed warm-up flight of each scenario) and builds the
+    bridging FMUs and SSP archives the chosen sections need.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options (``only``, ``sim_time``, ``sweep_time``, ``skip_peers``).
+    work : pathlib.Path
+        Scratch folder.
+    notes : list of str
+        Appended to: why a section or tool is skipped.
+
+    Returns
+    -------
+    list of tuple
+        ``[(key, function returning a dict of figures)]``.
+    """
     tasks: list[tuple[tuple, callable]] = []
     sections = set(args.only or SECTIONS)
     S = args.sim_time
@@ -279,7 +350,27 @@ def plan(args, work: Path, notes: list[str]) -> list[tuple[tuple, callable]]:
 
 
 def measure_all(tasks, repeats: int, progress) -> dict[tuple, list[dict]]:
-    """Run every task ``repeats`` times, round by round, alternating the order; ``{key: [figures]}``."""
+    """Run every task ``repeats`` times, round by round, alternating the order.
+
+    Parameters
+    ----------
+    tasks : list of tuple
+        ``[(key, function)]`` of ``plan``.
+    repeats : int
+        Rounds.
+    progress : tqdm.tqdm
+        Advanced by one per measurement.
+
+    Returns
+    -------
+    dict of tuple to list of dict
+        ``{key: [figures of each round]}``.
+
+    Raises
+    ------
+    BenchmarkError
+        If a measurement fails (naming it).
+    """
     samples: dict[tuple, list[dict]] = {key: [] for key, _ in tasks}
     for r in range(repeats):
         for key, function in (tasks if r % 2 == 0 else list(reversed(tasks))):
@@ -294,212 +385,24 @@ def measure_all(tasks, repeats: int, progress) -> dict[tuple, list[dict]]:
     return samples
 
 
-# --------------------------------------------------------------------------- aggregation
-
-def _median(values: list[float]) -> float:
-    return float(statistics.median(values))
-
-
-def _speed(figures: list[dict], step: float = STEP) -> dict:
-    speeds = [f["simulated_s"] / f["wall_s"] for f in figures]
-    median = _median(speeds)
-    return {"sim_s_per_wall_s": median, "us_per_master_step": 1e6 * step / median,
-            "simulated_s": figures[0]["simulated_s"], "samples_sim_s_per_wall_s": speeds}
-
-
-def _median_tree(figures: list[dict]) -> dict:
-    """Median, field by field, of dicts of numbers (nested dicts alike); other values from the first."""
-    first = figures[0]
-    out = {}
-    for key, value in first.items():
-        if isinstance(value, dict):
-            out[key] = _median_tree([f[key] for f in figures])
-        elif isinstance(value, (int, float)) and not isinstance(value, bool):
-            out[key] = _median([f[key] for f in figures])
-        else:
-            out[key] = value
-    return out
-
-
-def aggregate(samples: dict[tuple, list[dict]]) -> dict:
-    """The result sections from the samples (medians)."""
-    out: dict = {}
-    for key, figures in samples.items():
-        section = key[0]
-        if section in ("speed", "peers"):
-            value = _speed(figures)
-        elif section == "physics_floor":
-            value = _speed(figures)
-            steps = round(figures[0]["simulated_s"] / STEP)
-            value["blocks_us_per_master_step"] = {
-                name: 1e6 * _median([f["blocks"][name] for f in figures]) / steps for name in figures[0]["blocks"]}
-        elif section == "bridging_floor":
-            value = _median_tree(figures)
-        elif section == "breakdown":
-            value = _median_tree(figures)
-            steps = value["master_steps"]
-            for entry in value["instances"].values():
-                entry["us_per_master_step"] = 1e6 * (entry["set_s"] + entry["do_step_s"] + entry["get_s"]) / steps
-            value["master_us_per_master_step"] = 1e6 * value["master_s"] / steps
-            value["total_us_per_master_step"] = 1e6 * value["total_s"] / steps
-        elif section == "sweep":
-            walls = [f["wall_s"] for f in figures]
-            value = {"wall_s": _median(walls), "runs": figures[0]["runs"], "samples_wall_s": walls}
-        else:
-            value = _median_tree(figures)
-        node = out
-        for part in key[:-1]:
-            node = node.setdefault(part, {})
-        node[key[-1]] = value
-    return out
-
-
-def lookup(results: dict, path) -> float:
-    """The number at ``path`` (a tuple of keys, or a ratio's name under "ratios")."""
-    if path[0] == "ratios":
-        return next(r["value"] for r in results["ratios"] if r["name"] == path[1])
-    node = results
-    for part in path:
-        node = node[part]
-    return node
-
-
-def ratios(results: dict) -> list[dict]:
-    """Every ratio between figures present in ``results``: name, value, numerator, denominator, scale."""
-    found = []
-
-    def add(name, numerator, denominator, scale=1.0):
-        try:
-            a, b = lookup(results, numerator), lookup(results, denominator)
-        except (KeyError, StopIteration, TypeError):
-            return
-        found.append({"name": name, "value": scale * a / b, "numerator": list(numerator),
-                      "denominator": list(denominator), "scale": scale})
-
-    for s in SCENARIOS:
-        for a in ALGORITHMS:
-            add(f"{s} {a}: floor / stepping", ("physics_floor", s, "sim_s_per_wall_s"),
-                ("speed", s, a, "stepping", "sim_s_per_wall_s"))
-        for a in ALGORITHMS:
-            add(f"{s} {a}: whole command / stepping", ("speed", s, a, "whole_command", "sim_s_per_wall_s"),
-                ("speed", s, a, "stepping", "sim_s_per_wall_s"))
-        add(f"{s} stepping: jacobi / gauss-seidel", ("speed", s, "jacobi", "stepping", "sim_s_per_wall_s"),
-            ("speed", s, "gauss-seidel", "stepping", "sim_s_per_wall_s"))
-        add(f"{s} wall per step: predictor-corrector / gauss-seidel",
-            ("speed", s, "gauss-seidel", "stepping", "sim_s_per_wall_s"),
-            ("speed", s, "predictor-corrector", "stepping", "sim_s_per_wall_s"))
-        for tool in peers.TOOLS:
-            add(f"{s}: orchestrator / {tool}", ("speed", s, "jacobi", "stepping", "sim_s_per_wall_s"),
-                ("peers", s, tool, "sim_s_per_wall_s"))
-        add(f"{s}: master's share of the stepping", ("breakdown", s, "master_s"), ("breakdown", s, "total_s"))
-    add("bridging: doStep, quadfmu / pythonfmu", ("bridging_floor", "quadfmu", "do_step_us"),
-        ("bridging_floor", "pythonfmu", "do_step_us"))
-    add("sweep: parallel efficiency t1 / (2 t2)", ("sweep", "workers_1", "wall_s"),
-        ("sweep", "workers_2", "wall_s"), 0.5)
-    return found
-
-
-def targets(results: dict) -> list[dict]:
-    out = []
-    for label, path, sense, target in TARGETS:
-        try:
-            value = lookup(results, path)
-        except (KeyError, StopIteration, TypeError):
-            continue
-        met = value >= target if sense == "min" else value <= target
-        out.append({"figure": label, "target": f"{'>=' if sense == 'min' else '<='} {target:g}",
-                    "measured": value, "met": bool(met)})
-    return out
-
-
-# --------------------------------------------------------------------------- report
-
-def _fmt(value: float) -> str:
-    return f"{value:.4g}"
-
-
-def report(results: dict) -> str:
-    """The printed table."""
-    lines = []
-    m = results["machine"]
-    st = results["settings"]
-    lines.append(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, fmpy {m['fmpy']}, "
-                 f"pythonfmu {m['pythonfmu']}, {m['date']}, load {m['load_average_1min']}, commit {m['commit']}")
-    lines.append(f"settings: {st['sim_time_s']:g} s flights at a {st['step_s']:g} s step, sweep flights "
-                 f"{st['sweep_flight_s']:g} s, median of {st['repeats']} interleaved round(s)")
-    if "speed" in results or "physics_floor" in results:
-        lines += ["", "simulated s per wall s (us per master step)",
-                  f"  {'system':<22}{'algorithm':<21}{'stepping':>20}{'whole command':>22}"]
-        for s in SCENARIOS:
-            for a in ALGORITHMS:
-                row = results.get("speed", {}).get(s, {}).get(a)
-                if not row:
-                    continue
-                cells = []
-                for kind in ("stepping", "whole_command"):
-                    f = row.get(kind)
-                    cells.append(f"{_fmt(f['sim_s_per_wall_s'])} ({f['us_per_master_step']:.0f} us)" if f else "-")
-                lines.append(f"  {s:<22}{a:<21}{cells[0]:>20}{cells[1]:>22}")
-            f = results.get("physics_floor", {}).get(s)
-            if f:
-                cell = f"{_fmt(f['sim_s_per_wall_s'])} ({f['us_per_master_step']:.0f} us)"
-                lines.append(f"  {s:<22}{'physics floor':<14}{cell:>20}")
-    if "bridging_floor" in results:
-        lines += ["", "bridging floor, us per call (master's ctypes call path, minimal FMU)",
-                  f"  {'FMU':<12}{'doStep':>9}" + "".join(f"{'set(' + n + ')':>10}" for n in map(str, bridging.COUNTS))
-                  + "".join(f"{'get(' + n + ')':>10}" for n in map(str, bridging.COUNTS)) + f"{'master step':>13}"]
-        for kind, f in results["bridging_floor"].items():
-            lines.append(f"  {kind:<12}{f['do_step_us']:>9.2f}"
-                         + "".join(f"{f['set_real_us'][str(n)]:>10.2f}" for n in bridging.COUNTS)
-                         + "".join(f"{f['get_real_us'][str(n)]:>10.2f}" for n in bridging.COUNTS)
-                         + f"{f['master_step_us']:>13.2f}")
-    for s, b in results.get("breakdown", {}).items():
-        floor_blocks = results.get("physics_floor", {}).get(s, {}).get("blocks_us_per_master_step", {})
-        lines += ["", f"breakdown {s}, Gauss-Seidel, us per master step ({b['source']}; "
-                      "floor: the same block in the physics floor)",
-                  f"  {'instance':<14}{'set':>9}{'doStep':>9}{'get':>9}{'total':>9}{'share':>8}{'floor':>9}"]
-        steps, total = b["master_steps"], b["total_s"]
-        for name, e in b["instances"].items():
-            in_floor = f"{floor_blocks[name]:>9.1f}" if name in floor_blocks else ""
-            lines.append(f"  {name:<14}{1e6 * e['set_s'] / steps:>9.1f}{1e6 * e['do_step_s'] / steps:>9.1f}"
-                         f"{1e6 * e['get_s'] / steps:>9.1f}{e['us_per_master_step']:>9.1f}"
-                         f"{100 * e['us_per_master_step'] * 1e-6 * steps / total:>7.1f}%{in_floor}")
-        lines.append(f"  {'master':<14}{'':>27}{b['master_us_per_master_step']:>9.1f}"
-                     f"{100 * b['master_s'] / total:>7.1f}%")
-        lines.append(f"  {'total':<14}{'':>27}{b['total_us_per_master_step']:>9.1f}")
-    if "peers" in results:
-        lines += ["", "peers stepping the exported SSP alone, simulated s per wall s"]
-        for s, tools in results["peers"].items():
-            for tool, f in tools.items():
-                lines.append(f"  {s:<22}{tool:<14}{_fmt(f['sim_s_per_wall_s']):>10}")
-    if "sweep" in results:
-        sw = results["sweep"]
-        lines += ["", f"sweep of {sw['workers_1']['runs']} runs of {sw['flight_s']:g} s, wall s"]
-        for w in (1, 2):
-            lines.append(f"  {w} worker(s){_fmt(sw[f'workers_{w}']['wall_s']):>14}")
-    if "main_job" in results:
-        mj = results["main_job"]
-        lines += ["", f"main job (python -m orchestrator run paper-ideal, {mj['simulated_s']:g} s, "
-                      f"{mj['figures']:g} figures): "
-                      f"{_fmt(mj['wall_s'])} s wall, {_fmt(mj['stepping_wall_s'])} s stepping"]
-    if results["ratios"]:
-        lines += ["", "ratios (of the medians above)"]
-        width = max(len(r["name"]) for r in results["ratios"]) + 2
-        for r in results["ratios"]:
-            lines.append(f"  {r['name']:<{width}}{_fmt(r['value']):>10}")
-    if results["targets"]:
-        lines += ["", "issue 8 targets"]
-        width = max(len(t["figure"]) for t in results["targets"]) + 2
-        for t in results["targets"]:
-            lines.append(f"  {t['figure']:<{width}}{t['target']:>9}{_fmt(t['measured']):>10}  "
-                         f"{'met' if t['met'] else 'not met'}")
-    if results["notes"]:
-        lines += ["", "notes"] + [f"  {n}" for n in results["notes"]]
-    return "\n".join(lines)
-
+# --------------------------------------------------------------------------- output
+# (the aggregation, the ratios, the targets and the printed table: benchmarks/summary.py)
 
 def write_json(results: dict, path: Path) -> None:
-    """Write ``results`` to ``path`` atomically (a temporary file renamed over it)."""
+    """Write ``results`` to ``path`` atomically (a temporary file renamed over it).
+
+    Parameters
+    ----------
+    results : dict
+        The results.
+    path : pathlib.Path
+        The JSON file; its folder is created.
+
+    Raises
+    ------
+    ValueError
+        For a non-finite figure (before anything is written).
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(results, indent=1, allow_nan=False) + "\n"     # raises before anything is written
     tmp = path.with_name(path.name + ".tmp")
@@ -530,6 +433,12 @@ def _count(text: str) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
+    """The command line of ``python benchmarks/run.py``.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
     p = argparse.ArgumentParser(
         prog="python benchmarks/run.py",
         description="Benchmark the co-simulation (issue 8): speed of the ideal and practical systems "
@@ -554,6 +463,18 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark: build the FMUs if needed, measure, print the table, write the JSON file.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The options (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0, 1 for an error (one line on stderr), 130 when interrupted.
+    """
     args = parser().parse_args(argv)
     if args.main_job and args.quick:
         parser().error("--main-job cannot be combined with --quick (the main job is the full 300 s flight)")
