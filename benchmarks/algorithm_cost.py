@@ -30,7 +30,23 @@ VARIANTS = {
 
 
 def measure(scenario: str, sim_time: float, repeats: int) -> dict:
-    """``{variant: {"wall_s": median, "samples": [...], "us_per_step": ..., "ratio_to_gauss_seidel": ...}}``."""
+    """Fly ``scenario`` with every variant of ``VARIANTS``, ``repeats`` interleaved rounds.
+
+    Parameters
+    ----------
+    scenario : str
+        A scenario name or path.
+    sim_time : float
+        The stop time of each flight [s].
+    repeats : int
+        Rounds (the order is reversed every other round).
+
+    Returns
+    -------
+    dict
+        ``{variant: {"wall_s": median stepping wall time, "samples": [...], "master_steps": ...,
+        "us_per_step": ..., "ratio_to_gauss_seidel": ...}}``.
+    """
     from orchestrator.master import run
     from orchestrator.system import load_system
 
@@ -55,6 +71,18 @@ def measure(scenario: str, sim_time: float, repeats: int) -> dict:
 
 
 def main(argv=None) -> int:
+    """The command line: measure, print the table, optionally write the JSON file.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0, or 2 for a bad scenario (one line on stderr).
+    """
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("scenario", nargs="?", default="paper-ideal", help="scenario (default paper-ideal)")
     parser.add_argument("--sim-time", type=float, default=5.0, help="simulated seconds per flight (default 5)")

@@ -50,8 +50,27 @@ def master_has_profile() -> bool:
 
 
 def measure(system) -> dict:
-    """The breakdown of one run of ``system``: ``{"source", "instances", "master_s", "total_s",
-    "master_steps"[, "note"]}``; times in s."""
+    """The breakdown of one run of ``system``; times in s.
+
+    From the master's own profile where it has one, else from ctypes timers or cProfile (module
+    docstring).
+
+    Parameters
+    ----------
+    system : orchestrator.system.System
+        The system to fly (Gauss-Seidel in the benchmark).
+
+    Returns
+    -------
+    dict
+        ``{"source", "instances", "master_s", "total_s", "master_steps"[, "note"]}``; per
+        instance ``{"set_s", "do_step_s", "get_s", "calls"}``.
+
+    Raises
+    ------
+    RuntimeError
+        If the run did not complete.
+    """
     from orchestrator import master
 
     if master_has_profile():

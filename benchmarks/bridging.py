@@ -37,7 +37,24 @@ KINDS = ("pythonfmu", "quadfmu")
 
 
 def build(out: Path) -> dict[str, Path]:
-    """Build both benchmark FMUs into ``out``; return ``{kind: .fmu path}``."""
+    """Build both benchmark FMUs into ``out``, each in a child process.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The folder (created).
+
+    Returns
+    -------
+    dict of str to pathlib.Path
+        ``{kind: .fmu path}`` for ``"pythonfmu"`` (BenchEcho, plain pythonfmu) and ``"quadfmu"``
+        (BenchBlock, on this project's base class).
+
+    Raises
+    ------
+    RuntimeError
+        If a build fails.
+    """
     out.mkdir(parents=True, exist_ok=True)
     # Both builds in child processes: once this process has run a pythonfmu FMU, ``import pythonfmu``
     # here may be the FMU's embedded copy (its resources/ were put on sys.path by pythonfmu's
@@ -57,7 +74,23 @@ def build(out: Path) -> dict[str, Path]:
 
 
 def system_of(fmu: Path, sim_time: float, step: float = 1e-3):
-    """A validated one-instance System of ``fmu`` (instance ``echo``, nothing connected)."""
+    """A validated one-instance System of ``fmu`` (instance ``echo``, nothing connected).
+
+    Writes the scenario next to the FMU (``<fmu>.toml``).
+
+    Parameters
+    ----------
+    fmu : pathlib.Path
+        The FMU.
+    sim_time : float
+        The stop time [s].
+    step : float, optional
+        The master step [s] (default 1 ms).
+
+    Returns
+    -------
+    orchestrator.system.System
+    """
     from orchestrator.system import load_system
 
     scenario = fmu.with_suffix(".toml")
@@ -87,7 +120,28 @@ def _per_call(function, args: tuple, n_calls: int) -> float:
 
 
 def measure(fmu: Path, n_calls: int, sim_time: float) -> dict:
-    """Per-call costs in µs (doStep, setReal(n), getReal(n)) and µs per master step of ``fmu``."""
+    """Per-call costs in µs (doStep, setReal(n), getReal(n)) and µs per master step of ``fmu``.
+
+    Parameters
+    ----------
+    fmu : pathlib.Path
+        One of the FMUs of ``build``.
+    n_calls : int
+        Calls timed per call kind (and n).
+    sim_time : float
+        The stop time of the master run timed [s].
+
+    Returns
+    -------
+    dict
+        ``{"do_step_us", "set_real_us": {n: µs}, "get_real_us": {n: µs}, "master_step_us",
+        "master_step_calls"}`` for n in ``COUNTS``.
+
+    Raises
+    ------
+    RuntimeError
+        If an FMI call returns a non-zero status.
+    """
     from orchestrator.master import Master
 
     system = system_of(fmu, sim_time)

@@ -52,7 +52,25 @@ _classes: dict[Path, type] = {}
 
 
 def block_class(model_identifier: str) -> type:
-    """The block class of the FMU script that builds ``model_identifier`` (e.g. ``"Controller"``)."""
+    """The block class of the FMU script that builds ``model_identifier``.
+
+    The script (``build_fmus.FMU_NAMES``) is imported once, as a module of its own.
+
+    Parameters
+    ----------
+    model_identifier : str
+        The FMU's model identifier, e.g. ``"Controller"``.
+
+    Returns
+    -------
+    type
+        The class of that name in the script.
+
+    Raises
+    ------
+    ValueError
+        If no FMU script builds it, or the script has no class of that name.
+    """
     _importable()
     import build_fmus
 
@@ -72,10 +90,28 @@ def block_class(model_identifier: str) -> type:
 
 
 class PlainLoop:
-    """The blocks of ``system`` (a validated ``orchestrator`` System), initialized, ready to ``run``.
+    """The blocks of ``system``, initialized, ready to ``run``: the physics floor.
 
-    Attributes: blocks ``{instance: block object}``, step_order (instance names), t (s, the
-    current communication point).
+    Each instance's block class is instantiated in this process, given its start values and
+    parameters, initialized, and stepped in the master's Gauss-Seidel order (with its
+    propagation order and step multipliers), without FMI.
+
+    Parameters
+    ----------
+    system : orchestrator.system.System
+        A validated system of the project's FMUs.
+
+    Attributes
+    ----------
+    blocks : dict
+        ``{instance: block object}``.
+    step_order : list of str
+        The instances in stepping order.
+
+    Raises
+    ------
+    RuntimeError
+        If a block's initialization fails.
     """
 
     def __init__(self, system):
@@ -127,10 +163,22 @@ class PlainLoop:
 
     @property
     def t(self) -> float:
+        """The current communication point [s]."""
         return self.t0 + self.k * self.h
 
     def run(self, n_steps: int) -> float:
-        """Advance ``n_steps`` master steps; return the wall time taken (s)."""
+        """Advance ``n_steps`` master steps.
+
+        Parameters
+        ----------
+        n_steps : int
+            Master steps.
+
+        Returns
+        -------
+        float
+            The wall time taken [s].
+        """
         plan = [self._plan[name] for name in self.step_order]
         t0, h, k = self.t0, self.h, self.k
         propagate = self._propagate if self._propagate_each_step else None
@@ -159,8 +207,20 @@ class PlainLoop:
         return wall
 
     def run_timed(self, n_steps: int) -> dict[str, float]:
-        """As ``run``, with every block's calls timed: ``{instance: wall s in its step and
-        compute_outputs}`` (the timers add a little to each; for the shares, not the total)."""
+        """As ``run``, with every block's calls timed.
+
+        The timers add a little to each block; the figures are for the shares, not the total.
+
+        Parameters
+        ----------
+        n_steps : int
+            Master steps.
+
+        Returns
+        -------
+        dict of str to float
+            ``{instance: wall time [s] in its step and compute_outputs}``.
+        """
         plan = [(name, *self._plan[name]) for name in self.step_order]
         spent = dict.fromkeys(self.blocks, 0.0)
         clock, t0, h = _time.perf_counter, self.t0, self.h
@@ -188,14 +248,36 @@ class PlainLoop:
         return spent
 
     def value(self, column: str) -> float:
-        """The current value of ``<instance>.<variable>``."""
+        """The current value of an output.
+
+        Parameters
+        ----------
+        column : str
+            ``"<instance>.<variable>"``.
+
+        Returns
+        -------
+        float
+        """
         instance, variable = column.split(".", 1)
         return self.blocks[instance].__dict__[variable]
 
 
 def measure(system, sim_time: float) -> dict:
-    """The plain loop over ``sim_time`` s (after setup): ``{"simulated_s", "wall_s", "blocks":
-    {instance: s}}``, the blocks' times from a second, instrumented flight of the same length."""
+    """The plain loop over ``sim_time`` (after setup), and the blocks' times from a second, instrumented flight of the same length.
+
+    Parameters
+    ----------
+    system : orchestrator.system.System
+        A validated system of the project's FMUs.
+    sim_time : float
+        Simulated time [s] (rounded to whole master steps, at least one).
+
+    Returns
+    -------
+    dict
+        ``{"simulated_s", "wall_s", "blocks": {instance: s}}``.
+    """
     loop = PlainLoop(system)
     n = max(1, round(sim_time / loop.h))
     wall = loop.run(n)

@@ -31,7 +31,18 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def available(tool: str) -> str | None:
-    """None if ``tool`` can be imported here, else the reason it cannot."""
+    """Whether ``tool`` can be imported here.
+
+    Parameters
+    ----------
+    tool : str
+        ``"libcosim"`` or ``"ecos"`` (``TOOLS``).
+
+    Returns
+    -------
+    str or None
+        None if it can, else the reason it cannot.
+    """
     try:
         if tool == "libcosim":
             import libcosimpy.CosimExecution  # noqa: F401
@@ -45,7 +56,27 @@ def available(tool: str) -> str | None:
 
 
 def export(scenario: str, out: Path, step: float = 1e-3) -> Path:
-    """``python -m orchestrator export-ssp scenario out --step step``; return ``out``."""
+    """Export ``scenario`` as an SSP archive: ``python -m orchestrator export-ssp scenario out --step step``.
+
+    Parameters
+    ----------
+    scenario : str
+        The scenario name.
+    out : pathlib.Path
+        The .ssp file to write.
+    step : float, optional
+        The master step of the export [s] (default 1 ms).
+
+    Returns
+    -------
+    pathlib.Path
+        ``out``.
+
+    Raises
+    ------
+    RuntimeError
+        If the export fails.
+    """
     done = subprocess.run([sys.executable, "-m", "orchestrator", "-q", "export-ssp", scenario, str(out),
                            "--step", repr(step)], capture_output=True, text=True, cwd=REPO_ROOT)
     if done.returncode != 0 or not out.is_file():
@@ -54,7 +85,29 @@ def export(scenario: str, out: Path, step: float = 1e-3) -> Path:
 
 
 def measure(tool: str, archive: Path, sim_time: float, step: float = 1e-3) -> dict:
-    """Run ``tool`` on ``archive`` in a child process; ``{"simulated_s", "wall_s"}`` of its timed stepping."""
+    """Run ``tool`` on ``archive`` in a child process and time its stepping.
+
+    Parameters
+    ----------
+    tool : str
+        ``"libcosim"`` or ``"ecos"``.
+    archive : pathlib.Path
+        The SSP archive (``export``).
+    sim_time : float
+        Simulated time [s].
+    step : float, optional
+        The master step [s] (default 1 ms).
+
+    Returns
+    -------
+    dict
+        ``{"simulated_s", "wall_s"}`` of its timed stepping.
+
+    Raises
+    ------
+    RuntimeError
+        If the tool gives no result or reports an error.
+    """
     done = subprocess.run([sys.executable, "-m", "benchmarks.peers", tool, str(archive), repr(sim_time), repr(step)],
                           capture_output=True, text=True, cwd=REPO_ROOT)
     lines = [line for line in done.stdout.splitlines() if line.startswith("{")]

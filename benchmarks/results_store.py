@@ -36,6 +36,20 @@ from orchestrator.store import PARQUET_OPTIONS, read_results, results_table, wri
 
 
 def best_of(repeat: int, function) -> float:
+    """The shortest wall time of ``repeat`` calls of ``function``.
+
+    Parameters
+    ----------
+    repeat : int
+        Calls (>= 1).
+    function : callable
+        Called without arguments.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
     times = []
     for _ in range(repeat):
         start = time.perf_counter()
@@ -45,7 +59,13 @@ def best_of(repeat: int, function) -> float:
 
 
 def variants():
-    """(name, file suffix, write(table, path), read(path) -> DataFrame)."""
+    """The columnar formats compared.
+
+    Yields
+    ------
+    tuple
+        ``(name, file suffix, write(table, path), read(path) -> pandas.DataFrame)``.
+    """
     def parquet(**options):
         return (lambda table, path: pq.write_table(table, path, **options),
                 lambda path: pd.read_parquet(path))
@@ -66,6 +86,18 @@ def variants():
 
 
 def main(argv=None) -> int:
+    """The command line: measure every format, print the table and the ratios.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0.
+    """
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--run", type=Path, help="an existing run folder (default: run paper-ideal, 300 s)")
     parser.add_argument("--repeat", type=int, default=5, help="tries per measurement (best is kept)")

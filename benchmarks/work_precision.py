@@ -42,7 +42,18 @@ QUICK_CASES = ("paper-ideal", "helix-0.7-1.5")
 
 
 def methods(quick: bool) -> list[tuple[str, dict]]:
-    """(label, load_system settings) of every method tried."""
+    """The methods tried: fixed steps of each algorithm, and tolerances of step-size control.
+
+    Parameters
+    ----------
+    quick : bool
+        Fewer steps and tolerances.
+
+    Returns
+    -------
+    list of tuple
+        ``(label, load_system settings)`` of every method.
+    """
     gs_steps = (2e-3, 1e-3, 5e-4) if quick else (2e-3, 1e-3, 5e-4, 2.5e-4)
     pc_steps = (4e-3, 2e-3, 1e-3) if quick else (4e-3, 2e-3, 1e-3, 5e-4)
     tolerances = (1e-5, 1e-7) if quick else (1e-5, 1e-6, 1e-7, 1e-8)
@@ -66,6 +77,35 @@ def _positions(results) -> np.ndarray:
 
 
 def measure(case: str, parameters: dict, stop_time: float, repeats: int, quick: bool, bar) -> list[dict]:
+    """Fly one case with every method and score each against the monolithic reference.
+
+    Parameters
+    ----------
+    case : str
+        The case's name (a key of ``CASES``).
+    parameters : dict
+        Its parameter values (``paper-ideal`` with these set).
+    stop_time : float
+        The flight [s].
+    repeats : int
+        Runs per method; the median wall time counts.
+    quick : bool
+        The quick set of ``methods``.
+    bar : tqdm.tqdm
+        Advanced by one per method.
+
+    Returns
+    -------
+    list of dict
+        Per method: ``case``, ``method``, its step or tolerance, and ``error_m`` (max ||p - p_ref||
+        over the recorded instants), ``wall_s`` and ``master_steps``; a method whose run failed
+        has None figures and a ``note``.
+
+    Raises
+    ------
+    RuntimeError
+        If a run's recording instants differ from the reference's.
+    """
     from orchestrator.master import SimulationError, run
     from orchestrator.reference import run_reference
     from orchestrator.system import load_system
@@ -102,9 +142,22 @@ def measure(case: str, parameters: dict, stop_time: float, repeats: int, quick: 
 
 
 def equal_accuracy_gains(rows: list[dict]) -> dict:
-    """Per case and second-order method: Gauss-Seidel's wall time at that method's error (log-log
-    interpolation on Gauss-Seidel's points, extrapolated with their least-squares line) divided by
-    the method's own wall time."""
+    """The wall-time gain of each second-order method over Gauss-Seidel at equal accuracy.
+
+    Per case and method: Gauss-Seidel's wall time at that method's error (log-log interpolation on
+    Gauss-Seidel's points, extrapolated with their least-squares line) divided by the method's own
+    wall time. A case with fewer than two Gauss-Seidel points is left out.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The rows of ``measure``.
+
+    Returns
+    -------
+    dict
+        ``{"<case> | <method> | <step or tol>": {"error_m", "wall_s", "gauss_seidel_wall_s", "gain"}}``.
+    """
     gains = {}
     for case in sorted({r["case"] for r in rows}):
         gs = [(r["error_m"], r["wall_s"]) for r in rows if r["case"] == case and r["method"] == "gauss-seidel"
@@ -125,6 +178,15 @@ def equal_accuracy_gains(rows: list[dict]) -> dict:
 
 
 def figure(rows: list[dict], path: Path) -> None:
+    """Draw the log-log work-precision figure, one panel per case, into ``path`` (atomically).
+
+    Parameters
+    ----------
+    rows : list of dict
+        The rows of ``measure``.
+    path : pathlib.Path
+        The PNG file.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -158,6 +220,18 @@ def figure(rows: list[dict], path: Path) -> None:
 
 
 def main(argv=None) -> int:
+    """The command line: run the study, print the tables and gains, write the JSON file and the figure.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0.
+    """
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="2 cases, 3 s flights, fewer steps and tolerances")

@@ -26,7 +26,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def relaxed_quadmodel():
-    """Import a copy of fmus/quadmodel whose Controller does not stop at mu1 <= 0 or at the tilt limit."""
+    """Import a copy of fmus/quadmodel whose Controller does not stop at mu1 <= 0 or at the tilt limit.
+
+    Returns
+    -------
+    tuple
+        ``(Controller, Plant, trajectory module)`` of the copy.
+    """
     folder = Path(tempfile.mkdtemp(prefix="relaxed-quadmodel-"))
     shutil.copytree(ROOT / "fmus" / "quadmodel", folder / "quadmodel_relaxed")
     path = folder / "quadmodel_relaxed" / "controller.py"
@@ -46,7 +52,33 @@ Controller, Plant, traj = relaxed_quadmodel()
 
 MG4 = 0.141 * 9.80665 / 4
 def run(kind, seed, f_start, on_traj, noise=(0.01, 1.0, 0.05, 5.0), T=20.0, h=1e-3):
-    """(first time mu1 <= 0 or None, divergence time or None) of one flight [s]."""
+    """One monolithic flight of the practical loop with the relaxed controller.
+
+    Parameters
+    ----------
+    kind : int
+        The trajectory: 1 Rabinovich-Fabrikant, 2 helix.
+    seed : int
+        Seed of the sensor noise (numpy ``default_rng``).
+    f_start : float
+        The actuator's initial output [N].
+    on_traj : bool
+        Start on the trajectory (p_d(0), p_d'(0)) instead of at rest at the origin.
+    noise : tuple of float, optional
+        Noise amplitudes of position [m], velocity [m/s], angles [rad] and body rates [rad/s]
+        (default: the values printed in the paper).
+    T : float, optional
+        The flight [s] (default 20).
+    h : float, optional
+        The RK4 step [s] (default 1 ms).
+
+    Returns
+    -------
+    t_mu : float or None
+        The first time mu1 <= 0 [s], or None.
+    t_diverged : float or None
+        The divergence time [s] (tilt beyond 1.5 rad, a non-finite value or a failed evaluation), or None.
+    """
     law, plant = Controller(), Plant()
     rng = np.random.default_rng(seed)
     amp = np.repeat(noise, 3)

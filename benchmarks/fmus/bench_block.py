@@ -11,7 +11,13 @@ N_VALUES = 30
 
 
 class BenchBlock(QuadFmuSlave):
-    """u1..u30 in, y1..y30 out (never changed), no direct feedthrough, step a no-op."""
+    """u1..u30 in, y1..y30 out (never changed), no direct feedthrough, step a no-op.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed on to ``QuadFmuSlave`` (the FMU wrapper's ``instance_name``, ...).
+    """
 
     author = "quadrotor-fmi benchmarks"
     description = "minimal QuadFmuSlave block for the bridging floor"
@@ -25,4 +31,13 @@ class BenchBlock(QuadFmuSlave):
             self.real(f"y{i}", "output", "", f"output {i}", float(i))
 
     def step(self, t, h):
+        """Do nothing: the benchmark times the base class's work around the hook.
+
+        Parameters
+        ----------
+        t : float
+            The communication point [s].
+        h : float
+            The step [s].
+        """
         pass

@@ -10,7 +10,13 @@ N_VALUES = 30
 
 
 class BenchEcho(Fmi2Slave):
-    """u1..u30 in, y1..y30 out (never changed), do_step a no-op."""
+    """u1..u30 in, y1..y30 out (never changed), do_step a no-op.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed on to pythonfmu's ``Fmi2Slave`` (``instance_name``, ...).
+    """
 
     author = "quadrotor-fmi benchmarks"
     description = "minimal pythonfmu FMU for the bridging floor"
@@ -25,4 +31,18 @@ class BenchEcho(Fmi2Slave):
             self.register_variable(Real(f"y{i}", causality=Fmi2Causality.output))
 
     def do_step(self, current_time, step_size):
+        """Do nothing; the step succeeds.
+
+        Parameters
+        ----------
+        current_time : float
+            The communication point [s].
+        step_size : float
+            The step [s].
+
+        Returns
+        -------
+        bool
+            True (fmi2OK).
+        """
         return True
