@@ -13,7 +13,13 @@ _INPUT_NAMES = tuple(name + "_in" for name in FORCE_NAMES)
 
 
 class ActuatorLag(QuadFmuSlave):
-    """Four independent first-order lags a/(s+a)."""
+    """Four independent first-order lags a/(s+a).
+
+    Parameters
+    ----------
+    **kwargs
+        Passed on to ``QuadFmuSlave`` (the FMU wrapper's ``instance_name``, ...).
+    """
 
     author = "quadrotor-fmi"
     description = ("Actuator dynamics of Gonzalez-Vazquez & Moreno-Valenzuela (2013), Section 6, Fig. 8: "
@@ -32,16 +38,33 @@ class ActuatorLag(QuadFmuSlave):
         self._forces = [0.0] * 4
 
     def apply_parameters(self):
+        """Check a and f_start (quadmodel.disturbances.check_lag).
+
+        Raises
+        ------
+        ParameterError
+            Naming the parameter that is out of range.
+        """
         try:
             check_lag(self.a, self.f_start)
         except ValueError as error:
             raise self.parameter_error(str(error)) from None
 
     def initialize(self):
+        """Start every rotor's output at f_start."""
         self._forces = [self.f_start] * 4
         self._publish()
 
     def step(self, t, h):
+        """Advance the four lags over the step with the inputs held (exact solution).
+
+        Parameters
+        ----------
+        t : float
+            The communication point [s].
+        h : float
+            The communication step [s].
+        """
         d = self.__dict__
         self._forces = lag_step(self._forces, [d[name] for name in _INPUT_NAMES], self.a, h)
         self._publish()

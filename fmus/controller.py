@@ -22,7 +22,13 @@ _DESIRED = itemgetter(*DESIRED_NAMES)
 
 
 class Controller(QuadFmuSlave):
-    """Motion controller via singular perturbations, eqs. (16)-(40)."""
+    """Motion controller via singular perturbations, eqs. (16)-(40).
+
+    Parameters
+    ----------
+    **kwargs
+        Passed on to ``QuadFmuSlave`` (the FMU wrapper's ``instance_name``, ...).
+    """
 
     author = "quadrotor-fmi"
     description = ("Singular-perturbation motion controller of Gonzalez-Vazquez & Moreno-Valenzuela (2013), "
@@ -46,12 +52,20 @@ class Controller(QuadFmuSlave):
         self._states = [0.0] * 9
 
     def apply_parameters(self):
+        """Derive the gains from the parameters (quadmodel.controller.Controller.set_parameters).
+
+        Raises
+        ------
+        ParameterError
+            Naming the parameter that is out of range.
+        """
         try:
             self._law.set_parameters({name: getattr(self, name) for name in CONTROLLER})
         except ValueError as error:
             raise self.parameter_error(str(error)) from None
 
     def initialize(self):
+        """Start the 9 controller states at zero."""
         self._states = [0.0] * 9
 
     def _inputs(self):
@@ -59,11 +73,21 @@ class Controller(QuadFmuSlave):
         return _MEASURED(d), _DESIRED(d)
 
     def compute_outputs(self):
+        """Rotor forces and diagnostics from the current states and inputs (one evaluation of the law)."""
         measured, desired = self._inputs()
         forces, _, diagnostics = self._law.evaluate(self._states, measured, desired, True, self.time)
         self.__dict__.update(zip(_OUTPUT_NAMES, forces + diagnostics))
 
     def step(self, t, h):
+        """Integrate the 9 controller states over the step with the inputs held (RK4 sub-steps of at most 1 ms).
+
+        Parameters
+        ----------
+        t : float
+            The communication point [s].
+        h : float
+            The communication step [s].
+        """
         measured, desired = self._inputs()
         # the rates with the held inputs' share computed once per step (equal to evaluate(full=False))
         self._states = rk4(self._law.state_rates(measured, desired, t), self._states, h)

@@ -64,27 +64,35 @@ _STATE_FORMAT = "quadrotor-fmi FMU state 2"
 class QuadFmuSlave(FmuBlock, Fmi2Slave):
     """Base class of the project's co-simulation FMUs (see the module docstring).
 
-    Class attributes a block sets:
-        DIRECT_FEEDTHROUGH: True when outputs depend on inputs at the same time instant
-            (declared in ModelStructure); the output getters then call ``compute_outputs``
-            whenever inputs or parameters changed since the last call.
-        OUTPUT_DEPENDENCIES: optional, with DIRECT_FEEDTHROUGH: ``{output: (input, ...)}``, the
-            inputs each output depends on (build_fmus declares them; default: every input).
-        STATE_ATTRIBUTES: names of attributes that are not FMI variables but belong to the
-            FMU state (lists of floats, ``random.Random``, ...). Get/set FMU state saves deep
-            copies of them; a ``random.Random`` is saved with ``getstate`` and restored in
-            place with ``setstate``.
-
-    Attributes a block may read:
-        time: the current communication point [s]: the start time until the first step,
-            ``t`` during ``step(t, h)``, then the end of the last successful step.
-        start_time: the start time given by fmi2SetupExperiment [s].
-        units: ``{variable name: unit}`` of every Real that has a unit (read by the build).
-
     Every variable is a plain instance attribute of its own name, created by ``real`` or
-    ``integer``; a block reads and writes it as ``self.<name>``. The hooks
-    (``apply_parameters``, ``initialize``, ``compute_outputs``, ``step``) are documented in
-    :class:`fmu_block.FmuBlock`.
+    ``integer``; a block reads and writes it as ``self.<name>``. The hooks (``apply_parameters``,
+    ``initialize``, ``compute_outputs``, ``step``) are documented in :class:`fmu_block.FmuBlock`.
+
+    Class attributes a block sets: ``DIRECT_FEEDTHROUGH``, True when outputs depend on inputs at
+    the same time instant (declared in ModelStructure; the output getters then call
+    ``compute_outputs`` whenever inputs or parameters changed since the last call);
+    ``OUTPUT_DEPENDENCIES``, optional with ``DIRECT_FEEDTHROUGH``, ``{output: (input, ...)}``, the
+    inputs each output depends on (build_fmus declares them; default: every input); and
+    ``STATE_ATTRIBUTES``, the names of attributes that are not FMI variables but belong to the
+    FMU state (lists of floats, ``random.Random``, ...): getting and setting the FMU state saves
+    deep copies of them, and a ``random.Random`` is saved with ``getstate`` and restored in place
+    with ``setstate``.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed on to pythonfmu's ``Fmi2Slave``, as its FMU wrapper gives them
+        (``instance_name``, and optionally ``resources`` and ``visible``).
+
+    Attributes
+    ----------
+    time : float
+        The current communication point [s]: the start time until the first step, ``t`` during
+        ``step(t, h)``, then the end of the last successful step.
+    start_time : float
+        The start time given by fmi2SetupExperiment [s].
+    units : dict of str to str
+        ``{variable name: unit}`` of every Real that has a unit (read by the build).
     """
 
     _REAL_TYPE = "Real"
@@ -104,21 +112,39 @@ class QuadFmuSlave(FmuBlock, Fmi2Slave):
     def real(self, name: str, causality: str, unit: str, description: str, start: float = 0.0) -> None:
         """Declare a Real variable stored in ``self.<name>`` with initial value ``start``.
 
-        Args:
-            name: variable name, a Python identifier (the interface spec's exact name).
-            causality: ``"input"``, ``"output"``, ``"parameter"`` (tunable, initial exact)
-                or ``"local"``.
-            unit: SI unit string such as ``"m/s2"`` or ``"N.m"``; ``""`` or ``"1"`` for none.
-            description: what the variable is, written to modelDescription.xml.
-            start: start value [unit]; written to the XML for inputs and parameters. Outputs
-                are ``initial="calculated"`` and have no start value in the XML.
+        Parameters
+        ----------
+        name : str
+            Variable name, a Python identifier.
+        causality : str
+            ``"input"``, ``"output"``, ``"parameter"`` (tunable, initial exact) or ``"local"``.
+        unit : str
+            SI unit string such as ``"m/s2"`` or ``"N.m"``; ``""`` or ``"1"`` for none (then not
+            recorded in ``units``).
+        description : str
+            What the variable is, written to modelDescription.xml.
+        start : float, optional
+            Start value [unit] (default 0); written to the XML for inputs and parameters. Outputs
+            are ``initial="calculated"`` and have no start value in the XML.
         """
         self._declare(Real, name, causality, description, float(start))
         if unit not in ("", "1"):
             self.units[name] = unit
 
     def integer(self, name: str, causality: str, description: str, start: int = 0) -> None:
-        """Declare an Integer variable stored in ``self.<name>``; arguments as for ``real``."""
+        """Declare an Integer variable stored in ``self.<name>`` with initial value ``start``.
+
+        Parameters
+        ----------
+        name : str
+            Variable name, a Python identifier.
+        causality : str
+            ``"input"``, ``"output"``, ``"parameter"`` or ``"local"``.
+        description : str
+            What the variable is, written to modelDescription.xml.
+        start : int, optional
+            Start value (default 0).
+        """
         self._declare(Integer, name, causality, description, int(start))
 
     def _declare(self, kind: type, name: str, causality: str, description: str, start: Any) -> None:
@@ -137,21 +163,61 @@ class QuadFmuSlave(FmuBlock, Fmi2Slave):
         self._record_declaration(variable.value_reference, name, causality, is_real)
 
     def log(self, msg: str, status: Fmi2Status = Fmi2Status.ok, category: str | None = None, debug=None) -> None:
-        """Queue a message for the master's logger, as pythonfmu's ``log`` (``debug`` is ignored).
+        """Queue a message for the master's logger, as pythonfmu's ``log``.
 
-        FMI 2.0 hands the message to the logger as a printf format string, so ``%`` is
-        escaped here; an unescaped ``%s`` would make the master's logger read garbage.
+        FMI 2.0 hands the message to the logger as a printf format string, so ``%`` is escaped
+        here; an unescaped ``%s`` would make the master's logger read garbage.
+
+        Parameters
+        ----------
+        msg : str
+            The message.
+        status : pythonfmu.enums.Fmi2Status, optional
+            Its status (default ok).
+        category : str, optional
+            Its log category.
+        debug : object, optional
+            Ignored.
         """
         super().log(msg.replace("%", "%%"), status, category)
 
     # ------------------------------------------------------------------ FMI: mode changes
     def setup_experiment(self, start_time: float, stop_time: float | None = None,
                          tolerance: float | None = None) -> None:
+        """fmi2SetupExperiment: set the start time, which is also the current time.
+
+        Parameters
+        ----------
+        start_time : float
+            The start time [s].
+        stop_time : float, optional
+            Ignored.
+        tolerance : float, optional
+            Ignored.
+        """
         self.start_time = self.time = float(start_time)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         # Kept here, not in FmuBlock, so the hot path has no extra call: True is fmi2OK,
         # False fmi2Discard.
+        """fmi2DoStep: advance the block from ``current_time`` by ``step_size``.
+
+        Parameters changed since the last step are applied, then the block's ``step`` runs. On any
+        error the outputs are put back, the error is logged and the instance becomes failed; a
+        failed instance (or one not in step mode) refuses every step.
+
+        Parameters
+        ----------
+        current_time : float
+            The communication point the step starts at [s].
+        step_size : float
+            The communication step [s].
+
+        Returns
+        -------
+        bool
+            True (fmi2OK), or False (fmi2Discard) for a failed or refused step.
+        """
         if self._mode is not _Mode.STEPPING or self._failure is not None:
             return self._refuse_step(current_time)
         self.time = current_time

@@ -11,7 +11,13 @@ from quadmodel.plant import Plant
 
 
 class Quadrotor(QuadFmuSlave):
-    """Rigid-body quadrotor, Z-Y-X Euler angles, rotor layout of docs/model.md §2."""
+    """Rigid-body quadrotor, Z-Y-X Euler angles, rotor layout of eq. (5).
+
+    Parameters
+    ----------
+    **kwargs
+        Passed on to ``QuadFmuSlave`` (the FMU wrapper's ``instance_name``, ...).
+    """
 
     author = "quadrotor-fmi"
     description = ("Quadrotor plant of Gonzalez-Vazquez & Moreno-Valenzuela (2013), eqs. (1)-(5): "
@@ -33,16 +39,33 @@ class Quadrotor(QuadFmuSlave):
         self._state = [0.0] * 12
 
     def apply_parameters(self):
+        """Give the plant the Table 1 parameters (quadmodel.plant.Plant.set_parameters).
+
+        Raises
+        ------
+        ParameterError
+            Naming a parameter that is out of range.
+        """
         try:
             self._plant.set_parameters(self.m, self.l, self.Ixx, self.Iyy, self.Izz, self.kappa, self.g)
         except ValueError as error:
             raise self.parameter_error(str(error)) from None
 
     def initialize(self):
+        """Start the state at the initial values x0 .. wz0."""
         self._state = [getattr(self, name + "0") for name in STATE_NAMES]
         self._publish()
 
     def step(self, t, h):
+        """Integrate the 12-state over the step with the rotor forces held (RK4 sub-steps of at most 1 ms).
+
+        Parameters
+        ----------
+        t : float
+            The communication point [s].
+        h : float
+            The communication step [s].
+        """
         self._state = rk4(self._plant.derivatives, self._state, h, args=(self.f1, self.f2, self.f3, self.f4))
         self._publish()
 

@@ -12,7 +12,13 @@ _INPUT_NAMES = tuple(name + "_in" for name in FORCE_NAMES)
 
 
 class Saturation(QuadFmuSlave):
-    """Rotor force limits f_min <= f_i <= f_max."""
+    """Rotor force limits f_min <= f_i <= f_max.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed on to ``QuadFmuSlave`` (the FMU wrapper's ``instance_name``, ...).
+    """
 
     author = "quadrotor-fmi"
     description = ("Rotor force saturation of Gonzalez-Vazquez & Moreno-Valenzuela (2013), Section 6, Fig. 8: "
@@ -31,16 +37,33 @@ class Saturation(QuadFmuSlave):
             self.real(name, "output", "N", f"lift force of rotor {i} clipped to [f_min, f_max]")
 
     def apply_parameters(self):
+        """Check f_min <= f_max (quadmodel.disturbances.check_saturation).
+
+        Raises
+        ------
+        ParameterError
+            Naming the parameter that is out of range.
+        """
         try:
             check_saturation(self.f_min, self.f_max)
         except ValueError as error:
             raise self.parameter_error(str(error)) from None
 
     def compute_outputs(self):
+        """Each output the clipped input of its rotor (NaN stays NaN)."""
         d = self.__dict__
         clipped = saturate([d[name] for name in _INPUT_NAMES], self.f_min, self.f_max)
         for name, value in zip(FORCE_NAMES, clipped):
             d[name] = value
 
     def step(self, t, h):
+        """Nothing to advance: the block has no states.
+
+        Parameters
+        ----------
+        t : float
+            The communication point [s].
+        h : float
+            The communication step [s].
+        """
         pass

@@ -47,7 +47,13 @@ _INPUT_NAMES = tuple(name + "_in" for name in STATE_NAMES)
 
 
 class Sensor(QuadFmuSlave):
-    """Zero-order-hold sampler with bounded uniform noise per signal group."""
+    """Zero-order-hold sampler with bounded uniform noise per signal group.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed on to ``QuadFmuSlave`` (the FMU wrapper's ``instance_name``, ...).
+    """
 
     author = "quadrotor-fmi"
     description = ("Sensor of Gonzalez-Vazquez & Moreno-Valenzuela (2013), Section 6, Fig. 8: the true state "
@@ -75,6 +81,13 @@ class Sensor(QuadFmuSlave):
         self._amplitudes = [0.0] * 12
 
     def apply_parameters(self):
+        """Check the noise amplitudes and the sampling rate, and set the per-component amplitudes.
+
+        Raises
+        ------
+        ParameterError
+            Naming the parameter that is out of range.
+        """
         amplitudes = {name: getattr(self, name) for name in SENSOR_NOISE_GROUPS}
         try:
             check_sensor(amplitudes, self.sample_rate)
@@ -83,15 +96,26 @@ class Sensor(QuadFmuSlave):
         self._amplitudes = noise_amplitudes(amplitudes)
 
     def initialize(self):
+        """Create the noise generator from seed; no sample held yet."""
         self._rng = make_generator(self.seed)
         self._index = -1
         self._taken_at = None
         self._unit = [0.0] * 12
 
     def compute_outputs(self):
+        """Take the sample due at the current communication point, or take it again from the new inputs."""
         self._sample(retake=True)
 
     def step(self, t, h):
+        """Take the sample due at the step's start if it has not been taken (see the module docstring).
+
+        Parameters
+        ----------
+        t : float
+            The communication point [s].
+        h : float
+            The communication step [s].
+        """
         self._sample(retake=False)
 
     def _sample(self, retake):

@@ -18,7 +18,13 @@ _INTERVAL = RF_DENSE_INTERVAL * (1.0 + 1e-9)
 
 
 class Trajectory(QuadFmuSlave):
-    """Desired position (and 4 derivatives) and desired yaw (and 2 derivatives)."""
+    """Desired position (and 4 derivatives) and desired yaw (and 2 derivatives).
+
+    Parameters
+    ----------
+    **kwargs
+        Passed on to ``QuadFmuSlave`` (the FMU wrapper's ``instance_name``, ...).
+    """
 
     author = "quadrotor-fmi"
     description = ("Desired trajectories of Gonzalez-Vazquez & Moreno-Valenzuela (2013): "
@@ -43,6 +49,13 @@ class Trajectory(QuadFmuSlave):
         self._time = 0.0
 
     def apply_parameters(self):
+        """Check ``kind`` and ``zr0``; after a tuned RF parameter, expand the dense output again at the current time.
+
+        Raises
+        ------
+        ModelError
+            For a ``kind`` that is not one of ``TRAJECTORY_KINDS``, or ``zr0 <= 0`` with kind 1.
+        """
         if self.kind not in TRAJECTORY_KINDS:
             raise ModelError(f"parameter kind = {self.kind} is not one of {sorted(TRAJECTORY_KINDS)} "
                              f"({', '.join(TRAJECTORY_KINDS.values())})", condition="bad kind")
@@ -58,6 +71,7 @@ class Trajectory(QuadFmuSlave):
         return (self.sigma_o, self.gamma, self.alpha, self.a_o)
 
     def initialize(self):
+        """Expand the RF solution at the initial state ``(xr0, yr0, zr0)`` and the start time; publish the outputs."""
         self._expand([self.xr0, self.yr0, self.zr0], self.start_time)
         self._time = self.start_time
         self._publish()
@@ -72,6 +86,15 @@ class Trajectory(QuadFmuSlave):
         self._expanded_with = self._rf_parameters()
 
     def step(self, t, h):
+        """Advance to the end of the step: re-expand the RF dense output when it would be used beyond ``RF_DENSE_INTERVAL``.
+
+        Parameters
+        ----------
+        t : float
+            The communication point [s].
+        h : float
+            The communication step [s].
+        """
         t_end = t + h
         if self.kind == 1 and t_end - self._expansion_time > _INTERVAL:
             # expand again at the step start (at most the interval from the last expansion point) ...

@@ -13,7 +13,13 @@ _INPUT_NAMES = tuple(name + "_in" for name in FORCE_NAMES)
 
 
 class Wind(QuadFmuSlave):
-    """f_i = f_i_in + amplitude sin(2 pi t / period)."""
+    """f_i = f_i_in + amplitude sin(2 pi t / period).
+
+    Parameters
+    ----------
+    **kwargs
+        Passed on to ``QuadFmuSlave`` (the FMU wrapper's ``instance_name``, ...).
+    """
 
     author = "quadrotor-fmi"
     description = ("Wind disturbance of Gonzalez-Vazquez & Moreno-Valenzuela (2013), Section 6, Fig. 8: "
@@ -32,16 +38,33 @@ class Wind(QuadFmuSlave):
             self.real(name, "output", "N", f"lift force of rotor {i} with the wind force added")
 
     def apply_parameters(self):
+        """Check amplitude and period (quadmodel.disturbances.check_wind).
+
+        Raises
+        ------
+        ParameterError
+            Naming the parameter that is out of range.
+        """
         try:
             check_wind(self.amplitude, self.period)
         except ValueError as error:
             raise self.parameter_error(str(error)) from None
 
     def compute_outputs(self):
+        """Each output its input plus the wind force at the current time."""
         w = wind_force(self.time, self.amplitude, self.period)
         d = self.__dict__
         for name, source in zip(FORCE_NAMES, _INPUT_NAMES):
             d[name] = d[source] + w
 
     def step(self, t, h):
+        """Nothing to advance: the block has no states (the outputs follow the new time).
+
+        Parameters
+        ----------
+        t : float
+            The communication point [s].
+        h : float
+            The communication step [s].
+        """
         pass
