@@ -106,7 +106,7 @@ def _dataclass_fields(cls: ast.ClassDef) -> list[str]:
         if not (isinstance(stmt, ast.AnnAssign) and isinstance(stmt.target, ast.Name)):
             continue
         annotation = ast.unparse(stmt.annotation)
-        if "ClassVar" in annotation:
+        if "ClassVar" in annotation or annotation.split(".")[-1] == "KW_ONLY":
             continue
         value = stmt.value
         if (isinstance(value, ast.Call) and _dotted(value).endswith("field")
@@ -185,8 +185,7 @@ def check_source(source: str, filename: str = "<source>") -> list[tuple[int, str
         if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
             doc = ast.get_docstring(node, clean=False)
             if doc:
-                line = node.body[0].lineno if not isinstance(node, ast.Module) else node.body[0].lineno
-                found += [(line, p) for p in _style_problems(doc)]
+                found += [(node.body[0].lineno, p) for p in _style_problems(doc)]
 
     def check_function(func, qualname: str, *, is_method: bool) -> None:
         decorators = _decorators(func)
@@ -360,7 +359,7 @@ def test_checker_wants_method_and_function_docstrings():
 
 def test_checker_checks_dataclass_fields_and_skips_classvars():
     source = '''
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from typing import ClassVar
 
 
@@ -374,6 +373,7 @@ class Point:
         Abscissa.
     """
     x: float
+    _: KW_ONLY
     y: float = 0.0
     kind: ClassVar[str] = "p"
     cache: dict = field(default_factory=dict, init=False)
