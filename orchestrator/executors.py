@@ -12,7 +12,7 @@ single-threaded worker processes. Nothing assumes a shared file system:
 - each worker unpacks it once into a worker-local temporary folder that mirrors the client's
   paths (``<tmp>/<client path>``), so the scenario resolves its ``base`` and FMUs there exactly
   as on the client, and every task builds its own FMU instances from those copies;
-- each task runs the point (``sweep._run_point``) into a worker-local folder and returns its
+- each task runs the point (``run_point``) into a worker-local folder and returns its
   summary row and the bytes of every file it wrote (results.parquet, metrics.json); the
   client writes them into the point's folder.
 
@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import atexit
 import hashlib
+import logging
 import os
 import shutil
 import sys
@@ -33,7 +34,9 @@ import tomllib
 from pathlib import Path
 from typing import Callable, Iterator
 
-from .system import ConfigurationError, default_fmu_dirs, resolve_scenario
+from .failure import breakdown
+from .store import use_format
+from .system import ConfigurationError, default_fmu_dirs, load_system, resolve_scenario
 
 EXECUTORS = ("process", "dask")
 
@@ -240,6 +243,55 @@ def run_on_dask(tasks: list[dict], system, *, workers: int, scheduler: str | Non
 
 # --------------------------------------------------------------------------- worker side
 
+def run_point(task: dict) -> dict:
+    """Run one point of a sweep (in a worker process, or in this one) and return its summary row.
+
+    Loads the scenario with the point's overrides, runs it (or its monolithic reference) into
+    the point's folder, writing the task's results format; a point that fails or raises does not
+    raise here, its row says so.
+
+    Parameters
+    ----------
+    task : dict
+        A task of ``sweep.run_sweep``: ``index``, ``folder``, ``point``, ``case``, ``scenario``,
+        ``overrides``, ``experiment``, ``fmu_dirs``, ``out_dir``, ``log_level``, ``reference``,
+        ``results_format``.
+
+    Returns
+    -------
+    dict
+        ``index``, ``folder``, ``parameters`` (the point), ``case`` (with cases) and ``status``
+        ("completed", "failed" with its ``breakdown``, or "error"), ``error``, ``metrics``.
+    """
+    logging.basicConfig(level=task["log_level"], format="%(levelname)s: %(message)s")
+    logging.getLogger("orchestrator.system").setLevel(logging.ERROR)    # shown once by the parent
+    from .master import SimulationError, run
+
+    row = {"index": task["index"], "folder": task["folder"], "parameters": task["point"]}
+    if task.get("case") is not None:
+        row["case"] = task["case"]
+    try:
+        system = load_system(task["scenario"], parameters=task["overrides"],
+                             fmu_dirs=task["fmu_dirs"], **task["experiment"])
+        with use_format(task.get("results_format", "parquet")):     # what Results.write writes
+            if task.get("reference"):
+                from .reference import run_reference
+
+                results = run_reference(system, task["out_dir"])
+                if results.metrics["status"] != "completed":
+                    raise RuntimeError(f"reference stopped at t = {results.metrics['failure_time']} s: "
+                                       f"{results.metrics['error']}")
+            else:
+                results = run(system, out_dir=task["out_dir"])
+        row.update(status="completed", error=None, metrics=results.metrics)
+    except SimulationError as exc:
+        metrics = exc.results.metrics if exc.results is not None else {}
+        row.update(status="failed", error=str(exc), metrics=metrics, breakdown=breakdown(metrics))
+    except Exception as exc:        # a point that breaks must not take the sweep down
+        row.update(status="error", error=f"{type(exc).__name__}: {exc}", metrics={})
+    return row
+
+
 _EXTRACTED: dict[str, Path] = {}
 
 
@@ -265,7 +317,6 @@ def _extract(digest: str, files: dict[str, bytes]) -> Path:
 
 def _run_remote(task: dict, digest: str, files: dict[str, bytes]) -> tuple[dict, dict[str, bytes]]:
     """Worker: run one point from the shipped files; return its row and the files it wrote."""
-    from .sweep import _run_point
 
     root = _extract(digest, files)
     local = dict(task)
@@ -274,7 +325,7 @@ def _run_remote(task: dict, digest: str, files: dict[str, bytes]) -> tuple[dict,
     work = Path(tempfile.mkdtemp(prefix="run-", dir=root))
     try:
         local["out_dir"] = str(work / "point")
-        row = _run_point(local)
+        row = run_point(local)
         if isinstance(row.get("error"), str):       # messages name the client's paths, not the copies
             row["error"] = row["error"].replace(str(root), "")
         written = {p.relative_to(work / "point").as_posix(): p.read_bytes()
