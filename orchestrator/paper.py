@@ -372,7 +372,7 @@ def _section5(report, out, ideal_rows, ref_rows, grid_ref_rows, grid_rows, plan,
                f"{len(grid_rows)} (ε1, ε2) pairs ({', '.join(f'{k} = {v}' for k, v in plan.ideal_grid.items())}), "
                f"{_g(grid_rows[0]['metrics'].get('stop_time_s') if grid_rows[0]['metrics'] else plan.grid_stop)} s "
                "each. t5: time after which ‖p~‖ stays below 0.05 m; λ: fitted decay rate of ‖y‖, ‖z‖, ‖x‖; t1%: "
-               "time after which the norm stays below 1 % of its peak (spec §13(b)).", "",
+               "time after which the norm stays below 1 % of its peak (the definitions of orchestrator.metrics).", "",
                "Monolithic reference (`sweep paper-ideal-sweep --reference`):", "")
     report.add(_read(out / "s5-grid-reference" / "decay_table.md"), "",
                f"Co-simulation (`sweep paper-ideal-sweep`, {_scheme(grid_rows)}):", "",
