@@ -1,0 +1,50 @@
+"""Command line: ``python -m orchestrator {run,sweep,robustness,reference,paper,plot,animate,list,...} ...``
+(``--help`` on each).
+
+A thin shell over the library: ``system.load_system``, ``master.run``, ``sweep.run_sweep``,
+``plots.plot_run``, ``animate.animate`` and ``realtime.Pacer`` / ``live.open_live_view``.
+User mistakes (a bad scenario, a bad ``--set``, an FMU failing mid-run) print one clear
+message and exit non-zero, without a traceback; the results recorded up to a failure are
+still written.
+
+Exit status: 0 done (also when an FMU ended the simulation itself), 1 the simulation failed
+(or nothing to plot), 2 bad configuration or usage (an unusable output folder included),
+128 + the signal number when stopped by a signal: 130 SIGINT (Ctrl-C), 143 SIGTERM, 129 SIGHUP
+(see docs/reliability.md). ``--debug`` shows the traceback of an unexpected error, which is
+otherwise one line.
+
+Modules: ``parser`` (the options of every command), ``common`` (what the commands share),
+``run_commands`` (run, reference), ``sweep_commands`` (sweep, robustness, paper) and
+``file_commands`` (plot, animate, list, export-ssp, cross-check).
+"""
+from __future__ import annotations
+
+import logging
+
+from .. import signals
+from ..preflight import OutputError
+from ..system import ConfigurationError
+from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, print_error
+from .parser import build_parser
+
+__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_CONFIG", "EXIT_INTERRUPTED"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    level = logging.ERROR if args.quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
+    logging.basicConfig(level=level, format="%(levelname)s: %(message)s")
+    with signals.handled():
+        try:
+            return args.handler(args)
+        except (ConfigurationError, OutputError) as exc:
+            print_error(str(exc))
+            return EXIT_CONFIG
+        except KeyboardInterrupt as exc:     # SIGINT, SIGTERM, SIGHUP (signals.Interrupted)
+            print_error(f"interrupted by {signals.signal_name(exc)}")
+            return signals.exit_code(exc)
+        except Exception as exc:
+            if args.debug:
+                raise
+            print_error(f"{args.command} failed: {type(exc).__name__}: {exc} (--debug shows the traceback)")
+            return EXIT_FAILED

@@ -1,0 +1,98 @@
+"""What the subcommands share: exit statuses, the FMU folders, progress bars, figures.
+
+The helpers of the ``run``, ``sweep``, ``reference``, ... commands (modules
+``orchestrator.cli.run_commands``, ``sweep_commands`` and ``file_commands``).
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+from pathlib import Path
+
+from ..system import default_fmu_dirs
+
+__all__ = ["EXIT_OK", "EXIT_FAILED", "EXIT_CONFIG", "EXIT_INTERRUPTED", "RUNS_DIR", "print_error", "fmu_folders",
+           "progress_bar", "optional_module", "plot_figures", "experiment_options",
+           "sweep_experiment_options"]
+
+EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
+RUNS_DIR = Path("runs")
+
+
+def print_error(message: str) -> None:
+    print(f"error: {message}", file=sys.stderr)
+
+
+def fmu_folders(args) -> list[Path]:
+    """--fmu-dir folders, then the folder build_fmus.ensure_built() fills, then the defaults
+    (of the FMI version ``--fmi``)."""
+    fmi = getattr(args, "fmi", 2)
+    dirs = list(args.fmu_dir)
+    if not args.no_build:
+        dirs += _ensure_built(fmi)
+    for d in default_fmu_dirs(fmi):
+        if d not in dirs:
+            dirs.append(d)
+    return dirs
+
+
+def _ensure_built(fmi: int = 2) -> list[Path]:
+    try:
+        build_fmus = importlib.import_module("build_fmus")
+    except ImportError:
+        print("note: build_fmus is not importable (install the package to build the FMUs);"
+              " using the FMUs as found", file=sys.stderr)
+        return []
+    try:
+        # FMI 2.0: called as before fmi existed (an ensure_built without that argument still works)
+        built = build_fmus.ensure_built(fmi=fmi) if fmi != 2 else build_fmus.ensure_built()
+    except Exception as exc:
+        print(f"warning: building the FMUs failed ({exc}); using the FMUs as found", file=sys.stderr)
+        return []
+    return sorted({Path(p).parent for p in (built or {}).values()})
+
+
+def progress_bar(total: float, quiet: bool, **kwargs):
+    from tqdm import tqdm
+    return tqdm(total=total, disable=True if quiet else None, dynamic_ncols=True, **kwargs)
+
+
+def optional_module(name: str):
+    """The module, or None if it does not exist (an import error inside it propagates)."""
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        if exc.name == name:
+            return None
+        raise
+
+
+def plot_figures(out: Path, fmt: str, sweep: bool = False) -> None:
+    """Draw figures with orchestrator.plots if it exists; failures are warnings here."""
+    name = "plot_sweep" if sweep else "plot_run"
+    try:
+        plots = optional_module("orchestrator.plots")
+        function = getattr(plots, name, None) if plots is not None else None
+        if function is not None:
+            return function(out, fmt)
+    except Exception as exc:
+        print(f"warning: drawing the figures failed ({name}: {exc})", file=sys.stderr)
+    return None
+
+
+def experiment_options(args) -> dict:
+    values = dict(stop_time=args.stop_time, step=args.step, algorithm=getattr(args, "algorithm", None),
+                  output_interval=args.output_interval)
+    for key in ("tolerance", "min_step", "max_step", "corrector_iterations", "predictor"):
+        if getattr(args, key, None) is not None:
+            values[key] = getattr(args, key)
+    return values
+
+
+def sweep_experiment_options(args) -> dict:
+    values = experiment_options(args)
+    control = {key: values.pop(key) for key in ("tolerance", "min_step", "max_step", "corrector_iterations",
+                                                 "predictor") if key in values}
+    return dict(values, control=control)
+
+

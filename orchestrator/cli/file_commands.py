@@ -1,0 +1,127 @@
+"""The ``plot``, ``animate``, ``list``, ``export-ssp`` and ``cross-check`` commands."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..preflight import check_output_dir
+from ..system import load_system, shipped_scenarios
+from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_OK, RUNS_DIR, fmu_folders, optional_module, print_error
+
+__all__ = ["cmd_plot", "cmd_animate", "cmd_list", "cmd_export_ssp", "cmd_cross_check"]
+
+
+def cmd_plot(args) -> int:
+    folder = args.results_dir
+    from ..store import results_file
+
+    is_sweep = (folder / "summary.json").is_file()
+    if not is_sweep and results_file(folder) is None:
+        print_error(f"{folder} holds neither results.csv nor summary.json (nor results.parquet); give a folder"
+               " written by 'run' or 'sweep'")
+        return EXIT_FAILED
+    name = "plot_sweep" if is_sweep else "plot_run"
+    try:
+        plots = optional_module("orchestrator.plots")
+    except Exception as exc:
+        print_error(f"cannot load orchestrator.plots: {exc}")
+        return EXIT_FAILED
+    if plots is None:
+        print_error("plotting is not available (module orchestrator.plots is missing)")
+        return EXIT_FAILED
+    function = getattr(plots, name, None)
+    if function is None:
+        print_error(f"orchestrator.plots has no {name}()")
+        return EXIT_FAILED
+    try:
+        written = function(folder, args.format)
+    except Exception as exc:
+        print_error(f"{name}({folder}) failed: {exc}")
+        return EXIT_FAILED
+    if written:
+        print(f"figures written: {', '.join(str(p) for p in written)}")
+    return EXIT_OK
+
+
+def cmd_animate(args) -> int:
+    from ..animate import AnimationError, animate, parse_size
+
+    out = args.out or args.run_dirs[0] / "flight.gif"
+    try:
+        done = animate(args.run_dirs, out, speed=args.speed, fps=args.fps, t_from=args.t_from, t_to=args.t_to,
+                       size=parse_size(args.size), progress=not args.quiet)
+    except AnimationError as exc:
+        print_error(str(exc))
+        return EXIT_CONFIG
+    except OSError as exc:
+        print_error(f"cannot write {out}: {exc.strerror or exc}")
+        return EXIT_FAILED
+    if not args.quiet:
+        size = f"{done['size'][0]}x{done['size'][1]} px"
+        if done["path"].suffix.lower() == ".png":
+            print(f"{done['path']}: the frame at t = {done['t_to']:g} s (trail from {done['t_from']:g} s), {size}")
+        else:
+            print(f"{done['path']}: {done['frames']} frames at {done['fps']} fps, {done['t_from']:g} to "
+                  f"{done['t_to']:g} s at x{done['speed']:g}, {size}")
+    return EXIT_OK
+
+
+def cmd_list(args) -> int:
+    from ..system import scenario_summary
+
+    scenarios = shipped_scenarios()
+    if not scenarios:
+        print("no shipped scenarios")
+        return EXIT_OK
+    width = max(len(n) for n in scenarios)
+    for name, path in scenarios.items():
+        description, points = scenario_summary(path)
+        kind = f" [sweep, {points} points]" if points else ""
+        print(f"{name:<{width}}  {description}{kind}")
+    return EXIT_OK
+
+
+def cmd_export_ssp(args) -> int:
+    from ..ssp import export_ssp
+
+    system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_folders(args),
+                         stop_time=args.stop_time, step=args.step, algorithm=args.algorithm,
+                         output_interval=args.output_interval)
+    out_path = args.out_path if args.out_path is not None else RUNS_DIR / f"{system.name}.ssp"
+    try:
+        path = export_ssp(system, out_path, parameter_values=args.parameter_values)
+    except OSError as exc:
+        print_error(f"cannot write {out_path}: {exc.strerror or exc}")
+        return EXIT_FAILED
+    if not args.quiet:
+        print(f"{system.name}: {len(system.instances)} instances, {len(system.connections)} connections,"
+              f" {sum(len(i.parameters) + len(i.start_values) for i in system.instances.values())} parameter"
+              f" values -> {path} (validates against SSP 1.0)")
+    return EXIT_OK
+
+
+def cmd_cross_check(args) -> int:
+    from ..interop import TOOLS, ToolError, ToolUnavailable, cross_check
+    from ..master import SimulationError
+
+    system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_folders(args),
+                         stop_time=args.stop_time, step=args.step, algorithm="jacobi",
+                         output_interval=args.output_interval)
+    if args.keep is not None:
+        check_output_dir(args.keep, "--keep")
+    tools = TOOLS if args.tool == "all" else (args.tool,)
+    status = EXIT_OK
+    for tool in tools:
+        try:
+            result = cross_check(system, tool, replica=not args.no_replica, work_dir=args.keep)
+        except ToolUnavailable as exc:
+            print_error(f"{tool}: not available: {exc}")
+            status = EXIT_FAILED
+            continue
+        except (ToolError, SimulationError) as exc:
+            print_error(f"{tool}: {exc}")
+            status = EXIT_FAILED
+            continue
+        print(result.summary())
+    return status
+
+

@@ -1,0 +1,296 @@
+"""The argument parser of ``python -m orchestrator``: global options, one subparser per command."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..plots import FORMATS as FIGURE_FORMATS
+from ..store import FORMATS as RESULTS_FORMATS
+from ..system import ALGORITHMS
+from .file_commands import cmd_animate, cmd_cross_check, cmd_export_ssp, cmd_list, cmd_plot
+from .run_commands import cmd_reference, cmd_run
+from .sweep_commands import cmd_paper, cmd_robustness, cmd_sweep
+
+__all__ = ["build_parser"]
+
+
+def _add_experiment_options(p: argparse.ArgumentParser, out_default: str = "runs/<scenario name>/") -> None:
+    """The options of the commands that fly a scenario (run, sweep, robustness, reference).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The subcommand's parser.
+    out_default : str
+        The default output folder the command uses, as ``--help`` names it.
+    """
+    p.add_argument("scenario", metavar="SCENARIO",
+                   help="shipped scenario name (see 'list') or path of a scenario TOML file, an SSP 1.0 "
+                        "archive (.ssp) or an .ssd file next to the FMUs it names")
+    p.add_argument("--stop-time", type=float, metavar="T", help="stop time, s (default: the scenario's)")
+    p.add_argument("--step", type=float, metavar="H", help="master step, s (default: the scenario's, else 1e-3)")
+    p.add_argument("--algorithm", choices=ALGORITHMS,
+                   help="master algorithm (default: the scenario's); predictor-corrector is second order "
+                        "(docs/master-algorithms.md)")
+    p.add_argument("--output-interval", type=float, metavar="DT",
+                   help="recording interval, s, a multiple of the step (default: the scenario's)")
+    _add_control_options(p)
+    p.add_argument("--set", action="append", default=[], metavar="INSTANCE.PARAM=VALUE", dest="overrides",
+                   help="override a parameter, e.g. --set controller.eps1=0.4 (repeatable)")
+    p.add_argument("--out", type=Path, metavar="DIR", help=f"output folder (default: {out_default})")
+    p.add_argument("--fmu-dir", action="append", type=Path, default=[], metavar="DIR",
+                   help="also look for FMUs here (before the build folder; repeatable)")
+    p.add_argument("--no-build", action="store_true",
+                   help="do not call build_fmus.ensure_built() before running")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="FMI version of the project's FMUs: 2 (default) looks up the scenario's FMUs in "
+                        "build/fmus, 3 in build/fmus3 (the FMI 3.0 variants, built by build_fmus.py --fmi 3, "
+                        "which ensure_built does first unless --no-build; $QUADROTOR_FMU3_DIR replaces that "
+                        "folder as $QUADROTOR_FMU_DIR does build/fmus). FMUs found in the scenario's folder or "
+                        "in --fmu-dir run as the version they are, so FMI 2.0 and 3.0 FMUs can be mixed")
+    p.add_argument("--no-plot", action="store_true", help="do not draw figures after the run")
+    p.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="figure format (default: png)")
+    p.add_argument("--results-format", choices=RESULTS_FORMATS, metavar="{csv,parquet}",
+                   help="file of each run's time series: results.csv or results.parquet (full float64, "
+                        "about 4x smaller and 25x faster to write; docs/results-store.md). Default: csv for a single "
+                        "run, parquet for the runs of a sweep")
+
+
+def _add_control_options(p: argparse.ArgumentParser) -> None:
+    """Step-size control and the predictor-corrector's settings."""
+    p.add_argument("--tolerance", type=float, metavar="TOL",
+                   help="step-size control (needs --algorithm predictor-corrector): adapt the step so that each "
+                        "step's error estimate, max over the connected outputs of |y_corr - y_pred| / (1 + |y_corr|), "
+                        "stays under TOL; the scenario's step is the first step")
+    p.add_argument("--min-step", type=float, metavar="H", help="smallest adapted step, s (default: step / 1000)")
+    p.add_argument("--max-step", type=float, metavar="H",
+                   help="largest adapted step, s (default: the output interval)")
+    p.add_argument("--corrector-iterations", type=int, metavar="N",
+                   help="predictor-corrector: corrector sweeps per step (default 1, which gives the error "
+                        "estimate; 0: the second-order extrapolated predictor alone, one sweep per step; more "
+                        "iterate the implicit trapezoidal coupling)")
+    p.add_argument("--predictor", choices=("extrapolated", "gauss-seidel"),
+                   help="predictor-corrector: the predictor sweep (default extrapolated: inputs held at their "
+                        "mean over the step, second order; gauss-seidel: first order)")
+
+
+def _add_system_options(p: argparse.ArgumentParser, algorithm: bool = True) -> None:
+    """The options that make a System (for export-ssp and cross-check)."""
+    p.add_argument("scenario", metavar="SCENARIO",
+                   help="shipped scenario name (see 'list') or path of a scenario TOML, .ssp or .ssd file")
+    p.add_argument("--stop-time", type=float, metavar="T", help="stop time, s (default: the scenario's)")
+    p.add_argument("--step", type=float, metavar="H", help="master step, s (default: the scenario's, else 1e-3)")
+    if algorithm:
+        p.add_argument("--algorithm", choices=ALGORITHMS,
+                       help="master algorithm (default: the scenario's)")
+    p.add_argument("--output-interval", type=float, metavar="DT",
+                   help="recording interval, s, a multiple of the step (default: the scenario's)")
+    p.add_argument("--set", action="append", default=[], metavar="INSTANCE.PARAM=VALUE", dest="overrides",
+                   help="override a parameter, e.g. --set controller.eps1=0.4 (repeatable)")
+    p.add_argument("--fmu-dir", action="append", type=Path, default=[], metavar="DIR",
+                   help="also look for FMUs here (before the build folder; repeatable)")
+    p.add_argument("--no-build", action="store_true",
+                   help="do not call build_fmus.ensure_built() first")
+
+
+def _add_executor_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--executor", choices=("process", "dask"), default="process",
+                   help="where the runs execute: worker processes of this machine (default) or a Dask cluster "
+                        "(a LocalCluster of --workers processes, or the one of --scheduler; the FMUs and the "
+                        "scenario are shipped to the workers, see docs/distributed.md)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="join the running dask.distributed cluster of this scheduler, e.g. tcp://10.0.0.5:8786 "
+                        "(implies --executor dask)")
+
+
+def _float_list(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got '{text}'") from None
+
+
+def _add_seed_options(p: argparse.ArgumentParser, required: bool) -> None:
+    p.add_argument("--seeds", type=int, metavar="N", required=required,
+                   help="Monte Carlo: run every point under N noise seeds (sensor.seed) and report the mean "
+                        "and spread of the metrics" if not required else "noise seeds (sensor.seed) per cell")
+    p.add_argument("--seed-start", type=int, default=1, metavar="S",
+                   help="first seed; the seeds are S, S+1, ..., S+N-1 (default: 1)")
+
+
+def _add_global_options(p: argparse.ArgumentParser, default) -> None:
+    """-v, -q and --debug: before the command (defaults) or after it (SUPPRESS: only if given)."""
+    p.add_argument("-v", "--verbose", action="count", default=0 if default else argparse.SUPPRESS,
+                   help="more log output (-vv: FMU debug messages)")
+    p.add_argument("-q", "--quiet", action="store_true", default=False if default else argparse.SUPPRESS,
+                   help="no progress bars, errors only")
+    p.add_argument("--debug", action="store_true", default=False if default else argparse.SUPPRESS,
+                   help="show the traceback of an unexpected error (otherwise one line)")
+
+
+class _Subcommands(argparse._SubParsersAction):
+    """Every subcommand also takes -v, -q and --debug (after the command name)."""
+
+    def add_parser(self, name, **kwargs):
+        parser = super().add_parser(name, **kwargs)
+        _add_global_options(parser, default=False)
+        return parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m orchestrator",
+        description="Co-simulation of the quadrotor FMUs: run scenarios, sweep parameters, plot results.")
+    _add_global_options(parser, default=True)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, action=_Subcommands)
+
+    p = sub.add_parser("run", help="run one scenario",
+                       description="Run one scenario and write results.csv (or results.parquet, "
+                                   "--results-format), metrics.json and figures/ into the output folder.")
+    _add_experiment_options(p)
+    p.add_argument("--realtime", action="store_true",
+                   help="pace the stepping to real time (times --speed) on a monotonic clock; late steps "
+                        "(overruns) are reported on screen and in metrics.json's 'realtime'")
+    p.add_argument("--speed", type=float, metavar="X",
+                   help="with --realtime or --live: X simulated seconds per wall-clock second (default: 1)")
+    p.add_argument("--live", action="store_true",
+                   help="show the flight while it runs (implies --realtime): a matplotlib window where a "
+                        "display is available, else a status line in the terminal")
+    p.add_argument("--isolate", action="store_true",
+                   help="fly in a child process, so that an FMU that crashes (segfault) ends in an error "
+                        "message instead of taking this process down (the results it recorded are then lost)")
+    p.set_defaults(handler=cmd_run)
+
+    p = sub.add_parser("sweep", help="run a scenario over a parameter grid",
+                       description="Run a scenario once per point of a parameter grid (the scenario's "
+                                   "[sweep] grid and/or --grid options), in parallel worker processes "
+                                   "or on a Dask cluster (--executor dask); one subfolder per point (its "
+                                   "results.parquet, or results.csv with --results-format csv, and metrics.json) "
+                                   "plus summary.parquet, summary.csv and summary.json.")
+    _add_experiment_options(p)
+    p.add_argument("--grid", action="append", default=[], metavar="INSTANCE.PARAM=V1,V2,...",
+                   help="values of one parameter (repeatable; replaces the scenario's values for that key)")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: number of CPUs)")
+    p.add_argument("--reference", action="store_true",
+                   help="run the monolithic reference (see 'reference') at each point instead of the "
+                        "co-simulation; ideal scenarios only")
+    _add_executor_options(p)
+    p.add_argument("--resume", action="store_true",
+                   help="complete an interrupted sweep in --out: points whose folder holds a finished run "
+                        "(metrics.json status completed or failed, same parameters) are not run again")
+    p.add_argument("--isolate", action="store_true",
+                   help="run every point in its own child process even with --workers 1 (with 2 or more "
+                        "workers they always are)")
+    _add_seed_options(p, required=False)
+    p.set_defaults(handler=cmd_sweep)
+
+    p = sub.add_parser("robustness", help="map survival and RMS error against velocity/rate noise and eps1",
+                       description="Fly the scenario under N noise seeds for every noise scale s and eps1, with "
+                                   "noise_v = s * 1.0 m/s and noise_w = s * 5.0 rad/s (the paper's amplitudes at "
+                                   "s = 1; p and eta noise as in the scenario). Reports per cell the fraction of "
+                                   "seeds that reach the stop time without breakdown and their RMS position "
+                                   "error; writes robustness.json, robustness.md and heat maps into the output "
+                                   "folder (default: runs/robustness-<scenario>/). Each run records a few "
+                                   "columns every 0.05 s unless --output-interval says otherwise.")
+    _add_experiment_options(p, out_default="runs/robustness-<scenario name>/")
+    p.add_argument("--scales", required=True, metavar="S1,S2,...", type=_float_list,
+                   help="noise scales s, e.g. 0,0.01,0.03,0.1,0.3,1")
+    p.add_argument("--eps1", metavar="E1,E2,...", type=_float_list,
+                   help="values of controller.eps1 (default: the scenario's)")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: number of CPUs)")
+    _add_executor_options(p)
+    _add_seed_options(p, required=True)
+    p.set_defaults(handler=cmd_robustness)
+
+    p = sub.add_parser("reference", help="monolithic reference of an ideal scenario (scipy solve_ivp)",
+                       description="Integrate the scenario's ideal loop (Quadrotor, Controller, Trajectory) "
+                                   "as ONE ODE with scipy's solve_ivp (DOP853) at tight tolerance, with the "
+                                   "same mathematics as the FMUs, and write it in the run format "
+                                   "(results.csv, metrics.json, figures/), so that the co-simulation error "
+                                   "can be measured. Default output folder: runs/<scenario>-reference/.")
+    _add_experiment_options(p, out_default="runs/<scenario name>-reference/")
+    p.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance (default: 1e-10)")
+    p.add_argument("--atol", type=float, default=1e-12, help="absolute tolerance (default: 1e-12)")
+    p.set_defaults(handler=cmd_reference)
+
+    p = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (.ssp)",
+                       description="Write the scenario (with --set overrides and experiment options applied) "
+                                   "as an SSP 1.0 archive: SystemStructure.ssd (components, connectors, "
+                                   "connections, units, parameter values, default experiment) and the FMUs "
+                                   "under resources/. 'run' accepts the archive (or an extracted .ssd) as "
+                                   "its SCENARIO.")
+    _add_system_options(p)
+    p.add_argument("out_path", type=Path, metavar="OUT.ssp", nargs="?",
+                   help="archive to write (default: runs/<scenario name>.ssp; the repository's .gitignore "
+                        "covers runs/ and *.ssp files at its top level)")
+    p.add_argument("--parameter-values", choices=("inline", "ssv"), default="inline",
+                   help="parameter sets inline in the SSD (default) or as resources/<instance>.ssv files")
+    p.set_defaults(handler=cmd_export_ssp)
+
+    p = sub.add_parser("cross-check", help="run a scenario in another FMI master and compare",
+                       description="Export the scenario to SSP, run it in another co-simulation master "
+                                   "(libcosim, ecos, fmpy.ssp) and in this orchestrator, both Jacobi at the "
+                                   "same step, and print the largest position difference; also against a "
+                                   "replica of the tool's calling order (see orchestrator.interop).")
+    _add_system_options(p, algorithm=False)
+    p.add_argument("--tool", choices=("libcosim", "ecos", "fmpy-ssp", "all"), default="all",
+                   help="the other master (default: all three)")
+    p.add_argument("--no-replica", action="store_true",
+                   help="skip the replica of the tool's calling order (plain Jacobi on fmpy)")
+    p.add_argument("--keep", type=Path, metavar="DIR", help="keep the exported .ssp in this folder")
+    p.set_defaults(handler=cmd_cross_check)
+
+    p = sub.add_parser("plot", help="draw the figures of a run or sweep folder",
+                       description="Draw the figures of a results folder (a run's, or a sweep's with "
+                                   "summary.json) into its figures/ subfolder.")
+    p.add_argument("results_dir", type=Path, metavar="RESULTS_DIR", help="folder written by 'run' or 'sweep'")
+    p.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="figure format (default: png)")
+    p.set_defaults(handler=cmd_plot)
+
+    p = sub.add_parser("animate", help="animate the flight of one or more run folders (GIF or MP4)",
+                       description="Draw the recorded flight of a run folder frame by frame: the quadrotor's "
+                                   "body frame with its four arms, the rotor forces (coloured by saturation), "
+                                   "the desired point, the trail of the path, the time and ||p~||, in a 3-D "
+                                   "view kept to scale. Several folders (e.g. the points of a sweep) are drawn "
+                                   "together, one colour each, labelled by their differing parameters. GIF "
+                                   "needs only matplotlib and Pillow; MP4 needs ffmpeg (on PATH, or the "
+                                   "imageio-ffmpeg package).")
+    p.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR",
+                   help="folder(s) written by 'run', or the point folders of a 'sweep'")
+    p.add_argument("--out", type=Path, metavar="FILE",
+                   help="flight.gif or flight.mp4, or frame.png for one still at --to (default: "
+                        "RUN_DIR/flight.gif of the first folder)")
+    p.add_argument("--speed", type=float, default=1.0, metavar="X",
+                   help="simulated seconds per second of animation (default: 1)")
+    p.add_argument("--fps", type=int, default=10, metavar="N", help="frames per second (default: 10)")
+    p.add_argument("--from", type=float, dest="t_from", metavar="T", help="first simulated time, s (default: start)")
+    p.add_argument("--to", type=float, dest="t_to", metavar="T", help="last simulated time, s (default: end)")
+    p.add_argument("--size", default="640x480", metavar="WxH", help="frame size in pixels (default: 640x480)")
+    p.set_defaults(handler=cmd_animate)
+
+    p = sub.add_parser("paper", help="run the paper's Sections 5 and 6 and write one report",
+                       description="Run Section 5 (the ideal flight paper-ideal with its monolithic reference, "
+                                   "the eps grid paper-ideal-sweep through the reference and co-simulated) and "
+                                   "Section 6 (practical-rf and practical-helix, the practical grid "
+                                   "practical-sweep, the printed noise of paper-practical-rf/-helix over several "
+                                   "seeds, a small robustness map) on the chosen executor, and write every "
+                                   "figure and table and report.md (measured numbers and timings) into one "
+                                   "folder (default: runs/paper/, runs/paper-quick/ with --quick).")
+    p.add_argument("--quick", action="store_true",
+                   help="the minutes-long version: 2 s flights and 2 x 2 grids (checks the pipeline; not the "
+                        "paper's numbers)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="report folder")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: number of CPUs)")
+    _add_executor_options(p)
+    p.add_argument("--fmu-dir", action="append", type=Path, default=[], metavar="DIR",
+                   help="also look for FMUs here (before the build folder; repeatable)")
+    p.add_argument("--no-build", action="store_true", help="do not call build_fmus.ensure_built() first")
+    p.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="figure format (default: png)")
+    p.set_defaults(handler=cmd_paper, results_format=None)
+
+    p = sub.add_parser("list", help="list the shipped scenarios",
+                       description="List the scenarios shipped with the package, with their descriptions.")
+    p.set_defaults(handler=cmd_list)
+    return parser
+
+

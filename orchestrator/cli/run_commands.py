@@ -1,0 +1,202 @@
+"""The ``run`` and ``reference`` commands: one flight, co-simulated or integrated monolithically."""
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+
+from .. import signals
+from ..preflight import check_output_dir
+from ..status import RunStatus
+from ..system import ConfigurationError, load_system
+from .common import (EXIT_FAILED, EXIT_OK, RUNS_DIR, experiment_options, fmu_folders, plot_figures, print_error,
+                     progress_bar)
+
+__all__ = ["cmd_run", "cmd_reference"]
+
+
+def _pacing(args, system):
+    """(on_step callback or None, Pacer or None, live view or None) of --realtime/--speed/--live."""
+    realtime = args.realtime or args.live
+    if args.speed is not None and not realtime:
+        raise ConfigurationError("--speed needs --realtime (or --live)")
+    if not realtime:
+        return None, None, None
+    from ..realtime import Pacer
+
+    try:
+        pacer = Pacer(1.0 if args.speed is None else args.speed)
+    except ValueError as exc:
+        raise ConfigurationError(f"--speed: {exc}") from None
+    view = None
+    if args.live:
+        from ..live import open_live_view
+
+        view = open_live_view(system, pacer)
+
+    def on_step(t: float, master) -> None:
+        if view is not None:         # first: opening the window at t_0 is not counted as lateness
+            view.update(t, master)
+        pacer(t)
+
+    return on_step, pacer, view
+
+
+def _finish_pacing(out: Path, pacer, view, quiet: bool) -> None:
+    """Close the live view; add the pacing figures to metrics.json and say them."""
+    if view is not None:
+        view.close()
+    if pacer is None:
+        return
+    from ..realtime import add_to_metrics
+
+    try:
+        add_to_metrics(out, "realtime", pacer.report())
+    except OSError as exc:
+        print_error(f"cannot add the real-time figures to {out}/metrics.json: {exc.strerror or exc}")
+    if not quiet:
+        print(pacer.summary())
+
+
+def cmd_run(args) -> int:
+    from tqdm.contrib.logging import logging_redirect_tqdm
+
+    from ..master import SimulationError, run
+    from ..store import use_format
+
+    fmu_dirs = fmu_folders(args)
+    system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_dirs, **experiment_options(args))
+    out = check_output_dir(args.out or RUNS_DIR / system.name)
+    if args.isolate:
+        return _run_isolated(args, system, out)
+    exp = system.experiment
+    on_step, pacer, view = _pacing(args, system)
+    bar = progress_bar(exp.stop_time - exp.start_time, args.quiet or getattr(view, "terminal", False),
+                        unit="s", desc=system.name,
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s "
+                                   "[{elapsed}<{remaining}]")
+
+    def progress(t: float) -> None:
+        signals.raise_pending()
+        bar.update(t - exp.start_time - bar.n)
+
+    try:
+        with logging_redirect_tqdm(), use_format(args.results_format or "csv"):
+            results = run(system, out_dir=out, progress=progress, **({"on_step": on_step} if on_step else {}))
+    except SimulationError as exc:
+        bar.close()
+        _finish_pacing(out, pacer, view, args.quiet)
+        if exc.results is None:
+            print_error(f"simulation stopped: {exc}")
+            return EXIT_FAILED
+        from ..failure import describe_failure
+
+        figures = plot_figures(out, args.format) if not args.no_plot and len(exc.results.time) > 1 else None
+        print_error(describe_failure(exc.results, scenario=system.name, out_dir=out, figures=figures))
+        return EXIT_FAILED
+    except KeyboardInterrupt as exc:
+        bar.close()
+        _finish_pacing(out, pacer, view, args.quiet)
+        print_error(f"interrupted by {signals.signal_name(exc)}; results so far written to {out}/")
+        return signals.exit_code(exc)
+    except OSError as exc:
+        bar.close()
+        if view is not None:
+            view.close()
+        print_error(f"cannot write the results to {out}: {exc.strerror or exc}")
+        return EXIT_FAILED
+    bar.close()
+    _finish_pacing(out, pacer, view, args.quiet)
+    if not args.no_plot:
+        plot_figures(out, args.format)
+    _summary_line(args, system, results, out)
+    return EXIT_OK
+
+
+def _summary_line(args, system, results, out) -> None:
+    m = results.metrics
+    speed = m.get("sim_seconds_per_wall_second")
+    line = (f"{system.name}: {m['simulated_time_s']:g} s simulated in {m['wall_time_s']:.3g} s"
+            + (f" ({speed:.3g} simulated s per wall s)" if speed else ""))
+    extras = [f"{key} = {m[key]:.4g}" for key in ("rms_position_error", "final_position_error")
+              if isinstance(m.get(key), (int, float))]
+    if not args.quiet:
+        end = m.get("termination")
+        if end:
+            print(f"{system.name}: {end['instance']} asked to end the simulation at t = {end['time_s']:.6g} s "
+                  f"(stop time {system.experiment.stop_time:g} s); the run ended there normally")
+        print(line + (", " + ", ".join(extras) if extras else "") + f"; results in {out}/")
+
+
+def _run_isolated(args, system, out: Path) -> int:
+    """``run --isolate``: the flight in a child process (``isolation.run_in_child``)."""
+    from ..isolation import ChildDied, run_in_child
+    from ..master import SimulationError
+
+    try:
+        results = run_in_child(system, out)
+    except KeyboardInterrupt as exc:      # passed on to the child, which wrote its results so far
+        print_error(f"interrupted by {signals.signal_name(exc)}; results so far written to {out}/")
+        return signals.exit_code(exc)
+    except ChildDied as exc:
+        print_error(f"{system.name}: {exc}")
+        return EXIT_FAILED
+    except SimulationError as exc:
+        from ..failure import describe_failure
+
+        if exc.results is None:
+            print_error(f"simulation stopped: {exc}")
+            return EXIT_FAILED
+        figures = plot_figures(out, args.format) if not args.no_plot and len(exc.results.time) > 1 else None
+        print_error(describe_failure(exc.results, scenario=system.name, out_dir=out, figures=figures))
+        return EXIT_FAILED
+    if results.metrics.get("status") == RunStatus.INTERRUPTED:      # the child alone got the signal
+        name = results.metrics.get("signal", "SIGINT")
+        print_error(f"the flight was interrupted by {name}; results so far written to {out}/")
+        return 128 + int(getattr(signal, name, signal.SIGINT))
+    if not args.no_plot:
+        plot_figures(out, args.format)
+    _summary_line(args, system, results, out)
+    return EXIT_OK
+
+
+def _check_tolerance(name: str, value: float) -> None:
+    if not (value > 0 and value < 1 and value == value):
+        raise ConfigurationError(f"{name} must be a number in (0, 1), got {value}")
+
+
+def cmd_reference(args) -> int:
+    from ..reference import run_reference
+    from ..store import use_format
+
+    _check_tolerance("--rtol", args.rtol)
+    _check_tolerance("--atol", args.atol)
+    system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_folders(args), **experiment_options(args))
+    out = check_output_dir(args.out or RUNS_DIR / f"{system.name}-reference")
+    exp = system.experiment
+    bar = progress_bar(exp.stop_time - exp.start_time, args.quiet, unit="s", desc=f"{system.name} (reference)",
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]")
+    try:
+        with use_format(args.results_format or "csv"):
+            results = run_reference(system, out, rtol=args.rtol, atol=args.atol,
+                                    progress=lambda t: bar.update(t - exp.start_time - bar.n))
+    except KeyboardInterrupt as exc:
+        bar.close()
+        print_error(f"interrupted by {signals.signal_name(exc)}")
+        return signals.exit_code(exc)
+    except OSError as exc:
+        bar.close()
+        print_error(f"cannot write the results to {out}: {exc.strerror or exc}")
+        return EXIT_FAILED
+    bar.close()
+    m = results.metrics
+    if m["status"] != RunStatus.COMPLETED:
+        print_error(f"reference stopped at t = {m['failure_time']} s: {m['error']}; results so far written to {out}/")
+        return EXIT_FAILED
+    if not args.no_plot:
+        plot_figures(out, args.format)
+    if not args.quiet:
+        print(f"{system.name} (reference): {m['simulated_time_s']:g} s in {m['wall_time_s']:.3g} s, "
+              f"{m['rhs_evaluations']} right-hand-side evaluations; results in {out}/")
+    return EXIT_OK
+
+
