@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from orchestrator import metrics, plots
+from orchestrator.recorder import Results
 from orchestrator.reference import IdealLoop, simulate
 
 
@@ -69,7 +70,7 @@ def test_plot_run_practical_adds_figs_9_and_11(tmp_path, ideal):
 
 
 def test_time_scale_figure_contents(ideal):
-    res = plots.Results(["time"] + ideal.columns, np.column_stack([ideal.time, ideal.data]))
+    res = Results(ideal.time, ideal.columns, ideal.data)
     fig = plots.figure_time_scales(res, "paper-ideal")
     (ax,) = fig.axes
     assert len(ax.get_lines()) == 3
@@ -81,7 +82,7 @@ def test_time_scale_figure_contents(ideal):
 
 def test_rotor_force_figure_has_limits_and_hover_line(ideal):
     columns, data = practical_like(ideal)
-    res = plots.Results(["time"] + columns, np.column_stack([ideal.time, data]))
+    res = Results(ideal.time, columns, data)
     fig = plots.figure_rotor_forces(res, "practical-rf")
     assert len(fig.axes) == 4
     for k, ax in enumerate(fig.axes, start=1):

@@ -1,0 +1,168 @@
+"""What the figures of a run and of a sweep share: reading results, decimation, the error norms.
+
+Every results object here is an ``orchestrator.recorder.Results`` (``read_results``), or anything
+with ``.time``, ``.columns`` and ``[column]`` (an in-memory run, a monolithic reference).
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..domain import CONTROLLER, FORCE_CHAIN, PLANT, PRACTICAL_INSTANCES
+from ..recorder import Results
+from ..store import read_results as read_store, results_file
+from . import FORMATS
+
+__all__ = ["MAX_POINTS", "FORCE_LABELS", "FORCE_STAGES", "read_results", "as_results", "instance_names", "decimate", "stride",
+           "plot_line", "norm", "is_practical", "position_error", "orientation_error_norm", "save_figure",
+           "check_format", "scenario_name"]
+
+MAX_POINTS = 20_000
+# How the figures name the rotor forces at each stage of the Fig. 8 chain, and at the plant's input.
+FORCE_LABELS = {CONTROLLER: "commanded (controller)", "saturation": "saturated", "lag": "actuator (lag)",
+                "wind": "with wind (plant input)", PLANT: "plant input"}
+FORCE_STAGES = tuple((instance, FORCE_LABELS[instance]) for instance in (*FORCE_CHAIN, PLANT))
+
+
+def read_results(path, columns=None) -> Results:
+    """Read the time series of a run: a results.csv or results.parquet, or the one in a folder.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A results file, or a run folder holding one (results.parquet is preferred).
+    columns : iterable of str, optional
+        Keep only these columns (and time); unknown names are ignored (callers check with ``in``).
+        Default: all.
+
+    Returns
+    -------
+    Results
+        The recorded columns, without metrics (the figures do not read metrics.json).
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = results_file(path) or path / "results.csv"
+    time, names, data = read_store(path, columns)
+    return Results(time, names, data)
+
+
+def as_results(res) -> Results:
+    """``res`` as a ``Results``: itself, or a copy of the columns of any results-like object.
+
+    Parameters
+    ----------
+    res : Results or object
+        Recorded results, or anything with ``.time``, ``.columns`` and ``[column]``.
+
+    Returns
+    -------
+    Results
+        ``res`` itself when it is one, else its columns copied into one.
+    """
+    if isinstance(res, Results):
+        return res
+    time = np.asarray(res.time, dtype=float)
+    columns = list(res.columns)
+    data = np.column_stack([res[c] for c in columns]) if columns else np.zeros((len(time), 0))
+    return Results(time, columns, data)
+
+
+def instance_names(res) -> set[str]:
+    """The instances that have columns in ``res``.
+
+    Parameters
+    ----------
+    res : Results
+        Recorded results (anything with ``.columns`` of ``<instance>.<variable>`` names).
+
+    Returns
+    -------
+    set of str
+        The ``<instance>`` parts of the column names.
+    """
+    return {c.split(".", 1)[0] for c in res.columns}
+
+
+def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
+    """Min/max envelope decimation to at most about ``max_points`` points, in time order."""
+    n = t.size
+    if n <= max_points:
+        return t, y
+    bins = max(1, max_points // 2)
+    k = int(math.ceil(n / bins))
+    full = (n // k) * k
+    block = y[:full].reshape(-1, k)
+    low = np.argmin(np.where(np.isnan(block), np.inf, block), axis=1)
+    high = np.argmax(np.where(np.isnan(block), -np.inf, block), axis=1)
+    offsets = np.arange(block.shape[0]) * k
+    index = np.sort(np.concatenate([offsets + low, offsets + high]))
+    index = np.unique(np.concatenate([index, np.arange(full, n)]))
+    return t[index], y[index]
+
+
+def stride(n: int, max_points: int = MAX_POINTS) -> slice:
+    return slice(None, None, max(1, int(math.ceil(n / max_points))))
+
+
+def plot_line(ax, t, y, *args, log=False, **kwargs):
+    y = np.asarray(y, float)
+    if log:
+        y = np.where(y > 0, y, np.nan)
+    td, yd = decimate(np.asarray(t, float), y)
+    return ax.plot(td, yd, *args, **kwargs)
+
+
+def norm(*parts: np.ndarray) -> np.ndarray:
+    return np.sqrt(sum(p ** 2 for p in parts))
+
+
+def is_practical(res) -> bool:
+    return bool(set(instance_names(res)) & set(PRACTICAL_INSTANCES))
+
+
+def position_error(res):
+    """p~ components [m]: true error when a sensor is in the loop, else the controller's."""
+    true = all(f"plant.{a}" in res and f"trajectory.{a}_d" in res for a in "xyz")
+    if all(f"controller.e{a}" in res for a in "xyz") and not ("sensor" in instance_names(res) and true):
+        return [res[f"controller.e{a}"] for a in "xyz"]
+    return [res[f"trajectory.{a}_d"] - res[f"plant.{a}"] for a in "xyz"]
+
+
+def orientation_error_norm(res):
+    """||η~|| [rad]: true (η_d - plant η) when a sensor is in the loop, else the controller's z_norm."""
+    true = all(c in res for c in ("controller.phi_d", "controller.theta_d", "trajectory.psi_d", "plant.phi"))
+    if "controller.z_norm" in res and not ("sensor" in instance_names(res) and true):
+        return res["controller.z_norm"]
+    return norm(res["controller.phi_d"] - res["plant.phi"], res["controller.theta_d"] - res["plant.theta"],
+                 res["trajectory.psi_d"] - res["plant.psi"])
+
+
+def save_figure(fig: Figure, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=150)
+    return path
+
+
+def check_format(fmt: str) -> str:
+    fmt = fmt.lower().lstrip(".")
+    if fmt not in FORMATS:
+        raise ValueError(f"figure format {fmt!r} is not one of {', '.join(FORMATS)}")
+    return fmt
+
+
+def scenario_name(folder: Path) -> str:
+    for name in ("metrics.json", "summary.json"):
+        try:
+            data = json.loads((folder / name).read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(data, dict) and isinstance(data.get("scenario"), str):
+            return data["scenario"]
+    return folder.resolve().name
+
+
