@@ -1,0 +1,330 @@
+"""The recorded flights an animation draws: reading run folders into ``Track`` objects, and the
+rigid-body geometry of a frame (rotor points, force bars, saturation levels, frame times).
+
+``orchestrator.animate`` draws and writes them; its module docstring describes what is drawn.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from quadmodel.parameters import GRAVITY, PLANT, SATURATION
+from quadmodel.rotation import rotation_matrix as _rotation_rows
+
+from .domain import CONTROLLER, FORCE_CHAIN, PLANT as PLANT_INSTANCE
+from .recorder import Results
+from .status import RunStatus
+
+__all__ = ["RESULT_FILES", "ROTOR_DIRECTIONS", "NEAR_LIMIT", "AT_LIMIT", "AnimationError", "read_results",
+           "read_metrics", "Track", "track_from_results", "load_track", "fleet_labels", "rotation_matrix",
+           "rotor_points", "force_bars", "saturation_level", "frame_times"]
+
+RESULT_FILES = ("results.parquet", "results.csv")
+
+
+ROTOR_DIRECTIONS = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+NEAR_LIMIT = 0.05               # "near a limit": within this fraction of f_max - f_min
+
+
+AT_LIMIT = 1e-9                 # "at a limit": within this fraction of the range (or beyond)
+
+
+
+class AnimationError(Exception):
+    """A user mistake (missing folder or column, bad time window, no ffmpeg): one line, no traceback."""
+
+
+# --------------------------------------------------------------------------- reading
+
+def read_results(run_dir: str | Path) -> Results:
+    """The recorded results of a run folder, with its metrics.json.
+
+    ``results.parquet`` is read when present and pyarrow (or pandas) is importable, else
+    ``results.csv`` (``Results.read``). Both hold a ``time`` column and ``<instance>.<variable>``
+    columns. Raises AnimationError naming the folder when neither can be read.
+    """
+    run = Path(run_dir)
+    if not run.is_dir():
+        raise AnimationError(f"{run}: no such run folder")
+    parquet, csv = (run / name for name in RESULT_FILES)
+    if parquet.is_file():
+        table = _read_parquet(parquet)
+        if table is not None:
+            time, columns, data = table
+            return Results(time, columns, data, read_metrics(run))
+        if not csv.is_file():
+            raise AnimationError(f"{parquet}: reading Parquet results needs pyarrow or pandas "
+                                 "(pip install pyarrow), and there is no results.csv")
+    if not csv.is_file():
+        raise AnimationError(f"{run} holds no results.csv (nor results.parquet); give a folder written by 'run'")
+    try:
+        return Results.read(run)
+    except (ValueError, OSError) as exc:
+        raise AnimationError(f"{csv}: cannot read the results: {exc}") from None
+
+
+def read_metrics(run: Path) -> dict:
+    path = run / "metrics.json"
+    if not path.is_file():
+        return {}
+    try:
+        return json.loads(path.read_text())
+    except (ValueError, OSError) as exc:
+        raise AnimationError(f"{path}: not valid JSON ({exc})") from None
+
+
+def _read_parquet(path: Path):
+    """(time, columns, data) of a Parquet results file, or None if neither pyarrow nor pandas exists."""
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        pq = None
+    try:
+        if pq is not None:
+            table = pq.read_table(path)
+            names = list(table.column_names)
+            arrays = [np.asarray(table.column(n).to_numpy(), dtype=float) for n in names]
+        else:
+            try:
+                import pandas as pd
+            except ImportError:
+                return None
+            frame = pd.read_parquet(path)
+            names = [str(c) for c in frame.columns]
+            arrays = [frame[c].to_numpy(dtype=float) for c in frame.columns]
+    except ImportError:
+        return None
+    except Exception as exc:
+        raise AnimationError(f"{path}: cannot read the Parquet results: {exc}") from None
+    if "time" not in names:
+        raise AnimationError(f"{path}: no 'time' column")
+    k = names.index("time")
+    columns = [n for j, n in enumerate(names) if j != k]
+    data = np.column_stack([a for j, a in enumerate(arrays) if j != k]) if columns else np.zeros((len(arrays[k]), 0))
+    return arrays[k], columns, data
+
+
+# --------------------------------------------------------------------------- one flight
+
+@dataclass
+class Track:
+    """What the animation needs of one flight, as arrays over the recorded samples.
+
+    time (n,) [s]; p (n, 3) plant position [m]; eta (n, 3) phi, theta, psi [rad];
+    forces (n, 4) the rotor forces acting on the plant [N] or None; force_source their
+    instance; judged (n, 4) the forces compared with ``limits`` (the saturation block's
+    output, else the commanded) or None; limits (f_min, f_max) [N] when the run has a
+    saturation block; p_d (n, 3) desired position or None; l arm length [m]; hover_force
+    m g / 4 [N]; label; status of the run.
+    """
+
+    label: str
+    time: np.ndarray
+    p: np.ndarray
+    eta: np.ndarray
+    forces: np.ndarray | None
+    force_source: str | None
+    judged: np.ndarray | None
+    limits: tuple[float, float] | None
+    p_d: np.ndarray | None
+    l: float
+    hover_force: float
+    status: str = RunStatus.COMPLETED
+    source: str = ""
+
+    @property
+    def t_start(self) -> float:
+        return float(self.time[0])
+
+    @property
+    def t_end(self) -> float:
+        return float(self.time[-1])
+
+    def at(self, t: float) -> dict:
+        """State at simulated time ``t`` (linear interpolation; held at the ends)."""
+        time = self.time
+        t = min(max(t, time[0]), time[-1])
+        k = int(np.searchsorted(time, t, side="right")) - 1
+        k = min(max(k, 0), len(time) - 1)
+        if k < len(time) - 1 and time[k + 1] > time[k]:
+            w = (t - time[k]) / (time[k + 1] - time[k])
+        else:
+            w = 0.0
+
+        def blend(a):
+            if a is None:
+                return None
+            return a[k] if w == 0.0 else (1.0 - w) * a[k] + w * a[k + 1]
+
+        state = {"t": t, "p": blend(self.p), "eta": blend(self.eta), "forces": blend(self.forces),
+                 "judged": blend(self.judged), "p_d": blend(self.p_d)}
+        state["error"] = float(np.linalg.norm(state["p_d"] - state["p"])) if state["p_d"] is not None else None
+        return state
+
+    def window(self, t_from: float, t_to: float) -> slice:
+        """Sample indices with t_from <= t <= t_to."""
+        return slice(int(np.searchsorted(self.time, t_from, side="left")),
+                     int(np.searchsorted(self.time, t_to, side="right")))
+
+
+def _parameter(parameters: dict, key: str, default: float) -> float:
+    value = parameters.get(key, default)
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return float(default)
+
+
+def _forces(results, instance: str) -> np.ndarray | None:
+    names = [f"{instance}.f{i}" for i in range(1, 5)]
+    if all(n in results for n in names):
+        return np.column_stack([results[n] for n in names])
+    return None
+
+
+def track_from_results(results, label: str = "", parameters: dict | None = None, source: str = "") -> Track:
+    """A Track from recorded results (``.time``, ``.columns``, ``[column]``, ``.metrics``).
+
+    ``parameters`` (default: ``results.metrics["parameters"]``) gives ``plant.l``, ``plant.m``,
+    ``plant.g`` and the saturation limits. Rows from the first non-finite value on (position,
+    angle, force or desired position: a run that broke down) are left out. Raises AnimationError
+    if a plant column is missing.
+    """
+    metrics = getattr(results, "metrics", {}) or {}
+    parameters = dict(metrics.get("parameters") or {}) if parameters is None else dict(parameters)
+    needed = [f"plant.{v}" for v in ("x", "y", "z", "phi", "theta", "psi")]
+    missing = [c for c in needed if c not in results]
+    where = f"{source}: " if source else ""
+    if missing:
+        raise AnimationError(f"{where}the results have no {', '.join(missing)} column(s); the animation needs the "
+                             "plant position and Euler angles")
+    time = np.asarray(results.time, dtype=float)
+    if time.size == 0:
+        raise AnimationError(f"{where}the results hold no samples")
+    p = np.column_stack([results[f"plant.{a}"] for a in "xyz"])
+    eta = np.column_stack([results[f"plant.{a}"] for a in ("phi", "theta", "psi")])
+
+    instances = {c.split(".", 1)[0] for c in results.columns}
+    forces, force_source = _forces(results, PLANT_INSTANCE), PLANT_INSTANCE
+    if forces is None:
+        force_source = None
+        for stage in FORCE_CHAIN:
+            f = _forces(results, stage)
+            if f is not None:
+                forces, force_source = f, stage
+    has_saturation = "saturation" in instances or any(k.startswith("saturation.") for k in parameters)
+    limits = judged = None
+    if has_saturation:
+        default = SATURATION
+        limits = (_parameter(parameters, "saturation.f_min", default["f_min"][0]),
+                  _parameter(parameters, "saturation.f_max", default["f_max"][0]))
+        judged = _forces(results, "saturation")
+        if judged is None:
+            judged = _forces(results, CONTROLLER)
+        if judged is None:
+            judged = forces
+    if all(f"trajectory.{a}_d" in results for a in "xyz"):
+        p_d = np.column_stack([results[f"trajectory.{a}_d"] for a in "xyz"])
+    elif all(f"controller.e{a}" in results for a in "xyz") and "sensor" not in instances:
+        p_d = p + np.column_stack([results[f"controller.e{a}"] for a in "xyz"])
+    else:
+        p_d = None
+
+    finite = np.isfinite(time) & np.isfinite(p).all(axis=1) & np.isfinite(eta).all(axis=1)
+    for a in (forces, judged, p_d):
+        if a is not None:
+            finite &= np.isfinite(a).all(axis=1)
+    n = int(np.argmin(finite)) if not finite.all() else len(time)
+    if n == 0:
+        raise AnimationError(f"{where}the first sample already holds a non-finite value (position, angle, "
+                             "force or desired position)")
+    cut = slice(0, n)
+    l = _parameter(parameters, "plant.l", PLANT["l"][0])
+    m = _parameter(parameters, "plant.m", PLANT["m"][0])
+    g = _parameter(parameters, "plant.g", GRAVITY)
+
+    def upto(a):
+        return None if a is None else a[cut]
+
+    return Track(label=label, time=time[cut], p=p[cut], eta=eta[cut], forces=upto(forces), force_source=force_source,
+                 judged=upto(judged), limits=limits, p_d=upto(p_d), l=l, hover_force=m * g / 4.0,
+                 status=str(metrics.get("status", RunStatus.COMPLETED)) if n == len(time) else "ended early",
+                 source=source)
+
+
+def load_track(run_dir: str | Path, label: str = "") -> Track:
+    """Read a run folder into a Track."""
+    results = read_results(run_dir)
+    return track_from_results(results, label=label or Path(run_dir).name, source=str(run_dir))
+
+
+def fleet_labels(parameter_sets: list[dict], folders: list[str], scenarios: list | None = None,
+                 max_length: int = 48) -> list[str]:
+    """Legend labels of several runs: the parameters that every run sets and in which they differ
+    (``eps1=0.5, eps2=0.5``), after the scenario name when the scenarios differ; the folder names
+    where nothing differs. Labels longer than ``max_length`` characters are cut with '...'."""
+    scenarios = scenarios or [None] * len(parameter_sets)
+    common = set.intersection(*(set(ps) for ps in parameter_sets)) if parameter_sets else set()
+    varied = sorted(k for k in common if len({json.dumps(ps[k], sort_keys=True) for ps in parameter_sets}) > 1)
+    short = {k: k.split(".", 1)[-1] for k in varied}
+    if len(set(short.values())) < len(varied):
+        short = {k: k for k in varied}
+
+    def text(value):
+        return f"{value:g}" if isinstance(value, (int, float)) and not isinstance(value, bool) else str(value)
+
+    differ = len({str(s) for s in scenarios}) > 1
+    labels = []
+    for ps, scenario in zip(parameter_sets, scenarios):
+        parts = ([str(scenario)] if differ and scenario else []) + [f"{short[k]}={text(ps[k])}" for k in varied]
+        labels.append(", ".join(parts))
+    if not all(labels) or len(set(labels)) < len(labels):
+        names = [Path(f).name for f in folders]
+        names = names if len(set(names)) == len(names) else [str(f) for f in folders]
+        labels = [f"{label} ({name})" if label else name for label, name in zip(labels, names)]
+    return [label if len(label) <= max_length else label[:max_length - 3] + "..." for label in labels]
+
+
+# --------------------------------------------------------------------------- geometry
+
+def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
+    """Body-to-inertial R = Rz(psi) Ry(theta) Rx(phi) (``quadmodel.rotation``), as a 3x3 array."""
+    return np.array(_rotation_rows(float(phi), float(theta), float(psi)))
+
+
+def rotor_points(p, eta, l: float) -> np.ndarray:
+    """Inertial positions (4, 3) [m] of rotors 1..4: p + R (l d_i), d_i = +x_b, +y_b, -x_b, -y_b."""
+    R = rotation_matrix(*eta)
+    return np.asarray(p, dtype=float) + (l * ROTOR_DIRECTIONS) @ R.T
+
+
+def force_bars(p, eta, l: float, forces, metres_per_newton: float) -> np.ndarray:
+    """Force bars (4, 2, 3): from each rotor along the thrust axis z_b = R e3, of length f_i * scale."""
+    R = rotation_matrix(*eta)
+    start = np.asarray(p, dtype=float) + (l * ROTOR_DIRECTIONS) @ R.T
+    end = start + np.outer(np.asarray(forces, dtype=float) * metres_per_newton, R[:, 2])
+    return np.stack([start, end], axis=1)
+
+
+def saturation_level(forces, limits: tuple[float, float]) -> np.ndarray:
+    """Per force: 0 within the limits, 1 within NEAR_LIMIT of the range from a limit, 2 at or beyond one."""
+    f = np.asarray(forces, dtype=float)
+    lo, hi = limits
+    span = max(hi - lo, 0.0)
+    at = (f <= lo + AT_LIMIT * max(span, 1.0)) | (f >= hi - AT_LIMIT * max(span, 1.0))
+    near = (f <= lo + NEAR_LIMIT * span) | (f >= hi - NEAR_LIMIT * span)
+    return np.where(at, 2, np.where(near, 1, 0))
+
+
+def frame_times(t_from: float, t_to: float, fps: float, speed: float) -> np.ndarray:
+    """Simulated times of the frames: t_from + k * speed / fps, k = 0 .. floor((t_to - t_from) fps / speed)."""
+    n = int(math.floor((t_to - t_from) * fps / speed + 1e-9)) + 1
+    return t_from + np.arange(n) * (speed / fps)
+
+
