@@ -48,6 +48,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from .errors import ToolError
+from .recorder import Results
 
 log = logging.getLogger(__name__)
 
@@ -70,19 +71,29 @@ class ToolUnavailable(RuntimeError):
     """The tool's Python package (or a library it needs) cannot be loaded."""
 
 
-@dataclass
-class Trajectories:
-    """Values at the communication points t_1 .. t_n (after each step), one column per
-    ``<instance>.<output>``."""
+def tool_results(source: str, time: np.ndarray, columns: list[str], data: np.ndarray,
+                 wall_time_s: float = 0.0) -> Results:
+    """The values one master computed at the communication points t_1 .. t_n (after each step).
 
-    source: str
-    time: np.ndarray
-    columns: list[str]
-    data: np.ndarray          # (n, len(columns))
-    wall_time_s: float = 0.0
+    Parameters
+    ----------
+    source : str
+        Which master computed them (``"libcosim"``, ``"orchestrator (jacobi)"``, ...).
+    time : numpy.ndarray
+        The communication points, s.
+    columns : list of str
+        ``<instance>.<output>`` names.
+    data : numpy.ndarray
+        The values, shape ``(len(time), len(columns))``.
+    wall_time_s : float, optional
+        Wall-clock time of the run, s.
 
-    def __getitem__(self, column: str) -> np.ndarray:
-        return self.data[:, self.columns.index(column)]
+    Returns
+    -------
+    Results
+        The values, with ``metrics = {"source": source, "wall_time_s": wall_time_s}``.
+    """
+    return Results(time, list(columns), data, {"source": source, "wall_time_s": float(wall_time_s)})
 
 
 @dataclass
@@ -99,8 +110,8 @@ class CrossCheck:
     max_difference: dict[str, float]          # per column, tool vs orchestrator
     max_position_difference_plain: float | None = None   # tool vs plain_jacobi replica of its calling order, m
     wall_time_s: dict[str, float] = field(default_factory=dict)
-    tool_run: Trajectories | None = field(default=None, repr=False)
-    orchestrator_run: Trajectories | None = field(default=None, repr=False)
+    tool_run: Results | None = field(default=None, repr=False)
+    orchestrator_run: Results | None = field(default=None, repr=False)
 
     def max_position_difference_after(self, t: float) -> float:
         """max |position difference| over the communication points at or after ``t`` (s), m."""
@@ -178,7 +189,7 @@ def _check_applied(tool: str, read_back: dict[str, float], system) -> None:
 
 # --------------------------------------------------------------------------- tools
 
-def run_libcosim(ssp_path: str | Path, system, columns: list[str]) -> Trajectories:
+def run_libcosim(ssp_path: str | Path, system, columns: list[str]) -> Results:
     """Run the archive in libcosim (``from_ssp_file``, fixed step in integer nanoseconds)."""
     try:
         from libcosimpy.CosimExecution import CosimExecution
@@ -226,10 +237,10 @@ def run_libcosim(ssp_path: str | Path, system, columns: list[str]) -> Trajectori
             _check_applied("libcosim", read_back, system)
     wall = _time.perf_counter() - wall0
     del observer, execution
-    return Trajectories("libcosim", t0 + h * np.arange(1, n + 1), list(columns), data, wall)
+    return tool_results("libcosim", t0 + h * np.arange(1, n + 1), list(columns), data, wall)
 
 
-def run_ecos(ssp_path: str | Path, system, columns: list[str]) -> Trajectories:
+def run_ecos(ssp_path: str | Path, system, columns: list[str]) -> Results:
     """Run the archive in ecos (``EcosSimulation(ssp_path=...)``); the parameter values are set
     explicitly before ``init`` because ecos ignores the inline ParameterBindings."""
     try:
@@ -276,10 +287,10 @@ def run_ecos(ssp_path: str | Path, system, columns: list[str]) -> Trajectories:
         raise ToolError(f"ecos: {exc}") from None
     finally:
         sim.free()
-    return Trajectories("ecos", t0 + h * np.arange(1, n + 1), list(columns), data, _time.perf_counter() - wall0)
+    return tool_results("ecos", t0 + h * np.arange(1, n + 1), list(columns), data, _time.perf_counter() - wall0)
 
 
-def run_fmpy_ssp(ssp_path: str | Path, system, columns: list[str]) -> Trajectories:
+def run_fmpy_ssp(ssp_path: str | Path, system, columns: list[str]) -> Results:
     """Run the archive with ``fmpy.ssp.simulation.simulate_ssp``; the parameter values go in as
     its ``parameter_set`` (it ignores the SSD's ParameterBindings)."""
     try:
@@ -324,7 +335,7 @@ def run_fmpy_ssp(ssp_path: str | Path, system, columns: list[str]) -> Trajectori
         raise ToolError(f"fmpy.ssp made {len(rows)} steps, expected {n}")
     # a row is labelled with the start of its step but holds the outputs at its end
     data = np.column_stack([rows[c] for c in columns]) if columns else np.empty((n, 0))
-    return Trajectories("fmpy-ssp", t0 + h * np.arange(1, n + 1), list(columns), data, wall)
+    return tool_results("fmpy-ssp", t0 + h * np.arange(1, n + 1), list(columns), data, wall)
 
 
 TOOL_RUNNERS: dict[str, Callable] = {"libcosim": run_libcosim, "ecos": run_ecos, "fmpy-ssp": run_fmpy_ssp}
@@ -332,7 +343,7 @@ TOOL_RUNNERS: dict[str, Callable] = {"libcosim": run_libcosim, "ecos": run_ecos,
 
 # --------------------------------------------------------------------------- references
 
-def run_orchestrator(system, columns: list[str]) -> Trajectories:
+def run_orchestrator(system, columns: list[str]) -> Results:
     """This orchestrator's run of ``system`` (its experiment's algorithm), every step recorded."""
     from .master import run
     from .system import Experiment
@@ -343,12 +354,12 @@ def run_orchestrator(system, columns: list[str]) -> Trajectories:
                                                      step=exp.step, algorithm=exp.algorithm,
                                                      output_interval=None, record=list(columns)))
     results = run(recorded)
-    return Trajectories(f"orchestrator ({exp.algorithm})", results.time[1:], list(columns), results.data[1:],
+    return tool_results(f"orchestrator ({exp.algorithm})", results.time[1:], list(columns), results.data[1:],
                         results.metrics.get("wall_time_s", 0.0))
 
 
 def plain_jacobi(system, columns: list[str], *, initial_inputs: str = "propagated",
-                 time: str = "exact", reread: bool = False) -> Trajectories:
+                 time: str = "exact", reread: bool = False) -> Results:
     """The tools' calling order, on fmpy: a Jacobi master without feedthrough resolution.
 
     Each step: every instance gets its inputs from the outputs read after the previous step,
@@ -464,16 +475,17 @@ def plain_jacobi(system, columns: list[str], *, initial_inputs: str = "propagate
                 log.warning("freeing %s failed: %s", fmu.instanceName, exc)
             shutil.rmtree(unzipdir, ignore_errors=True)
     label = f"plain Jacobi ({initial_inputs} initial inputs, {time} time{', reread' if reread else ''})"
-    return Trajectories(label, t0 + h * np.arange(1, n + 1), list(columns), data, _time.perf_counter() - wall0)
+    return tool_results(label, t0 + h * np.arange(1, n + 1), list(columns), data, _time.perf_counter() - wall0)
 
 
 # --------------------------------------------------------------------------- cross check
 
-def max_difference(a: Trajectories, b: Trajectories, columns: Iterable[str] | None = None) -> float:
+def max_difference(a: Results, b: Results, columns: Iterable[str] | None = None) -> float:
     """max |a - b| over the time points and the columns (default: all of a's)."""
     columns = list(columns) if columns is not None else a.columns
     if len(a.time) != len(b.time):
-        raise ValueError(f"{a.source} has {len(a.time)} points, {b.source} {len(b.time)}")
+        raise ValueError(f"{a.metrics.get('source', 'a')} has {len(a.time)} points, "
+                         f"{b.metrics.get('source', 'b')} {len(b.time)}")
     if not columns:
         return 0.0
     da = np.column_stack([a[c] for c in columns])
@@ -514,7 +526,7 @@ def cross_check(system, tool: str, *, columns: list[str] | None = None, replica:
         max_position_difference=max_difference(theirs, ours, positions),
         max_difference={c: max_difference(theirs, ours, [c]) for c in columns},
         max_position_difference_plain=max_difference(theirs, plain, positions) if plain is not None else None,
-        wall_time_s={"orchestrator": ours.wall_time_s, tool: theirs.wall_time_s,
-                     **({"plain Jacobi": plain.wall_time_s} if plain is not None else {})},
+        wall_time_s={"orchestrator": ours.metrics["wall_time_s"], tool: theirs.metrics["wall_time_s"],
+                     **({"plain Jacobi": plain.metrics["wall_time_s"]} if plain is not None else {})},
         tool_run=theirs, orchestrator_run=ours)
     return result

@@ -2,8 +2,8 @@
 
 The same plant, controller and trajectory mathematics as the FMUs (package ``quadmodel``),
 but coupled exactly inside one right-hand side: no communication step, no input hold.
-Integrated with ``solve_ivp`` (DOP853, rtol 1e-10, atol 1e-12 by default, the settings of
-paper-model.md §13), so the difference between a co-simulation and this reference is the
+Integrated with ``solve_ivp`` (DOP853, rtol 1e-10, atol 1e-12 by default: tight enough that
+the integration error is far below any co-simulation error of interest), so the difference between a co-simulation and this reference is the
 co-simulation error.
 
 The state is ``[plant (12), controller (9), RF trajectory (3)]``. Integration proceeds in
@@ -12,8 +12,6 @@ stops the run with everything computed up to the last completed segment, and a p
 callback can follow it.
 """
 from __future__ import annotations
-
-from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -25,29 +23,17 @@ from quadmodel.parameters import (CONTROLLER, DESIRED_NAMES, FORCE_NAMES, PLANT,
 from quadmodel.plant import Plant
 from quadmodel import trajectory as traj
 
-
-@dataclass
-class ReferenceResult:
-    """Outputs of a monolithic run, with the co-simulation's column names (``plant.x``, ...)."""
-
-    time: np.ndarray
-    columns: list[str]
-    data: np.ndarray                 # shape (len(time), len(columns))
-    nfev: int = 0
-    status: str = "ok"
-    message: str = ""
-    failure_time: float | None = None
-    extra: dict = field(default_factory=dict)
-
-    def __getitem__(self, column: str) -> np.ndarray:
-        return self.data[:, self.columns.index(column)]
+from .domain import CONTROLLER as CONTROLLER_INSTANCE, PLANT as PLANT_INSTANCE, TRAJECTORY as TRAJECTORY_INSTANCE
+from .recorder import Results
+from .status import RunStatus
 
 
 class IdealLoop:
     """Right-hand side of the closed ideal loop: Trajectory -> Controller -> Quadrotor -> Controller."""
 
     def __init__(self, plant: dict | None = None, controller: dict | None = None,
-                 trajectory: dict | None = None, instance_names=("plant", "controller", "trajectory")):
+                 trajectory: dict | None = None,
+                 instance_names=(PLANT_INSTANCE, CONTROLLER_INSTANCE, TRAJECTORY_INSTANCE)):
         self.plant_params = defaults(PLANT) | {k: v for k, v in (plant or {}).items() if k in PLANT}
         self.controller_params = defaults(CONTROLLER) | dict(controller or {})
         self.trajectory_params = defaults(TRAJECTORY) | {"kind": 1} | dict(trajectory or {})
@@ -94,30 +80,50 @@ class IdealLoop:
 
 
 def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, rtol: float = 1e-10,
-             atol: float = 1e-12, segment: float = 1.0, progress=None) -> ReferenceResult:
+             atol: float = 1e-12, segment: float = 1.0, progress=None) -> Results:
     """Integrate the ideal loop from t = 0 to ``stop_time`` and sample it every ``output_interval``.
 
-    ``progress(t)`` is called after each segment. A ModelError (singular control law) ends the
-    run early: the result keeps every sample up to the last completed segment and reports
-    ``status = "error"`` with the message and the failure time.
+    Parameters
+    ----------
+    loop : IdealLoop
+        The closed loop to integrate.
+    stop_time : float
+        End of the integration, s.
+    output_interval : float, optional
+        Sampling interval of the results, s (default 0.01).
+    rtol, atol : float, optional
+        Relative and absolute tolerances of DOP853 (default 1e-10 and 1e-12).
+    segment : float, optional
+        Length of the integration segments, s (default 1): a failure keeps every sample up to the
+        last completed segment.
+    progress : callable, optional
+        Called with the time reached after each segment.
+
+    Returns
+    -------
+    Results
+        The samples, with the co-simulation's column names (``plant.x``, ...), and in ``metrics``:
+        ``status`` (``RunStatus.COMPLETED``, or ``RunStatus.FAILED`` when a ModelError, a singular
+        control law, or the integrator ended the run early), ``error`` (the message, or None),
+        ``failure_time`` (s, or None) and ``rhs_evaluations``.
     """
     n_out = int(round(stop_time / output_interval))
     times = np.arange(n_out + 1) * output_interval
     rows, kept_times = [], []
     y = np.array(loop.initial_state, float)
     t0, nfev, index = 0.0, 0, 0
-    status, message, failure_time = "ok", "", None
+    status, message, failure_time = RunStatus.COMPLETED, None, None
     n_segments = max(1, int(np.ceil(stop_time / segment - 1e-12)))
     for k in range(n_segments):
         t1 = min(stop_time, (k + 1) * segment)
         try:
             sol = solve_ivp(loop.rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=atol, dense_output=True)
         except ModelError as error:
-            status, message, failure_time = "error", str(error), error.time
+            status, message, failure_time = RunStatus.FAILED, str(error), error.time
             break
         nfev += sol.nfev
         if not sol.success:
-            status, message, failure_time = "error", sol.message, float(sol.t[-1])
+            status, message, failure_time = RunStatus.FAILED, sol.message, float(sol.t[-1])
             break
         while index <= n_out and times[index] <= t1 + 1e-12:
             rows.append(loop.outputs(times[index], sol.sol(times[index])))
@@ -126,8 +132,9 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
         y, t0 = sol.y[:, -1], t1
         if progress is not None:
             progress(t1)
-    return ReferenceResult(np.array(kept_times), loop.columns(), np.array(rows).reshape(len(rows), -1),
-                           nfev, status, message, failure_time)
+    columns = loop.columns()
+    metrics = {"status": status, "error": message, "failure_time": failure_time, "rhs_evaluations": nfev}
+    return Results(np.array(kept_times), columns, np.array(rows).reshape(len(rows), len(columns)), metrics)
 
 
 IDEAL_BLOCKS = {"Quadrotor": "plant", "Controller": "controller", "Trajectory": "trajectory"}
@@ -179,7 +186,7 @@ def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12
     """
     import time as _time
 
-    from .recorder import Results, add_domain_metrics
+    from .recorder import add_domain_metrics
 
     exp = system.experiment
     loop = loop_from_system(system)
@@ -191,9 +198,10 @@ def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12
     # the co-simulation's columns, in its order (all the reference has if none match)
     keep = [ref.columns.index(c) for c in wanted if c in ref.columns] or list(range(len(ref.columns)))
     metrics = {
-        "scenario": system.name, "status": "completed" if ref.status == "ok" else "failed",
-        "error": ref.message or None, "failure_time": ref.failure_time,
-        "solver": f"scipy solve_ivp DOP853, rtol={rtol:g}, atol={atol:g}", "rhs_evaluations": ref.nfev,
+        "scenario": system.name, "status": ref.metrics["status"],
+        "error": ref.metrics["error"] or None, "failure_time": ref.metrics["failure_time"],
+        "solver": f"scipy solve_ivp DOP853, rtol={rtol:g}, atol={atol:g}",
+        "rhs_evaluations": ref.metrics["rhs_evaluations"],
         "wall_time_s": wall, "simulated_time_s": float(ref.time[-1]) if len(ref.time) else 0.0,
         "stop_time": exp.stop_time, "output_interval": interval,
     }
