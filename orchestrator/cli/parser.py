@@ -119,13 +119,34 @@ def _add_seed_options(p: argparse.ArgumentParser, required: bool) -> None:
 
 
 def _add_global_options(p: argparse.ArgumentParser, default) -> None:
-    """-v, -q and --debug: before the command (defaults) or after it (SUPPRESS: only if given)."""
+    """-v, -q and --debug: before the command (defaults) or after it (SUPPRESS: only if given).
+
+    The -v given after the command are counted apart (``verbose_after``) and added to those
+    before it by ``_Parser``: argparse would otherwise replace the count of the main parser by
+    the subcommand's.
+    """
     p.add_argument("-v", "--verbose", action="count", default=0 if default else argparse.SUPPRESS,
+                   dest="verbose" if default else "verbose_after",
                    help="more log output (-vv: FMU debug messages)")
     p.add_argument("-q", "--quiet", action="store_true", default=False if default else argparse.SUPPRESS,
                    help="no progress bars, errors only")
     p.add_argument("--debug", action="store_true", default=False if default else argparse.SUPPRESS,
                    help="show the traceback of an unexpected error (otherwise one line)")
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser that adds the -v counted after the subcommand to those before it, and
+    takes export-ssp's optional OUT.ssp also after options (``export-ssp SCENARIO --no-build
+    OUT.ssp``), where argparse would have matched it as empty right after SCENARIO."""
+
+    def parse_known_args(self, args=None, namespace=None):
+        namespace, rest = super().parse_known_args(args, namespace)
+        values = vars(namespace)
+        if "verbose" in values and "verbose_after" in values:
+            namespace.verbose += values.pop("verbose_after")
+        if values.get("out_path", False) is None and len(rest) == 1 and not rest[0].startswith("-"):
+            namespace.out_path, rest = Path(rest[0]), []
+        return namespace, rest
 
 
 class _Subcommands(argparse._SubParsersAction):
@@ -138,7 +159,7 @@ class _Subcommands(argparse._SubParsersAction):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="python -m orchestrator",
         description="Co-simulation of the quadrotor FMUs: run scenarios, sweep parameters, plot results.")
     _add_global_options(parser, default=True)
