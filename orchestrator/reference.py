@@ -3,8 +3,8 @@
 The same plant, controller and trajectory mathematics as the FMUs (package ``quadmodel``),
 but coupled exactly inside one right-hand side: no communication step, no input hold.
 Integrated with ``solve_ivp`` (DOP853, rtol 1e-10, atol 1e-12 by default: tight enough that
-the integration error is far below any co-simulation error of interest), so the difference between a co-simulation and this reference is the
-co-simulation error.
+the integration error is far below any co-simulation error of interest), so the difference
+between a co-simulation and this reference is the co-simulation error.
 
 The state is ``[plant (12), controller (9), RF trajectory (3)]``. Integration proceeds in
 segments of ``segment`` seconds so that a singularity of the control law (quadmodel.ModelError)

@@ -20,12 +20,32 @@ RUNS_DIR = Path("runs")
 
 
 def print_error(message: str) -> None:
+    """Print ``error: MESSAGE`` on standard error.
+
+    Parameters
+    ----------
+    message : str
+        What went wrong, naming the thing at fault.
+    """
     print(f"error: {message}", file=sys.stderr)
 
 
 def fmu_folders(args) -> list[Path]:
-    """--fmu-dir folders, then the folder build_fmus.ensure_built() fills, then the defaults
-    (of the FMI version ``--fmi``)."""
+    """The folders to look up FMUs in, in order.
+
+    The ``--fmu-dir`` folders, then the folder ``build_fmus.ensure_built()`` fills (unless
+    ``--no-build``), then the default folders of the FMI version ``--fmi``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (``fmu_dir``, ``no_build`` and optionally ``fmi``).
+
+    Returns
+    -------
+    list of pathlib.Path
+        The folders, without duplicates.
+    """
     fmi = getattr(args, "fmi", 2)
     dirs = list(args.fmu_dir)
     if not args.no_build:
@@ -53,12 +73,39 @@ def _ensure_built(fmi: int = 2) -> list[Path]:
 
 
 def progress_bar(total: float, quiet: bool, **kwargs):
+    """A tqdm progress bar, disabled by ``-q``.
+
+    Parameters
+    ----------
+    total : float or None
+        The bar's total (None: unknown yet, set later with ``reset``).
+    quiet : bool
+        Disable the bar.
+    **kwargs
+        Passed on to ``tqdm.tqdm``.
+
+    Returns
+    -------
+    tqdm.tqdm
+        The bar.
+    """
     from tqdm import tqdm
     return tqdm(total=total, disable=True if quiet else None, dynamic_ncols=True, **kwargs)
 
 
 def optional_module(name: str):
-    """The module, or None if it does not exist (an import error inside it propagates)."""
+    """Import a module that may be missing.
+
+    Parameters
+    ----------
+    name : str
+        The module's full name.
+
+    Returns
+    -------
+    module or None
+        The module, or None if it does not exist (an import error inside it propagates).
+    """
     try:
         return importlib.import_module(name)
     except ModuleNotFoundError as exc:
@@ -68,7 +115,23 @@ def optional_module(name: str):
 
 
 def plot_figures(out: Path, fmt: str, sweep: bool = False) -> None:
-    """Draw figures with orchestrator.plots if it exists; failures are warnings here."""
+    """Draw the figures of a run or sweep folder with ``orchestrator.plots``, if it exists.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The run or sweep folder.
+    fmt : str
+        Figure format (``png``, ``svg`` or ``pdf``).
+    sweep : bool, optional
+        ``out`` is a sweep folder (``plot_sweep``) rather than a run folder (``plot_run``).
+
+    Returns
+    -------
+    list of pathlib.Path or None
+        The files written, or None when plotting is unavailable or failed (a failure is printed
+        as a warning, never raised).
+    """
     name = "plot_sweep" if sweep else "plot_run"
     try:
         plots = optional_module("orchestrator.plots")
@@ -81,6 +144,19 @@ def plot_figures(out: Path, fmt: str, sweep: bool = False) -> None:
 
 
 def experiment_options(args) -> dict:
+    """The experiment settings the command line overrides, as ``load_system`` keywords.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+
+    Returns
+    -------
+    dict
+        ``stop_time``, ``step``, ``algorithm``, ``output_interval`` (None: the scenario's), and the
+        step-size control options that were given.
+    """
     values = dict(stop_time=args.stop_time, step=args.step, algorithm=getattr(args, "algorithm", None),
                   output_interval=args.output_interval)
     for key in ("tolerance", "min_step", "max_step", "corrector_iterations", "predictor"):
@@ -90,6 +166,18 @@ def experiment_options(args) -> dict:
 
 
 def sweep_experiment_options(args) -> dict:
+    """``experiment_options`` as ``sweep.run_sweep`` takes them: the step-size control under ``control``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+
+    Returns
+    -------
+    dict
+        The experiment settings, with the step-size control options in ``control``.
+    """
     values = experiment_options(args)
     control = {key: values.pop(key) for key in ("tolerance", "min_step", "max_step", "corrector_iterations",
                                                  "predictor") if key in values}

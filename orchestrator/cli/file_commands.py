@@ -11,6 +11,18 @@ __all__ = ["cmd_plot", "cmd_animate", "cmd_list", "cmd_export_ssp", "cmd_cross_c
 
 
 def cmd_plot(args) -> int:
+    """``plot``: draw the figures of a run or sweep folder.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line of ``plot`` (see ``plot --help``).
+
+    Returns
+    -------
+    int
+        The exit status (``orchestrator.cli.common.EXIT_*``).
+    """
     folder = args.results_dir
     from ..store import results_file
 
@@ -43,6 +55,18 @@ def cmd_plot(args) -> int:
 
 
 def cmd_animate(args) -> int:
+    """``animate``: write the animation (GIF, MP4) or a still (PNG) of run folders.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line of ``animate`` (see ``animate --help``).
+
+    Returns
+    -------
+    int
+        The exit status (``orchestrator.cli.common.EXIT_*``).
+    """
     from ..animate import AnimationError, animate, parse_size
 
     out = args.out or args.run_dirs[0] / "flight.gif"
@@ -66,6 +90,18 @@ def cmd_animate(args) -> int:
 
 
 def cmd_list(args) -> int:
+    """``list``: print the shipped scenarios with their descriptions.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line of ``list`` (see ``list --help``).
+
+    Returns
+    -------
+    int
+        The exit status (``orchestrator.cli.common.EXIT_*``).
+    """
     from ..system import scenario_summary
 
     scenarios = shipped_scenarios()
@@ -81,6 +117,23 @@ def cmd_list(args) -> int:
 
 
 def cmd_export_ssp(args) -> int:
+    """``export-ssp``: write a scenario as an SSP 1.0 archive (default: runs/<scenario name>.ssp).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line of ``export-ssp`` (see ``export-ssp --help``).
+
+    Returns
+    -------
+    int
+        The exit status (``orchestrator.cli.common.EXIT_*``).
+
+    Raises
+    ------
+    orchestrator.system.ConfigurationError
+        A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
+    """
     from ..ssp import export_ssp
 
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_folders(args),
@@ -100,6 +153,23 @@ def cmd_export_ssp(args) -> int:
 
 
 def cmd_cross_check(args) -> int:
+    """``cross-check``: run a scenario in other FMI masters and in this one, and compare.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line of ``cross-check`` (see ``cross-check --help``).
+
+    Returns
+    -------
+    int
+        The exit status (``orchestrator.cli.common.EXIT_*``).
+
+    Raises
+    ------
+    orchestrator.system.ConfigurationError
+        A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
+    """
     from ..interop import TOOLS, ToolError, ToolUnavailable, cross_check
     from ..master import SimulationError
 

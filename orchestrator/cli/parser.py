@@ -159,6 +159,13 @@ class _Subcommands(argparse._SubParsersAction):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``python -m orchestrator``, one subparser per command.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The parser; ``parse_args`` gives a namespace whose ``handler`` runs the command.
+    """
     parser = _Parser(
         prog="python -m orchestrator",
         description="Co-simulation of the quadrotor FMUs: run scenarios, sweep parameters, plot results.")

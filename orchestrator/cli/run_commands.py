@@ -58,6 +58,23 @@ def _finish_pacing(out: Path, pacer, view, quiet: bool) -> None:
 
 
 def cmd_run(args) -> int:
+    """``run``: fly one scenario, write its results and figures, print a summary line.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line of ``run`` (see ``run --help``).
+
+    Returns
+    -------
+    int
+        The exit status (``orchestrator.cli.common.EXIT_*``).
+
+    Raises
+    ------
+    orchestrator.system.ConfigurationError
+        A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
+    """
     from tqdm.contrib.logging import logging_redirect_tqdm
 
     from ..master import SimulationError, run
@@ -165,12 +182,30 @@ def _check_tolerance(name: str, value: float) -> None:
 
 
 def cmd_reference(args) -> int:
+    """``reference``: integrate a scenario's ideal loop monolithically and write it as a run.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line of ``reference`` (see ``reference --help``).
+
+    Returns
+    -------
+    int
+        The exit status (``orchestrator.cli.common.EXIT_*``).
+
+    Raises
+    ------
+    orchestrator.system.ConfigurationError
+        A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
+    """
     from ..reference import run_reference
     from ..store import use_format
 
     _check_tolerance("--rtol", args.rtol)
     _check_tolerance("--atol", args.atol)
-    system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_folders(args), **experiment_options(args))
+    system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_folders(args),
+                         **experiment_options(args))
     out = check_output_dir(args.out or RUNS_DIR / f"{system.name}-reference")
     exp = system.experiment
     bar = progress_bar(exp.stop_time - exp.start_time, args.quiet, unit="s", desc=f"{system.name} (reference)",

@@ -19,6 +19,26 @@ def _executor(args) -> dict:
 
 
 def cmd_sweep(args) -> int:
+    """``sweep``: run a scenario over a parameter grid.
+
+    Each failed point is reported on a line of its own, but with ``-q`` only one error line at
+    the end says how many failed.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line of ``sweep`` (see ``sweep --help``).
+
+    Returns
+    -------
+    int
+        The exit status (``orchestrator.cli.common.EXIT_*``).
+
+    Raises
+    ------
+    orchestrator.system.ConfigurationError
+        A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
+    """
     from ..sweep import parse_grid, run_sweep
 
     fmu_dirs = fmu_folders(args)
@@ -76,6 +96,23 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_robustness(args) -> int:
+    """``robustness``: map survival and RMS error against the noise scale and eps1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line of ``robustness`` (see ``robustness --help``).
+
+    Returns
+    -------
+    int
+        The exit status (``orchestrator.cli.common.EXIT_*``).
+
+    Raises
+    ------
+    orchestrator.system.ConfigurationError
+        A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
+    """
     from ..robustness import run_robustness
 
     fmu_dirs = fmu_folders(args)
@@ -106,6 +143,23 @@ def cmd_robustness(args) -> int:
 
 
 def cmd_paper(args) -> int:
+    """``paper``: run the paper's Sections 5 and 6 and write one report.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line of ``paper`` (see ``paper --help``).
+
+    Returns
+    -------
+    int
+        The exit status (``orchestrator.cli.common.EXIT_*``).
+
+    Raises
+    ------
+    orchestrator.system.ConfigurationError
+        A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
+    """
     from ..paper import run_paper
 
     if args.workers is not None and args.workers < 1:

@@ -17,8 +17,8 @@ from ..recorder import Results
 from ..store import read_results as read_store, results_file
 from . import FORMATS
 
-__all__ = ["MAX_POINTS", "FORCE_LABELS", "FORCE_STAGES", "read_results", "as_results", "instance_names", "decimate", "stride",
-           "plot_line", "norm", "is_practical", "position_error", "orientation_error_norm", "save_figure",
+__all__ = ["MAX_POINTS", "FORCE_LABELS", "FORCE_STAGES", "read_results", "as_results", "instance_names", "decimate",
+           "stride", "plot_line", "norm", "is_practical", "position_error", "orientation_error_norm", "save_figure",
            "check_format", "scenario_name"]
 
 MAX_POINTS = 20_000

@@ -9,8 +9,8 @@ from matplotlib.figure import Figure
 
 from quadmodel.parameters import GRAVITY, MASS
 
-from .common import (FORCE_STAGES, as_results, check_format, is_practical, instance_names, norm, plot_line, position_error,
-                     read_results, save_figure, scenario_name, stride)
+from .common import (FORCE_STAGES, as_results, check_format, instance_names, is_practical, norm, plot_line,
+                     position_error, read_results, save_figure, scenario_name, stride)
 
 __all__ = ["figure_path", "figure_errors", "figure_fast_states", "figure_time_scales", "figure_thrust_torques",
            "figure_practical_path", "FORCE_VIEW_MARGIN", "ZOOM_SECONDS", "figure_rotor_forces",
@@ -42,7 +42,7 @@ def figure_errors(res, title: str = "") -> Figure:
     ev = [res[f"trajectory.v{a}_d"] - res[f"plant.v{a}"] for a in "xyz"]
     eta = [res["controller.phi_d"] - res["plant.phi"], res["controller.theta_d"] - res["plant.theta"],
            res["trajectory.psi_d"] - res["plant.psi"]]
-    # ||xi||^2 = ||x||^2 - ||p~||^2 - ||p~'||^2 (x = [p~; p~'; xi], §8); meaningless with sensor noise
+    # ||xi||^2 = ||x||^2 - ||p~||^2 - ||p~'||^2 (the slow state x = [p~; p~'; xi]); meaningless with sensor noise
     integral = None
     if "controller.x_norm" in res and "sensor" not in instance_names(res):
         squared = res["controller.x_norm"] ** 2 - sum(e ** 2 for e in ep) - sum(e ** 2 for e in ev)
@@ -72,7 +72,7 @@ def figure_errors(res, title: str = "") -> Figure:
 
 
 def figure_fast_states(res, title: str = "", zoom: float | None = 10.0) -> Figure:
-    """Fig. 5: norms of the fast states y1, y2, y3 (§8). Ideal runs are zoomed on [0, zoom] s."""
+    """Fig. 5: norms of the fast states y1, y2, y3 of the singular-perturbation form. Ideal runs are zoomed on [0, zoom] s."""
     t = res.time
     fig = Figure(figsize=(8, 7), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
