@@ -89,7 +89,25 @@ def instance_names(res) -> set[str]:
 
 
 def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
-    """Min/max envelope decimation to at most about ``max_points`` points, in time order."""
+    """Min/max envelope decimation to at most about ``max_points`` points, in time order.
+
+    Every bin of samples keeps its smallest and its largest value, so spikes and extremes
+    survive; NaN samples are passed over.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample times, increasing.
+    y : numpy.ndarray
+        Values at ``t``.
+    max_points : int, optional
+        Upper bound of the points kept (about; default ``MAX_POINTS``).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(t, y)`` decimated (the inputs themselves when short enough).
+    """
     n = t.size
     if n <= max_points:
         return t, y
@@ -106,10 +124,44 @@ def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
 
 
 def stride(n: int, max_points: int = MAX_POINTS) -> slice:
+    """The slice that thins ``n`` samples to at most ``max_points`` by a constant stride (3-D paths).
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    max_points : int, optional
+        Most points kept (default ``MAX_POINTS``).
+
+    Returns
+    -------
+    slice
+        ``slice(None, None, k)``.
+    """
     return slice(None, None, max(1, int(math.ceil(n / max_points))))
 
 
 def plot_line(ax, t, y, *args, log=False, **kwargs):
+    """``ax.plot`` of a decimated line (``decimate``).
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        Where to draw.
+    t, y : array_like
+        Sample times and values.
+    *args
+        Passed on to ``ax.plot`` (a format string).
+    log : bool, optional
+        Values <= 0 are left out (for a logarithmic axis).
+    **kwargs
+        Passed on to ``ax.plot``.
+
+    Returns
+    -------
+    list of matplotlib.lines.Line2D
+        What ``ax.plot`` returns.
+    """
     y = np.asarray(y, float)
     if log:
         y = np.where(y > 0, y, np.nan)
@@ -118,15 +170,60 @@ def plot_line(ax, t, y, *args, log=False, **kwargs):
 
 
 def norm(*parts: np.ndarray) -> np.ndarray:
+    """Euclidean norm of vector components given as arrays, sample by sample.
+
+    Parameters
+    ----------
+    *parts : numpy.ndarray
+        The components, of one shape.
+
+    Returns
+    -------
+    numpy.ndarray
+        sqrt(sum of the squared components).
+    """
     return np.sqrt(sum(p ** 2 for p in parts))
 
 
 def is_practical(res) -> bool:
+    """Whether a run has an instance of the practical conditions (``domain.PRACTICAL_INSTANCES``).
+
+    Parameters
+    ----------
+    res : Results
+        Recorded results (``orchestrator.recorder.Results``, or anything with ``.time``,
+        ``.columns``, ``[column]`` and ``in``).
+
+    Returns
+    -------
+    bool
+        True for a saturation, lag, wind or sensor instance in the columns.
+    """
     return bool(set(instance_names(res)) & set(PRACTICAL_INSTANCES))
 
 
 def position_error(res):
-    """p~ components [m]: true error when a sensor is in the loop, else the controller's."""
+    """The position error p~ = p_d - p, by component [m].
+
+    The true error when a sensor is in the loop (the controller sees the measured position),
+    else the controller's own ``ex``, ``ey``, ``ez``.
+
+    Parameters
+    ----------
+    res : Results
+        Recorded results (``orchestrator.recorder.Results``, or anything with ``.time``,
+        ``.columns``, ``[column]`` and ``in``).
+
+    Returns
+    -------
+    list of numpy.ndarray
+        The x, y and z components.
+
+    Raises
+    ------
+    KeyError
+        The columns needed are absent.
+    """
     true = all(f"plant.{a}" in res and f"trajectory.{a}_d" in res for a in "xyz")
     if all(f"controller.e{a}" in res for a in "xyz") and not ("sensor" in instance_names(res) and true):
         return [res[f"controller.e{a}"] for a in "xyz"]
@@ -134,7 +231,26 @@ def position_error(res):
 
 
 def orientation_error_norm(res):
-    """||η~|| [rad]: true (η_d - plant η) when a sensor is in the loop, else the controller's z_norm."""
+    """The norm of the orientation error ||η~|| [rad].
+
+    The true ||η_d - η|| when a sensor is in the loop, else the controller's ``z_norm``.
+
+    Parameters
+    ----------
+    res : Results
+        Recorded results (``orchestrator.recorder.Results``, or anything with ``.time``,
+        ``.columns``, ``[column]`` and ``in``).
+
+    Returns
+    -------
+    numpy.ndarray
+        ||η~|| at every sample.
+
+    Raises
+    ------
+    KeyError
+        The columns needed are absent.
+    """
     true = all(c in res for c in ("controller.phi_d", "controller.theta_d", "trajectory.psi_d", "plant.phi"))
     if "controller.z_norm" in res and not ("sensor" in instance_names(res) and true):
         return res["controller.z_norm"]
@@ -143,12 +259,43 @@ def orientation_error_norm(res):
 
 
 def save_figure(fig: Figure, path: Path) -> Path:
+    """Write a figure (its folder created), at 150 dpi.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : pathlib.Path
+        The file; its suffix gives the format.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=150)
     return path
 
 
 def check_format(fmt: str) -> str:
+    """A figure format, normalised (lower case, no dot) and checked.
+
+    Parameters
+    ----------
+    fmt : str
+        ``png``, ``svg`` or ``pdf`` (any case, with or without a leading dot).
+
+    Returns
+    -------
+    str
+        The format.
+
+    Raises
+    ------
+    ValueError
+        ``fmt`` is not one of ``FORMATS``.
+    """
     fmt = fmt.lower().lstrip(".")
     if fmt not in FORMATS:
         raise ValueError(f"figure format {fmt!r} is not one of {', '.join(FORMATS)}")
@@ -156,6 +303,18 @@ def check_format(fmt: str) -> str:
 
 
 def scenario_name(folder: Path) -> str:
+    """The name of the scenario of a run or sweep folder, for the figure titles.
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        The folder.
+
+    Returns
+    -------
+    str
+        The ``"scenario"`` of its metrics.json or summary.json, else the folder's name.
+    """
     for name in ("metrics.json", "summary.json"):
         try:
             data = json.loads((folder / name).read_text())

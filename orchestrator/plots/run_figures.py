@@ -18,7 +18,25 @@ __all__ = ["figure_path", "figure_errors", "figure_fast_states", "figure_time_sc
 
 
 def figure_path(res, title: str = "") -> Figure:
-    """Fig. 3: 3-D path of the quadrotor against the desired path, with the start point."""
+    """Fig. 3: 3-D path of the quadrotor against the desired path, with the start point.
+
+    Parameters
+    ----------
+    res : Results
+        Recorded results of one run (or anything with ``.time``, ``.columns``, ``[column]``, ``in``).
+    title : str, optional
+        Scenario name put in front of the figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not yet written).
+
+    Raises
+    ------
+    KeyError
+        A column the figure needs is absent.
+    """
     fig = Figure(figsize=(7, 6), layout="constrained")
     ax = fig.add_subplot(projection="3d")
     s = stride(res.time.size)
@@ -36,7 +54,25 @@ def figure_path(res, title: str = "") -> Figure:
 
 
 def figure_errors(res, title: str = "") -> Figure:
-    """Fig. 4-like: position, velocity, integral (when derivable) and orientation errors."""
+    """Fig. 4-like: position, velocity, integral (when derivable) and orientation errors.
+
+    Parameters
+    ----------
+    res : Results
+        Recorded results of one run (or anything with ``.time``, ``.columns``, ``[column]``, ``in``).
+    title : str, optional
+        Scenario name put in front of the figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not yet written).
+
+    Raises
+    ------
+    KeyError
+        A column the figure needs is absent.
+    """
     t = res.time
     ep = position_error(res)
     ev = [res[f"trajectory.v{a}_d"] - res[f"plant.v{a}"] for a in "xyz"]
@@ -72,7 +108,27 @@ def figure_errors(res, title: str = "") -> Figure:
 
 
 def figure_fast_states(res, title: str = "", zoom: float | None = 10.0) -> Figure:
-    """Fig. 5: norms of the fast states y1, y2, y3 of the singular-perturbation form. Ideal runs are zoomed on [0, zoom] s."""
+    """Fig. 5: norms of the fast states y1, y2, y3 of the singular-perturbation form.
+
+    Parameters
+    ----------
+    res : Results
+        Recorded results of one run (or anything with ``.time``, ``.columns``, ``[column]``, ``in``).
+    title : str, optional
+        Scenario name put in front of the figure's title.
+    zoom : float or None, optional
+        Ideal runs longer than this are shown on [0, zoom] s (default 10; None: all).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not yet written).
+
+    Raises
+    ------
+    KeyError
+        A column the figure needs is absent.
+    """
     t = res.time
     fig = Figure(figsize=(8, 7), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
@@ -93,7 +149,25 @@ def figure_fast_states(res, title: str = "", zoom: float | None = 10.0) -> Figur
 
 
 def figure_time_scales(res, title: str = "") -> Figure:
-    """Fig. 6 (Fig. 10 for practical runs): norms of the slow x, medium z and fast y states."""
+    """Fig. 6 (Fig. 10 for practical runs): norms of the slow x, medium z and fast y states.
+
+    Parameters
+    ----------
+    res : Results
+        Recorded results of one run (or anything with ``.time``, ``.columns``, ``[column]``, ``in``).
+    title : str, optional
+        Scenario name put in front of the figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not yet written).
+
+    Raises
+    ------
+    KeyError
+        A column the figure needs is absent.
+    """
     t = res.time
     fig = Figure(figsize=(8, 4.5), layout="constrained")
     ax = fig.subplots()
@@ -111,7 +185,28 @@ def figure_time_scales(res, title: str = "") -> Figure:
 
 
 def figure_thrust_torques(res, title: str = "") -> Figure:
-    """Fig. 7: total thrust T = f1 + ... + f4 (eq. (5)) and the commanded torques μ_r."""
+    """Fig. 7: total thrust T = f1 + ... + f4 (eq. (5)) and the commanded torques μ_r.
+
+    The thrust is drawn at every stage of the force chain that is recorded (``FORCE_STAGES``,
+    the saturated stage left out).
+
+    Parameters
+    ----------
+    res : Results
+        Recorded results of one run (or anything with ``.time``, ``.columns``, ``[column]``, ``in``).
+    title : str, optional
+        Scenario name put in front of the figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not yet written).
+
+    Raises
+    ------
+    KeyError
+        A column the figure needs is absent.
+    """
     t = res.time
     fig = Figure(figsize=(8, 5.5), layout="constrained")
     ax_t, ax_tau = fig.subplots(2, 1, sharex=True)
@@ -137,7 +232,25 @@ def figure_thrust_torques(res, title: str = "") -> Figure:
 
 
 def figure_practical_path(res, title: str = "") -> Figure:
-    """Figs. 9-10-like: flown vs desired 3-D path, and the speed norms ||p'||, ||p_d'||."""
+    """Figs. 9-10-like: flown vs desired 3-D path, and the speed norms ||p'||, ||p_d'||.
+
+    Parameters
+    ----------
+    res : Results
+        Recorded results of one run (or anything with ``.time``, ``.columns``, ``[column]``, ``in``).
+    title : str, optional
+        Scenario name put in front of the figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not yet written).
+
+    Raises
+    ------
+    KeyError
+        A column the figure needs is absent.
+    """
     t = res.time
     fig = Figure(figsize=(12, 5), layout="constrained")
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
@@ -177,10 +290,32 @@ def figure_rotor_forces(res, title: str = "", f_min: float = 0.0, f_max: float =
                         hover: float = MASS * GRAVITY / 4.0, window: tuple[float, float] | None = None) -> Figure:
     """Fig. 11-like: the four rotor forces along the Fig. 8 chain, m g / 4 and the limits [f_min, f_max].
 
-    ``window`` (t0, t1) [s] draws only that interval (a zoom). When the commanded forces go
-    far outside the limits (hundreds of N before a breakdown) the view is held at
-    [f_min, f_max] widened by FORCE_VIEW_MARGIN, so the saturated and applied forces stay
-    readable; the panel title then gives the commanded range, which the view cuts.
+    When the commanded forces go far outside the limits (hundreds of N before a breakdown) the
+    view is held at [f_min, f_max] widened by ``FORCE_VIEW_MARGIN``, so the saturated and applied
+    forces stay readable; the panel title then gives the commanded range, which the view cuts.
+
+    Parameters
+    ----------
+    res : Results
+        Recorded results of one run (or anything with ``.time``, ``.columns``, ``[column]``, ``in``).
+    title : str, optional
+        Scenario name put in front of the figure's title.
+    f_min, f_max : float, optional
+        The saturation limits drawn, N (default 0 and 1).
+    hover : float, optional
+        The hover force per rotor drawn, N (default m g / 4 of the default plant).
+    window : tuple of float, optional
+        ``(t0, t1)``, s: draw only that interval (a zoom). Default: all.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not yet written).
+
+    Raises
+    ------
+    KeyError
+        A column the figure needs is absent.
     """
     t = res.time
     sel = slice(None) if window is None else (t >= window[0]) & (t <= window[1])
@@ -218,9 +353,30 @@ def figure_rotor_forces(res, title: str = "", f_min: float = 0.0, f_max: float =
 
 
 def figure_rotor_forces_zoom(res, title: str = "", seconds: float = ZOOM_SECONDS) -> Figure | None:
-    """The rotor forces of ``figure_rotor_forces`` over ``seconds`` from the start of the RMS window
-    (50 s, or a third of a shorter run), where the individual 10 ms sensor samples and the lag's
-    response are visible; None for runs shorter than 4 * seconds."""
+    """The rotor forces of ``figure_rotor_forces`` over ``seconds`` from the start of the RMS window.
+
+    The window starts at 50 s, or a third of a shorter run; there the individual 10 ms sensor
+    samples and the lag's response are visible.
+
+    Parameters
+    ----------
+    res : Results
+        Recorded results of one run (or anything with ``.time``, ``.columns``, ``[column]``, ``in``).
+    title : str, optional
+        Scenario name put in front of the figure's title.
+    seconds : float, optional
+        Length of the zoom, s (default ``ZOOM_SECONDS``).
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        The figure, or None for runs shorter than 4 * ``seconds``.
+
+    Raises
+    ------
+    KeyError
+        A column the figure needs is absent.
+    """
     t0, t1 = float(res.time[0]), float(res.time[-1])
     if t1 - t0 < 4.0 * seconds:
         return None
@@ -238,9 +394,30 @@ RUN_FIGURES = (("fig3_path", figure_path, False), ("fig4_errors", figure_errors,
 def plot_run(results_dir, fmt: str = "png", *, title: str | None = None, results=None) -> list[Path]:
     """Draw the figures of one run into ``results_dir/figures/`` and return the files written.
 
-    ``results`` (anything with ``.time``, ``.columns``, ``[column]``) skips reading results.csv;
-    ``title`` defaults to metrics.json's "scenario" or the folder name. Figures whose columns
-    are absent are skipped; practical figures only for runs with a practical block.
+    Figures whose columns are absent are skipped; the practical figures are drawn only for runs
+    with an instance of the practical conditions.
+
+    Parameters
+    ----------
+    results_dir : str or os.PathLike
+        The run folder (results.csv or results.parquet, metrics.json).
+    fmt : str, optional
+        ``png`` (default), ``svg`` or ``pdf``.
+    title : str, optional
+        Name in the titles (default: metrics.json's "scenario", else the folder name).
+    results : Results, optional
+        The results in memory (anything with ``.time``, ``.columns``, ``[column]``); skips
+        reading the folder's results file.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The figure files written.
+
+    Raises
+    ------
+    ValueError
+        ``fmt`` is not a figure format.
     """
     fmt = check_format(fmt)
     folder = Path(results_dir)

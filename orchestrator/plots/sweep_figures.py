@@ -82,7 +82,21 @@ def _numeric(values: dict) -> dict:
 
 
 def discover_points(sweep_dir) -> list[dict]:
-    """The sweep's points: ``[{"dir": Path, "parameters": {...}, "metrics": dict | None}]``, sorted."""
+    """The points of a sweep folder, sorted by their parameters.
+
+    A point is a subfolder with a results file; its parameters come from the first source that
+    has them (see the package docstring).
+
+    Parameters
+    ----------
+    sweep_dir : str or os.PathLike
+        The sweep folder.
+
+    Returns
+    -------
+    list of dict
+        ``{"dir": Path, "parameters": {name: value}, "metrics": dict or None}`` per point.
+    """
     sweep = Path(sweep_dir)
     summary = _summary_parameters(sweep)
     points = []
@@ -103,7 +117,18 @@ def discover_points(sweep_dir) -> list[dict]:
 
 
 def varied_parameters(points: list[dict]) -> list[str]:
-    """Numeric parameters taking more than one value, seeds excluded (in name order)."""
+    """The numeric parameters that take more than one value, seeds excluded, in name order.
+
+    Parameters
+    ----------
+    points : list of dict
+        Points as ``discover_points`` returns them.
+
+    Returns
+    -------
+    list of str
+        The parameter names.
+    """
     names = sorted({k for p in points for k, v in p["parameters"].items() if isinstance(v, float)})
     return [k for k in names if "seed" not in k.lower()
             and len({p["parameters"].get(k) for p in points}) > 1]
@@ -129,8 +154,24 @@ _SWEEP_COLUMNS = (["controller.ex", "controller.ey", "controller.ez", "controlle
 
 
 def moving_rms(t: np.ndarray, y: np.ndarray, window: float) -> np.ndarray:
-    """Root of the mean of y² over the trailing ``window`` seconds at every sample (fewer samples
-    at the start); non-finite samples count as zero."""
+    """Root of the mean of y² over the trailing ``window`` seconds at every sample.
+
+    Fewer samples enter at the start; non-finite samples count as zero.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample times, increasing, s.
+    y : numpy.ndarray
+        Values at ``t``.
+    window : float
+        Length of the trailing window, s.
+
+    Returns
+    -------
+    numpy.ndarray
+        The moving RMS, one value per sample.
+    """
     y2 = np.where(np.isfinite(y), np.asarray(y, float) ** 2, 0.0)
     csum = np.concatenate([[0.0], np.cumsum(y2)])
     first = np.searchsorted(t, t - window + 1e-12, side="left")
@@ -140,12 +181,31 @@ def moving_rms(t: np.ndarray, y: np.ndarray, window: float) -> np.ndarray:
 
 def figure_sweep_overlay(runs: list[tuple[dict, object]], quantities: list[str], colour_by: list[str],
                          title: str = "", log: bool = True, smooth: float | None = None) -> Figure:
-    """Overlay of a quantity over time for every sweep point (rows: quantities; columns: the
-    parameter that sets the colour, one colour per value with a legend), as the paper's Figs. 4-6.
+    """Overlay of quantities over time for every sweep point, as the paper's Figs. 4-6.
 
-    ``runs`` = [(parameters, results), ...]; ``quantities`` are keys of ``SWEEP_QUANTITIES``.
-    ``smooth`` [s]: draw the moving RMS over that window instead of the raw signal (for noisy
-    runs, where the raw curves of a grid cover each other).
+    Rows are quantities; columns are the parameters that set the colour, one colour per value
+    with a legend. A point lacking a quantity's columns is left out of that panel.
+
+    Parameters
+    ----------
+    runs : list of tuple
+        ``(parameters, results)`` per point.
+    quantities : list of str
+        Keys of ``SWEEP_QUANTITIES``.
+    colour_by : list of str
+        Parameter names, one figure column each (empty: one column, one colour).
+    title : str, optional
+        The figure's title.
+    log : bool, optional
+        Logarithmic value axes (default True).
+    smooth : float, optional
+        Draw the moving RMS over this window, s, instead of the raw signal (for noisy runs,
+        where the raw curves of a grid cover each other).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not yet written).
     """
     columns = colour_by or [None]
     fig = Figure(figsize=(6.5 * len(columns), 2.8 * len(quantities)), layout="constrained")
@@ -182,7 +242,30 @@ def figure_sweep_overlay(runs: list[tuple[dict, object]], quantities: list[str],
 
 def figure_heatmap(matrix, row_labels, col_labels, title: str, *, row_name: str = "", col_name: str = "",
                    value_label: str = "", cell_format: str = "{:.3g}", cmap: str = "viridis") -> Figure:
-    """Heat map of ``matrix`` (rows x columns; None or NaN cells are grey and printed as "–")."""
+    """Heat map of a matrix of values, each cell labelled with its value.
+
+    Parameters
+    ----------
+    matrix : sequence of sequences of float or None
+        Rows x columns; None or NaN cells are grey and printed as "–".
+    row_labels, col_labels : sequence
+        Tick labels of the rows and the columns.
+    title : str
+        The axes' title.
+    row_name, col_name : str, optional
+        Axis labels.
+    value_label : str, optional
+        Label of the colour bar.
+    cell_format : str, optional
+        Format of the cell texts (default ``"{:.3g}"``).
+    cmap : str, optional
+        Matplotlib colour map name (default viridis).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not yet written).
+    """
     values = np.array([[np.nan if v is None else float(v) for v in row] for row in matrix], float)
     fig = Figure(figsize=(1.2 * values.shape[1] + 3.0, 0.7 * values.shape[0] + 2.0), layout="constrained")
     ax = fig.subplots()
@@ -207,8 +290,31 @@ def figure_heatmap(matrix, row_labels, col_labels, title: str, *, row_name: str 
 
 
 def plot_heatmap(matrix, row_labels, col_labels, title: str, path, **options) -> Path:
-    """Write ``figure_heatmap(matrix, row_labels, col_labels, title, **options)`` to ``path``
-    (format from the suffix: .png, .svg or .pdf) and return the path."""
+    """Write ``figure_heatmap(matrix, row_labels, col_labels, title, **options)`` to a file.
+
+    Parameters
+    ----------
+    matrix : sequence of sequences of float or None
+        Rows x columns (see ``figure_heatmap``).
+    row_labels, col_labels : sequence
+        Tick labels of the rows and the columns.
+    title : str
+        The axes' title.
+    path : str or os.PathLike
+        The file; the format from its suffix (.png, .svg or .pdf).
+    **options
+        Passed on to ``figure_heatmap``.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    ValueError
+        The suffix is not a figure format.
+    """
     path = Path(path)
     check_format(path.suffix or ".png")
     return save_figure(figure_heatmap(matrix, row_labels, col_labels, title, **options), path)
@@ -219,12 +325,29 @@ GRID_QUANTITIES = ("position", "orientation", "x", "z", "y")
 
 def figure_sweep_grid(runs: list[tuple[dict, object, dict]], rows: str, cols: str, window: tuple[float, float],
                       title: str = "") -> Figure:
-    """Across the grid at a glance (practical sweeps, Figs. 9-11): the RMS over ``window`` of
-    ||p~||, ||η~||, ||x||, ||z||, ||y|| against ``cols`` (x axis), one line per value of ``rows``.
-    A run that ended before the window's end (a breakdown) is an "x" on the lower edge, labelled
-    with the time it ended.
+    """The RMS over a window of five quantities across a two-parameter grid (practical sweeps, Figs. 9-11).
 
-    ``runs`` = [(parameters, results, metrics), ...].
+    The RMS over ``window`` of ||p~||, ||η~||, ||x||, ||z||, ||y|| against ``cols`` (x axis), one
+    line per value of ``rows``. A run that ended before the window's end (a breakdown) is an "x"
+    on the lower edge, labelled with the time it ended.
+
+    Parameters
+    ----------
+    runs : list of tuple
+        ``(parameters, results, metrics)`` per point.
+    rows : str
+        The parameter that sets the line (and colour).
+    cols : str
+        The parameter on the x axis.
+    window : tuple of float
+        ``(t0, t1)``, s.
+    title : str, optional
+        The figure's title (default: names the window).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not yet written).
     """
     r_values = sorted({p[rows] for p, _, _ in runs})
     cmap = colormaps["viridis"]
@@ -288,7 +411,25 @@ def _metric_grid(points, rows: str, cols: str, key: str):
 def plot_sweep(sweep_dir, fmt: str = "png") -> list[Path]:
     """Draw a sweep's overlay figures and metric heat maps into ``sweep_dir/figures/``.
 
-    See the module docstring for the folder layout. Returns the files written.
+    See the package docstring for the folder layout; a sweep whose points sit one level deeper
+    is drawn per subfolder.
+
+    Parameters
+    ----------
+    sweep_dir : str or os.PathLike
+        The sweep folder.
+    fmt : str, optional
+        ``png`` (default), ``svg`` or ``pdf``.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+
+    Raises
+    ------
+    ValueError
+        ``fmt`` is not a figure format.
     """
     fmt = check_format(fmt)
     sweep = Path(sweep_dir)
