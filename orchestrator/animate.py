@@ -90,6 +90,22 @@ class Scene:
 
     Attributes per track (lists indexed like ``tracks``): ``arms`` (two Line3D: rotors 1-3 and
     2-4), ``nose`` (rotor 1 marker), ``bars`` (four Line3D), ``trails``, ``targets`` (desired point).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure to draw into (one 3-D axes is added).
+    tracks : list of Track
+        The flights.
+    t_from, t_to : float
+        The simulated time window shown, s (the axes are fitted to it).
+    title : str, optional
+        Title above the view.
+    colours : list, optional
+        One matplotlib colour per track (default ``TRACK_COLOURS`` in turn).
+    force_range : tuple of float, optional
+        ``(low, high)`` of the force colour scale, N, for tracks without a saturation instance
+        (default: the range of their forces in the window).
     """
 
     def __init__(self, fig: Figure, tracks: list[Track], *, t_from: float, t_to: float, title: str = "",
@@ -158,8 +174,17 @@ class Scene:
                        for j, colour in enumerate(self.colours[:MAX_ERROR_LINES])]
 
     def set_tracks(self, tracks: list[Track], *, t_from: float, t_to: float) -> None:
-        """Replace the tracks by new ones with the same columns (the live view's growing flight):
-        redraw the desired paths over [t_from, t_to] and fit the axes to them."""
+        """Replace the tracks by new ones with the same columns (the live view's growing flight).
+
+        The desired paths are redrawn over [t_from, t_to] and the axes fitted to them.
+
+        Parameters
+        ----------
+        tracks : list of Track
+            The new tracks, as many as before.
+        t_from, t_to : float
+            The new time window, s.
+        """
         self.tracks = tracks
         self.t_from, self.t_to = t_from, t_to
         for j, line in self.paths:
@@ -169,8 +194,15 @@ class Scene:
         self.fit(t_from, t_to)
 
     def fit(self, t_from: float, t_to: float) -> None:
-        """Axis limits holding every path, desired path and drawn quadrotor over [t_from, t_to], with the
-        same length scale on x, y and z (box aspect proportional to the ranges)."""
+        """Set axis limits that hold every path, desired path and drawn quadrotor over [t_from, t_to].
+
+        The three axes get the same length scale (box aspect proportional to the ranges).
+
+        Parameters
+        ----------
+        t_from, t_to : float
+            The time window, s.
+        """
         points, margin = [], 0.0
         for track in self.tracks:
             w = track.window(t_from, t_to)
@@ -195,13 +227,38 @@ class Scene:
         self.limits = (lo, hi)
 
     def force_colours(self, track: Track, state: dict) -> list:
+        """The colours of a track's four force bars in a state.
+
+        Parameters
+        ----------
+        track : Track
+            The flight.
+        state : dict
+            Its state at a time (``Track.at``).
+
+        Returns
+        -------
+        list
+            Four colours: by saturation level when the track has limits, else on the force scale.
+        """
         if track.limits is not None:
             judged = state["judged"] if state["judged"] is not None else state["forces"]
             return [SATURATION_COLOURS[k] for k in saturation_level(judged, track.limits)]
         return [self.cmap(self.norm(f)) for f in state["forces"]]
 
     def update(self, t: float) -> list[dict]:
-        """Draw every track at simulated time ``t``; returns their states (``Track.at``)."""
+        """Draw every track at simulated time ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Simulated time, s.
+
+        Returns
+        -------
+        list of dict
+            The state of every track (``Track.at``).
+        """
         states = []
         lines = []
         for j, track in enumerate(self.tracks):
@@ -265,7 +322,23 @@ def _writer(suffix: str, fps: int):
 
 
 def parse_size(text: str) -> tuple[int, int]:
-    """'640x480' -> (640, 480) pixels."""
+    """A frame size from its text, ``'640x480'`` -> ``(640, 480)`` pixels.
+
+    Parameters
+    ----------
+    text : str
+        ``WIDTHxHEIGHT``.
+
+    Returns
+    -------
+    tuple of int
+        ``(width, height)``.
+
+    Raises
+    ------
+    AnimationError
+        Not of that form, or a side outside 64 .. 4096 pixels.
+    """
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
@@ -278,11 +351,38 @@ def parse_size(text: str) -> tuple[int, int]:
 def animate(run_dirs: list[str | Path], out: str | Path, *, speed: float = 1.0, fps: int = 10,
             t_from: float | None = None, t_to: float | None = None, size: tuple[int, int] = (640, 480),
             progress: bool = True, tracks: list[Track] | None = None) -> dict:
-    """Render the flights of ``run_dirs`` into ``out`` (.gif or .mp4; .png: the one frame at ``t_to``, with the
-    trail from ``t_from``); returns a summary dict (path, frames, fps, speed, t_from, t_to, size, tracks).
+    """Render recorded flights into an animation file (or a still).
 
-    The file appears only when complete (it is written under a temporary name first). Raises
-    AnimationError for a user mistake (folder, columns, time window, format, no ffmpeg).
+    The file appears only when complete (it is written under a temporary name first).
+
+    Parameters
+    ----------
+    run_dirs : list of str or os.PathLike
+        Run folders, drawn together (one colour each) when several.
+    out : str or os.PathLike
+        ``.gif`` or ``.mp4``; ``.png`` writes the one frame at ``t_to`` with the trail from ``t_from``.
+    speed : float, optional
+        Simulated seconds per second of animation (default 1).
+    fps : int, optional
+        Frames per second (default 10).
+    t_from, t_to : float, optional
+        The simulated time window, s (default: the whole flight).
+    size : tuple of int, optional
+        ``(width, height)`` in pixels (default 640 x 480; even for MP4).
+    progress : bool, optional
+        Show a progress bar while rendering (default True).
+    tracks : list of Track, optional
+        The flights already loaded (then ``run_dirs`` only names them).
+
+    Returns
+    -------
+    dict
+        ``path``, ``frames``, ``fps``, ``speed``, ``t_from``, ``t_to``, ``size``, ``tracks``.
+
+    Raises
+    ------
+    AnimationError
+        A user mistake: folder, columns, time window, format, or no ffmpeg for MP4.
     """
     out = Path(out)
     suffix = out.suffix.lower()

@@ -29,7 +29,26 @@ from .status import RunStatus
 
 
 class IdealLoop:
-    """Right-hand side of the closed ideal loop: Trajectory -> Controller -> Quadrotor -> Controller."""
+    """Right-hand side of the closed ideal loop: Trajectory -> Controller -> Quadrotor -> Controller.
+
+    Parameters
+    ----------
+    plant : dict, optional
+        Quadrotor parameters (and initial states ``x0``, ``y0``, ...); the model's defaults for
+        the others.
+    controller : dict, optional
+        Controller parameters (``eps1``, ``eps2``, gains).
+    trajectory : dict, optional
+        Trajectory parameters; ``kind`` 1 (Rabinovich-Fabrikant, default), 2 (helix), 3 (hover).
+    instance_names : tuple of str, optional
+        The instance names of the plant, controller and trajectory in the column names
+        (default ``domain.PLANT``, ``domain.CONTROLLER``, ``domain.TRAJECTORY``).
+
+    Raises
+    ------
+    ValueError
+        The trajectory kind is not 1, 2 or 3.
+    """
 
     def __init__(self, plant: dict | None = None, controller: dict | None = None,
                  trajectory: dict | None = None,
@@ -49,6 +68,20 @@ class IdealLoop:
                               + [0.0] * 9 + [tp["xr0"], tp["yr0"], tp["zr0"]])
 
     def desired(self, t: float, r) -> list:
+        """The desired position and yaw (and their derivatives) at a time.
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+        r : sequence of float
+            The state of the Rabinovich-Fabrikant reference system (used by kind 1).
+
+        Returns
+        -------
+        list of float
+            The Trajectory block's outputs, in ``DESIRED_NAMES`` order.
+        """
         tp = self.trajectory_params
         if self.kind == 1:
             position = traj.rf_desired(r[0], r[1], r[2], *self.rf, tp["a_o"])
@@ -59,6 +92,25 @@ class IdealLoop:
         return position + traj.yaw_desired(t, tp["yaw_a1"], tp["yaw_a2"], tp["yaw_tau1"], tp["yaw_tau2"])
 
     def rhs(self, t: float, y) -> list:
+        """The time derivative of the loop's state.
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+        y : numpy.ndarray
+            ``[plant (12), controller (9), RF trajectory (3)]``.
+
+        Returns
+        -------
+        list of float
+            dy/dt, in the same order.
+
+        Raises
+        ------
+        quadmodel.ModelError
+            The control law is singular at this state.
+        """
         y = y.tolist()
         s, c, r = y[:12], y[12:21], y[21:24]
         forces, dc, _ = self.law.evaluate(c, s, self.desired(t, r), True, t)
@@ -66,12 +118,33 @@ class IdealLoop:
         return self.plant.derivatives(s, *forces) + dc + dr
 
     def columns(self) -> list[str]:
+        """The names of the outputs ``outputs`` returns, as the co-simulation records them.
+
+        Returns
+        -------
+        list of str
+            ``<plant>.<state>``, ``<controller>.<force or diagnostic>``, ``<trajectory>.<desired>``.
+        """
         plant, controller, trajectory = self.names
         return ([f"{plant}.{n}" for n in STATE_NAMES]
                 + [f"{controller}.{n}" for n in FORCE_NAMES + DIAGNOSTIC_NAMES]
                 + [f"{trajectory}.{n}" for n in DESIRED_NAMES])
 
     def outputs(self, t: float, y) -> list:
+        """The recorded outputs at a time and state.
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+        y : sequence of float
+            The loop's state.
+
+        Returns
+        -------
+        list of float
+            The values of ``columns()``.
+        """
         y = list(y)
         s, c, r = y[:12], y[12:21], y[21:24]
         d = self.desired(t, r)
@@ -141,12 +214,25 @@ IDEAL_BLOCKS = {"Quadrotor": "plant", "Controller": "controller", "Trajectory": 
 
 
 def loop_from_system(system) -> IdealLoop:
-    """The ideal loop of a system description: one Quadrotor, Controller and Trajectory each,
-    with the parameters the scenario sets (and its overrides).
+    """The ideal loop of a system: one Quadrotor, Controller and Trajectory instance each.
 
-    Raises:
-        orchestrator.system.ConfigurationError: the system is not the ideal loop (a missing
-            block, or a disturbance block the monolithic reference does not model).
+    With the parameters the scenario sets (and its overrides), and the instances' names.
+
+    Parameters
+    ----------
+    system : orchestrator.system.System
+        A loaded system.
+
+    Returns
+    -------
+    IdealLoop
+        Its loop.
+
+    Raises
+    ------
+    orchestrator.system.ConfigurationError
+        The system is not the ideal loop (a missing block, a second one, or an instance of a
+        block the monolithic reference does not model), or its parameters do not fit.
     """
     from .system import ConfigurationError, Problem
 
@@ -178,11 +264,32 @@ def loop_from_system(system) -> IdealLoop:
 
 
 def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12, progress=None):
-    """Integrate the system's ideal loop monolithically and return (and write) orchestrator Results.
+    """Integrate a system's ideal loop monolithically; return (and write) it as a run's Results.
 
     Sampled at the scenario's output interval (or master step), over its stop time, with the
     same columns as the co-simulation records; metrics.json gets the same domain metrics plus
     ``solver``, ``rhs_evaluations`` and ``wall_time_s``.
+
+    Parameters
+    ----------
+    system : orchestrator.system.System
+        A loaded system of the ideal loop.
+    out_dir : str or os.PathLike, optional
+        Write results and metrics.json here (default: write nothing).
+    rtol, atol : float, optional
+        Tolerances of DOP853 (default 1e-10 and 1e-12).
+    progress : callable, optional
+        Called with the time reached after each integration segment.
+
+    Returns
+    -------
+    Results
+        The run; ``metrics["status"]`` is ``RunStatus.FAILED`` when the loop broke down.
+
+    Raises
+    ------
+    orchestrator.system.ConfigurationError
+        The system is not the ideal loop.
     """
     import time as _time
 

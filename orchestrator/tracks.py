@@ -47,7 +47,22 @@ def read_results(run_dir: str | Path) -> Results:
 
     ``results.parquet`` is read when present and pyarrow (or pandas) is importable, else
     ``results.csv`` (``Results.read``). Both hold a ``time`` column and ``<instance>.<variable>``
-    columns. Raises AnimationError naming the folder when neither can be read.
+    columns.
+
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The run folder.
+
+    Returns
+    -------
+    Results
+        The columns, and the metrics of metrics.json (empty when it is absent).
+
+    Raises
+    ------
+    AnimationError
+        Naming the folder or file, when neither results file can be read.
     """
     run = Path(run_dir)
     if not run.is_dir():
@@ -70,6 +85,23 @@ def read_results(run_dir: str | Path) -> Results:
 
 
 def read_metrics(run: Path) -> dict:
+    """The metrics.json of a run folder.
+
+    Parameters
+    ----------
+    run : pathlib.Path
+        The run folder.
+
+    Returns
+    -------
+    dict
+        Its content, empty when the file is absent.
+
+    Raises
+    ------
+    AnimationError
+        The file is not valid JSON.
+    """
     path = run / "metrics.json"
     if not path.is_file():
         return {}
@@ -116,12 +148,35 @@ def _read_parquet(path: Path):
 class Track:
     """What the animation needs of one flight, as arrays over the recorded samples.
 
-    time (n,) [s]; p (n, 3) plant position [m]; eta (n, 3) phi, theta, psi [rad];
-    forces (n, 4) the rotor forces acting on the plant [N] or None; force_source their
-    instance; judged (n, 4) the forces compared with ``limits`` (the saturation block's
-    output, else the commanded) or None; limits (f_min, f_max) [N] when the run has a
-    saturation block; p_d (n, 3) desired position or None; l arm length [m]; hover_force
-    m g / 4 [N]; label; status of the run.
+    Attributes
+    ----------
+    label : str
+        Legend label.
+    time : numpy.ndarray
+        (n,) sample times, s.
+    p : numpy.ndarray
+        (n, 3) plant position, m.
+    eta : numpy.ndarray
+        (n, 3) phi, theta, psi, rad.
+    forces : numpy.ndarray or None
+        (n, 4) the rotor forces acting on the plant, N.
+    force_source : str or None
+        The instance ``forces`` come from.
+    judged : numpy.ndarray or None
+        (n, 4) the forces compared with ``limits`` (the saturation instance's output, else the
+        commanded ones).
+    limits : tuple of float or None
+        ``(f_min, f_max)``, N, when the run has a saturation instance.
+    p_d : numpy.ndarray or None
+        (n, 3) desired position, m.
+    l : float
+        Arm length, m.
+    hover_force : float
+        m g / 4, N.
+    status : str
+        How the run ended (a ``RunStatus`` value, or ``"ended early"`` when non-finite values cut it).
+    source : str
+        The folder it was read from.
     """
 
     label: str
@@ -140,14 +195,27 @@ class Track:
 
     @property
     def t_start(self) -> float:
+        """First recorded time, s."""
         return float(self.time[0])
 
     @property
     def t_end(self) -> float:
+        """Last recorded time, s."""
         return float(self.time[-1])
 
     def at(self, t: float) -> dict:
-        """State at simulated time ``t`` (linear interpolation; held at the ends)."""
+        """The state at a simulated time (linear interpolation; held at the ends).
+
+        Parameters
+        ----------
+        t : float
+            Simulated time, s.
+
+        Returns
+        -------
+        dict
+            ``t``, ``p``, ``eta``, ``forces``, ``judged``, ``p_d`` and ``error`` (||p_d - p||, or None).
+        """
         time = self.time
         t = min(max(t, time[0]), time[-1])
         k = int(np.searchsorted(time, t, side="right")) - 1
@@ -168,7 +236,18 @@ class Track:
         return state
 
     def window(self, t_from: float, t_to: float) -> slice:
-        """Sample indices with t_from <= t <= t_to."""
+        """The sample indices with t_from <= t <= t_to.
+
+        Parameters
+        ----------
+        t_from, t_to : float
+            The time window, s.
+
+        Returns
+        -------
+        slice
+            Into the track's arrays.
+        """
         return slice(int(np.searchsorted(self.time, t_from, side="left")),
                      int(np.searchsorted(self.time, t_to, side="right")))
 
@@ -189,12 +268,32 @@ def _forces(results, instance: str) -> np.ndarray | None:
 
 
 def track_from_results(results, label: str = "", parameters: dict | None = None, source: str = "") -> Track:
-    """A Track from recorded results (``.time``, ``.columns``, ``[column]``, ``.metrics``).
+    """A Track from recorded results.
 
-    ``parameters`` (default: ``results.metrics["parameters"]``) gives ``plant.l``, ``plant.m``,
-    ``plant.g`` and the saturation limits. Rows from the first non-finite value on (position,
-    angle, force or desired position: a run that broke down) are left out. Raises AnimationError
-    if a plant column is missing.
+    Rows from the first non-finite value on (position, angle, force or desired position: a run
+    that broke down) are left out.
+
+    Parameters
+    ----------
+    results : Results
+        Anything with ``.time``, ``.columns``, ``[column]``, ``in`` and optionally ``.metrics``.
+    label : str, optional
+        Legend label.
+    parameters : dict, optional
+        ``plant.l``, ``plant.m``, ``plant.g`` and the saturation limits (default:
+        ``results.metrics["parameters"]``; the model's defaults for what is absent).
+    source : str, optional
+        Where the results come from, named in the errors.
+
+    Returns
+    -------
+    Track
+        The flight.
+
+    Raises
+    ------
+    AnimationError
+        A plant position or angle column is missing, or there is no finite sample.
     """
     metrics = getattr(results, "metrics", {}) or {}
     parameters = dict(metrics.get("parameters") or {}) if parameters is None else dict(parameters)
@@ -259,16 +358,52 @@ def track_from_results(results, label: str = "", parameters: dict | None = None,
 
 
 def load_track(run_dir: str | Path, label: str = "") -> Track:
-    """Read a run folder into a Track."""
+    """Read a run folder into a Track.
+
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The run folder.
+    label : str, optional
+        Legend label (default: the folder's name).
+
+    Returns
+    -------
+    Track
+        The flight.
+
+    Raises
+    ------
+    AnimationError
+        The folder cannot be read or lacks the plant columns.
+    """
     results = read_results(run_dir)
     return track_from_results(results, label=label or Path(run_dir).name, source=str(run_dir))
 
 
 def fleet_labels(parameter_sets: list[dict], folders: list[str], scenarios: list | None = None,
                  max_length: int = 48) -> list[str]:
-    """Legend labels of several runs: the parameters that every run sets and in which they differ
-    (``eps1=0.5, eps2=0.5``), after the scenario name when the scenarios differ; the folder names
-    where nothing differs. Labels longer than ``max_length`` characters are cut with '...'."""
+    """Legend labels of several runs.
+
+    The parameters that every run sets and in which they differ (``eps1=0.5, eps2=0.5``), after
+    the scenario name when the scenarios differ; the folder names where nothing differs.
+
+    Parameters
+    ----------
+    parameter_sets : list of dict
+        The parameters of every run.
+    folders : list of str
+        The run folders, in the same order.
+    scenarios : list, optional
+        The scenario names, in the same order.
+    max_length : int, optional
+        Longer labels are cut with '...' (default 48 characters).
+
+    Returns
+    -------
+    list of str
+        One label per run.
+    """
     scenarios = scenarios or [None] * len(parameter_sets)
     common = set.intersection(*(set(ps) for ps in parameter_sets)) if parameter_sets else set()
     varied = sorted(k for k in common if len({json.dumps(ps[k], sort_keys=True) for ps in parameter_sets}) > 1)
@@ -294,18 +429,63 @@ def fleet_labels(parameter_sets: list[dict], folders: list[str], scenarios: list
 # --------------------------------------------------------------------------- geometry
 
 def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
-    """Body-to-inertial R = Rz(psi) Ry(theta) Rx(phi) (``quadmodel.rotation``), as a 3x3 array."""
+    """Body-to-inertial R = Rz(psi) Ry(theta) Rx(phi) (``quadmodel.rotation``), as a 3x3 array.
+
+    Parameters
+    ----------
+    phi, theta, psi : float
+        Roll, pitch and yaw, rad.
+
+    Returns
+    -------
+    numpy.ndarray
+        (3, 3).
+    """
     return np.array(_rotation_rows(float(phi), float(theta), float(psi)))
 
 
 def rotor_points(p, eta, l: float) -> np.ndarray:
-    """Inertial positions (4, 3) [m] of rotors 1..4: p + R (l d_i), d_i = +x_b, +y_b, -x_b, -y_b."""
+    """Inertial positions of rotors 1..4: p + R (l d_i), d_i = +x_b, +y_b, -x_b, -y_b.
+
+    Parameters
+    ----------
+    p : array_like
+        (3,) position, m.
+    eta : array_like
+        (3,) phi, theta, psi, rad.
+    l : float
+        Arm length, m.
+
+    Returns
+    -------
+    numpy.ndarray
+        (4, 3), m.
+    """
     R = rotation_matrix(*eta)
     return np.asarray(p, dtype=float) + (l * ROTOR_DIRECTIONS) @ R.T
 
 
 def force_bars(p, eta, l: float, forces, metres_per_newton: float) -> np.ndarray:
-    """Force bars (4, 2, 3): from each rotor along the thrust axis z_b = R e3, of length f_i * scale."""
+    """The force bars: from each rotor along the thrust axis z_b = R e3, of length f_i * scale.
+
+    Parameters
+    ----------
+    p : array_like
+        (3,) position, m.
+    eta : array_like
+        (3,) phi, theta, psi, rad.
+    l : float
+        Arm length, m.
+    forces : array_like
+        (4,) rotor forces, N.
+    metres_per_newton : float
+        Bar length per newton, m/N.
+
+    Returns
+    -------
+    numpy.ndarray
+        (4, 2, 3): start and end point of each bar, m.
+    """
     R = rotation_matrix(*eta)
     start = np.asarray(p, dtype=float) + (l * ROTOR_DIRECTIONS) @ R.T
     end = start + np.outer(np.asarray(forces, dtype=float) * metres_per_newton, R[:, 2])
@@ -313,7 +493,20 @@ def force_bars(p, eta, l: float, forces, metres_per_newton: float) -> np.ndarray
 
 
 def saturation_level(forces, limits: tuple[float, float]) -> np.ndarray:
-    """Per force: 0 within the limits, 1 within NEAR_LIMIT of the range from a limit, 2 at or beyond one."""
+    """Per force: 0 within the limits, 1 within ``NEAR_LIMIT`` of the range from a limit, 2 at or beyond one.
+
+    Parameters
+    ----------
+    forces : array_like
+        The forces, N.
+    limits : tuple of float
+        ``(f_min, f_max)``, N.
+
+    Returns
+    -------
+    numpy.ndarray
+        Integer levels, one per force.
+    """
     f = np.asarray(forces, dtype=float)
     lo, hi = limits
     span = max(hi - lo, 0.0)
@@ -323,7 +516,22 @@ def saturation_level(forces, limits: tuple[float, float]) -> np.ndarray:
 
 
 def frame_times(t_from: float, t_to: float, fps: float, speed: float) -> np.ndarray:
-    """Simulated times of the frames: t_from + k * speed / fps, k = 0 .. floor((t_to - t_from) fps / speed)."""
+    """Simulated times of the frames: t_from + k * speed / fps, k = 0 .. floor((t_to - t_from) fps / speed).
+
+    Parameters
+    ----------
+    t_from, t_to : float
+        The time window, s.
+    fps : float
+        Frames per second.
+    speed : float
+        Simulated seconds per second of animation.
+
+    Returns
+    -------
+    numpy.ndarray
+        The times, s.
+    """
     n = int(math.floor((t_to - t_from) * fps / speed + 1e-9)) + 1
     return t_from + np.arange(n) * (speed / fps)
 
