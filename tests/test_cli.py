@@ -1,4 +1,4 @@
-"""Command line (orchestrator/cli.py): help, runs, sweeps, and clear one-line errors."""
+"""Command line (orchestrator/cli/): help, runs, sweeps, and clear one-line errors."""
 import json
 import subprocess
 import sys
