@@ -12,8 +12,8 @@ axes):
 * each rotor force acting on the plant (``plant.f1..f4`` if recorded, else the last of controller ->
   saturation -> lag -> wind present) as a bar along the thrust axis z_b from its rotor, one arm
   length ``l`` per hover force ``m g / 4`` (downwards for a negative force). Colour: with a
-  ``saturation`` block in the run, grey within the limits, orange within 5 % of the range
-  [f_min, f_max] from a limit, red at or beyond a limit (the saturation block's output, else the
+  ``saturation`` instance in the run, grey within the limits, orange within 5 % of the range
+  [f_min, f_max] from a limit, red at or beyond a limit (the saturation instance's output, else the
   commanded force, judged against the run's ``saturation.f_min``/``f_max``, default 0 and 1 N);
   without one, the force on a colour scale (viridis, over the forces of the animated window);
 * the desired point p_d (cross), the desired path (dashed, grey) and the trail of the path;

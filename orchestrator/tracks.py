@@ -15,7 +15,7 @@ import numpy as np
 from quadmodel.parameters import GRAVITY, PLANT, SATURATION
 from quadmodel.rotation import rotation_matrix as _rotation_rows
 
-from .domain import CONTROLLER, FORCE_CHAIN, PLANT as PLANT_INSTANCE
+from .domain import CONTROLLER, FORCE_CHAIN, FORCES, PLANT as PLANT_INSTANCE
 from .recorder import Results
 from .status import RunStatus
 
@@ -261,7 +261,7 @@ def _parameter(parameters: dict, key: str, default: float) -> float:
 
 
 def _forces(results, instance: str) -> np.ndarray | None:
-    names = [f"{instance}.f{i}" for i in range(1, 5)]
+    names = [f"{instance}.{force}" for force in FORCES]
     if all(n in results for n in names):
         return np.column_stack([results[n] for n in names])
     return None
