@@ -2,8 +2,8 @@
 
 ``compute(results)`` takes anything with ``.time`` (1-D array [s]), ``.columns`` (the column
 names, ``<instance>.<variable>`` as in results.csv) and ``results[column]`` (a 1-D array), e.g.
-the recorder's in-memory results, ``orchestrator.reference.ReferenceResult`` or
-``orchestrator.plots.read_results(path)``; a plain mapping ``{"time": ..., "plant.x": ...}`` also
+``orchestrator.recorder.Results`` (of a run, read back from a run folder, or of the
+monolithic reference) or ``orchestrator.plots.read_results(path)``; a plain mapping ``{"time": ..., "plant.x": ...}`` also
 works. It computes every metric whose columns are present and returns a JSON-serialisable dict
 (floats, lists, strings, ``None``). A metric that cannot be computed is ``None`` and the reason
 is appended to ``metrics["notes"]``; no NaN or inf is ever returned.
@@ -65,6 +65,8 @@ from collections.abc import Mapping
 import numpy as np
 from scipy.signal import welch
 
+from .domain import FORCE_CHAIN, FORCES, PRACTICAL_INSTANCES
+
 F_MIN = 0.0          # N, the saturation limits of the paper's Section 6 (Fig. 8)
 F_MAX = 1.0          # N
 HF_CUTOFF = 5.0      # Hz
@@ -72,9 +74,6 @@ T5_THRESHOLD = 0.05  # m, the t5 threshold of the time scales
 FIT_BAND = (1e-4, 1e-1)   # fraction of the peak, the decay-rate fit
 SETTLE_FRACTION = 0.01    # "1 % of its peak", the t1% time scales
 
-FORCE_CHAIN = ("controller", "saturation", "lag", "wind")   # Fig. 8 order, controller -> plant
-PRACTICAL_INSTANCES = ("saturation", "lag", "wind", "sensor")
-FORCES = ("f1", "f2", "f3", "f4")
 
 
 class _Columns:
