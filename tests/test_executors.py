@@ -90,7 +90,8 @@ def test_local_cluster_of_two_workers_gives_the_process_pools_summary_bit_for_bi
 
 def test_joining_a_running_cluster_reports_failed_points_and_ships_the_files(fmu_dirs, tmp_path, cluster, capsys):
     # the paper's literal Section 6 noise breaks the loop down at t ~ 0.48 s: a failed point
-    args = ["-q", "sweep", "paper-practical-rf", "--no-build", "--fmu-dir", str(fmu_dirs[0]), "--stop-time", "0.6",
+    # not -q: -q prints no line per point, and the per-point breakdown lines are checked here
+    args = ["sweep", "paper-practical-rf", "--no-build", "--fmu-dir", str(fmu_dirs[0]), "--stop-time", "0.6",
             "--grid", "controller.eps1=1.0,2.0", "--no-plot", "--workers", "2"]
     assert cli_main(args + ["--out", str(tmp_path / "process")]) == 1
     capsys.readouterr()
