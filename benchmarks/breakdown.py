@@ -84,7 +84,9 @@ def measure(system) -> dict:
 
 
 def _check_completed(results, system) -> None:
-    if results.metrics.get("status") != "completed":
+    from orchestrator.status import RunStatus
+
+    if results.metrics.get("status") != RunStatus.COMPLETED:
         raise RuntimeError(f"{system.name}: run {results.metrics.get('status')}: {results.metrics.get('error')}")
 
 

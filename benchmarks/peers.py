@@ -4,7 +4,7 @@ The archive is written by ``python -m orchestrator export-ssp SCENARIO OUT.ssp -
 (once per system). Each tool then runs in a child process of its own (``python -m
 benchmarks.peers TOOL ARCHIVE SIM_TIME``), which prints one JSON line and leaves with
 ``os._exit`` (pythonfmu 0.7's binaries can corrupt the heap at a normal process exit, see
-``orchestrator.master._Slave._release_pythonfmu_state``; a crash there must not lose the figure).
+``orchestrator.slaves.release_pythonfmu``; a crash there must not lose the figure).
 
 libcosim  ``CosimExecution.from_ssp_file`` (integer nanosecond step), no observer attached;
           the first step (which initializes the FMUs) is not timed, then

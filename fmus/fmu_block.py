@@ -54,9 +54,25 @@ class ParameterError(ValueError):
 # with its traceback, which says where it happened.
 MODEL_ERRORS = (ArithmeticError, ParameterError)
 
+#: FMI log category of the error message of a failure whose condition is known (an exception
+#: with a non-empty ``condition`` attribute, such as ``quadmodel.ModelError``): the category is
+#: ``"<CONDITION_CATEGORY>:<condition>"``, e.g. ``"logModelError:mu1 <= 0"``. The importer reads
+#: the condition from the category (``orchestrator.slaves.condition_of_category``), never from
+#: the message text. A category outside the modelDescription's LogCategories is allowed by
+#: FMI 2.0 and 3.0 (they define only the declared ones).
+CONDITION_CATEGORY = "logModelError"
+
 
 class NonFiniteOutputError(ArithmeticError):
-    """An output became NaN or infinite."""
+    """An output became NaN or infinite.
+
+    Attributes
+    ----------
+    condition : str
+        ``"non-finite output"``, the condition reported with the error (``CONDITION_CATEGORY``).
+    """
+
+    condition = "non-finite output"
 
 
 class FmuBlock(ABC):
@@ -348,16 +364,22 @@ class FmuBlock(ABC):
         self.__dict__.update(zip(self._output_names, saved))
 
     def _report(self, where: str, error: Exception, final: bool) -> None:
-        """Log an error of a hook; ``final`` failures fail the instance (see the support modules)."""
+        """Log an error of a hook; ``final`` failures fail the instance (see the support modules).
+
+        The error's condition (``ModelError.condition``, ``NonFiniteOutputError.condition``)
+        travels as the FMI log category of a final failure (``CONDITION_CATEGORY``).
+        """
+        condition = ""
         if isinstance(error, MODEL_ERRORS):
             # quadmodel.ModelError keeps the bare text in .message (its str() adds the time).
             detail = getattr(error, "message", None) or str(error) or type(error).__name__
+            condition = getattr(error, "condition", "") or ""
         else:
             detail = "".join(traceback.format_exception(error)).rstrip()
         message = f"{self.instance_name}: {where} failed at t = {self.time:.9g} s: {detail}"
         if final:
             self._failure = message
-            self.log(message, self._LOG_ERROR)
+            self.log(message, self._LOG_ERROR, condition_category(condition))
         else:
             self.log(f"{message} (initialization mode: computed again at exit)", self._LOG_WARNING)
 
@@ -445,6 +467,22 @@ class FmuBlock(ABC):
             return pickle.loads(data[len(cls._STATE_MAGIC):])
         except Exception as error:  # noqa: BLE001 - an exception here would crash the host
             return {"error": f"the serialized FMU state is corrupt ({type(error).__name__}: {error})"}
+
+
+def condition_category(condition: str) -> str | None:
+    """The FMI log category that carries ``condition`` (None, the status's default, for none).
+
+    Parameters
+    ----------
+    condition : str
+        Short name of the violated condition, e.g. ``"mu1 <= 0"``; empty if unknown.
+
+    Returns
+    -------
+    str or None
+        ``"<CONDITION_CATEGORY>:<condition>"``, or None when ``condition`` is empty.
+    """
+    return f"{CONDITION_CATEGORY}:{condition}" if condition else None
 
 
 def _values_getter(names):

@@ -126,13 +126,18 @@ class SimulationError(OrchestratorError):
         What the FMU logged.
     results : Results, optional
         What was recorded up to the failure (it is kept, and written by the caller).
+    condition : str, optional
+        The short name of the violated condition (e.g. ``"mu1 <= 0"``) when the FMU reported it
+        explicitly (the FMI log category of its error message, ``slaves.condition_of_category``);
+        None for an FMU that does not.
     """
 
     def __init__(self, instance: str, call: str, time: float | None, status: str,
-                 fmu_message: str = "", results: Results | None = None):
+                 fmu_message: str = "", results: Results | None = None, condition: str | None = None):
         self.instance, self.call, self.time, self.status = instance, call, time, status
         self.fmu_message = fmu_message
         self.results = results
+        self.condition = condition
         when = f" at t = {time:.6g} s" if time is not None else ""
         said = f": {fmu_message}" if fmu_message else " (the FMU logged no message)"
         super().__init__(f"{instance}: {call} returned {status}{when}{said}")

@@ -24,6 +24,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .store import results_file
+from .status import RunStatus
 
 # (pattern in the FMU's message, condition name); the first match wins
 CONDITIONS = (
@@ -54,7 +55,7 @@ def failure_condition(message: str) -> str:
 def breakdown(metrics: Mapping[str, Any]) -> dict | None:
     """``{"time_s", "instance", "condition"}`` of a run that stopped on an FMU failure, else None."""
     failure = metrics.get("failure")
-    if metrics.get("status") != "failed" or not isinstance(failure, Mapping):
+    if metrics.get("status") != RunStatus.FAILED or not isinstance(failure, Mapping):
         return None
     return {"time_s": failure.get("time_s"), "instance": failure.get("instance"),
             "condition": failure_condition(failure.get("fmu_message") or "")}

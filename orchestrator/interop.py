@@ -49,6 +49,7 @@ import numpy as np
 
 from .errors import ToolError
 from .recorder import Results
+from .slaves import release_pythonfmu
 
 log = logging.getLogger(__name__)
 
@@ -158,16 +159,6 @@ def _check_steps(system) -> tuple[int, float, float]:
             raise ToolError(f"connection '{c}' is {kind}: the cross-tool checks handle Real connections only")
     exp = system.experiment
     return exp.n_steps, exp.start_time, exp.step
-
-
-def _release_pythonfmu(dll) -> None:
-    """pythonfmu 0.7's binaries corrupt the heap at process exit unless their interpreter state is
-    released after the last instance is freed (see ``master._Slave._release_pythonfmu_state``)."""
-    finalize = getattr(dll, "finalizePythonInterpreter", None)
-    if finalize is not None:
-        finalize.restype = None
-        finalize.argtypes = []
-        finalize()
 
 
 def _parameter_items(system):
@@ -315,7 +306,7 @@ def run_fmpy_ssp(ssp_path: str | Path, system, columns: list[str]) -> Results:
         fmu = component.fmu
         fmu.terminate()
         fmu.fmi2FreeInstance(fmu.component)
-        _release_pythonfmu(fmu.dll)
+        release_pythonfmu(fmu.dll)
         fmu.freeLibrary()
         shutil.rmtree(component.unzipdir, ignore_errors=True)
 
@@ -469,7 +460,7 @@ def plain_jacobi(system, columns: list[str], *, initial_inputs: str = "propagate
         for _, fmu, unzipdir in slaves:
             try:
                 fmu.fmi2FreeInstance(fmu.component)
-                _release_pythonfmu(fmu.dll)
+                release_pythonfmu(fmu.dll)
                 fmu.freeLibrary()
             except Exception as exc:        # cleanup goes on for the others
                 log.warning("freeing %s failed: %s", fmu.instanceName, exc)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from .pool import Crash, Raised, run_tasks
 from .recorder import Results
+from .status import RunStatus
 
 
 class ChildDied(Exception):
@@ -26,9 +27,9 @@ def _flight(task: tuple) -> tuple:
 
     system, out_dir = task
     try:
-        return "completed", run(system, out_dir=out_dir, progress=lambda t: signals.raise_pending())
+        return RunStatus.COMPLETED, run(system, out_dir=out_dir, progress=lambda t: signals.raise_pending())
     except SimulationError as exc:
-        return "failed", (exc.instance, exc.call, exc.time, exc.status, exc.fmu_message, exc.results)
+        return RunStatus.FAILED, (exc.instance, exc.call, exc.time, exc.status, exc.fmu_message, exc.results)
 
 
 def run_in_child(system, out_dir: str | Path) -> Results:
@@ -45,11 +46,11 @@ def run_in_child(system, out_dir: str | Path) -> Results:
         raise ChildDied(f"{answer.description} during the flight (an FMU crashed?); the results it had "
                         f"recorded are lost")
     if isinstance(answer, Raised):
-        if answer.kind == "interrupted" and (Path(out_dir) / "metrics.json").is_file():
+        if answer.kind == RunStatus.INTERRUPTED and (Path(out_dir) / "metrics.json").is_file():
             return Results.read(out_dir)
         raise ChildDied(f"the flight raised {answer.kind}: {answer.message}")
     status, value = answer
-    if status == "completed":
+    if status == RunStatus.COMPLETED:
         return value
     instance, call, time, fmi_status, message, results = value
     raise SimulationError(instance, call, time, fmi_status, message, results)

@@ -36,6 +36,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from .recorder import Results
+from .status import RunStatus
 from .sweep import run_sweep, seed_statistics
 
 EPS = ("controller.eps1", "controller.eps2")
@@ -336,7 +337,7 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
 
 def _account(stage: Stage, rows: list[dict]) -> None:
     stage.run_wall_s = sum(float((r.get("metrics") or {}).get("wall_time_s") or 0.0) for r in rows)
-    stage.failed = sum(r["status"] != "completed" for r in rows)
+    stage.failed = sum(r["status"] != RunStatus.COMPLETED for r in rows)
 
 
 def _section5(report, out, ideal_rows, ref_rows, grid_ref_rows, grid_rows, plan, fmt, plots) -> None:
@@ -426,7 +427,7 @@ def _section6(report, out, practical_rows, grid_rows, breakdown_rows, robustness
                 mm = (r or {}).get("metrics") or {}
                 if r is None:
                     cells.append("–")
-                elif r["status"] != "completed":
+                elif r["status"] != RunStatus.COMPLETED:
                     info = r.get("breakdown")
                     cells.append(f"broke down at {info['time_s']:.3g} s" if info else r["status"])
                 else:

@@ -26,6 +26,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .atomic import open_atomic
+from .status import RunStatus
 
 log = logging.getLogger(__name__)
 
@@ -81,7 +82,7 @@ class Results:
 
     @property
     def status(self) -> str:
-        return self.metrics.get("status", "completed")
+        return self.metrics.get("status", RunStatus.COMPLETED)
 
     @property
     def error(self) -> str | None:

@@ -30,6 +30,7 @@ import numpy as np
 
 from .failure import breakdown
 from .recorder import _jsonable
+from .status import RunStatus
 from .atomic import open_atomic, write_text
 from .sweep import SEED_PARAMETER, describe_values, run_sweep, seed_list
 from .system import ConfigurationError, load_system
@@ -73,11 +74,11 @@ def robustness_map(rows: list[dict], scales: list[float], eps1: list[float]) -> 
     for e in eps1:
         for s in scales:
             members = cells.get((float(e), float(s)), [])
-            survivors = [r for r in members if r["status"] == "completed"]
+            survivors = [r for r in members if r["status"] == RunStatus.COMPLETED]
             rms = [r["metrics"].get("rms_position_error_window") for r in survivors]
             times, conditions = [], {}
             for r in members:
-                if r["status"] == "completed":
+                if r["status"] == RunStatus.COMPLETED:
                     continue
                 info = r.get("breakdown") or breakdown(r.get("metrics") or {})
                 if info is None:

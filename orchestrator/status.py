@@ -20,8 +20,13 @@ class RunStatus(enum.StrEnum):
         ``"failed"``: an FMU or the integrator stopped it (``metrics["error"]`` says why).
     INTERRUPTED : str
         ``"interrupted"``: Ctrl-C or SIGTERM; everything up to that instant is kept.
+    TERMINATED : str
+        ``"terminated"``: an FMU asked to end the simulation before the stop time (FMI 2.0
+        fmi2Discard with fmi2Terminated, FMI 3.0 terminateSimulation); not a failure
+        (``metrics["termination"]`` says which instance and when).
     """
 
     COMPLETED = "completed"
     FAILED = "failed"
     INTERRUPTED = "interrupted"
+    TERMINATED = "terminated"

@@ -335,7 +335,7 @@ def test_a_real_only_system_steps_with_the_dlls_own_functions(tmp_path, fmus, re
 
     system = load_system("paper-ideal", stop_time=0.01, fmu_dirs=[real_fmus["Controller"].parent])
     with Master(system) as master:
-        algorithm = master._make_algorithm()
+        algorithm = master.make_algorithm()
         for op in algorithm.step_ops:
             s = op[0]
             assert op[SET_REAL] is getattr(s.fmu.dll, s.api.set_real) and not s.typed_inputs
@@ -345,14 +345,14 @@ def test_a_real_only_system_steps_with_the_dlls_own_functions(tmp_path, fmus, re
                     ["ball.h -> pass.Real_in", "ball.bounces -> pass.Integer_in", "pass.Real_out -> end.Real_in"],
                     "stop_time = 0.2\nstep = 0.1\n" + 'record = ["end.Real_out"]')
     with Master(load_system(path)) as master:
-        ops = {op[0].name: op for op in master._make_algorithm().step_ops}
+        ops = {op[0].name: op for op in master.make_algorithm().step_ops}
         assert ops["end"][SET_REAL] is getattr(ops["end"][0].fmu.dll, "fmi2SetReal")      # Real only
         assert ops["pass"][SET_REAL] is not getattr(ops["pass"][0].fmu.dll, "fmi2SetReal")  # Integer in
         assert ops["ball"][GET_REAL] is not getattr(ops["ball"][0].fmu.dll, "fmi2GetReal")  # Integer out
 
 
 def test_typed_values_are_saved_and_restored_for_a_rejected_step(tmp_path, fmus):
-    """What step-size control does on a rejection (master._run_adaptive): snapshot, then restore."""
+    """What step-size control does on a rejection (accuracy.run_adaptive): snapshot, then restore."""
     from orchestrator.master import Master
 
     system = load_system(passthrough_chain(tmp_path, fmus, 3))

@@ -187,10 +187,10 @@ def test_terminate_simulation_flag_ends_the_run_or_fails_with_an_error_status(fm
         slave.terminate_requested.value = True
         slave.last_successful_time.value = 0.042
         with pytest.raises(Termination) as ended:
-            master._check_step(0, slave)
+            master.status_check.check_step(0, slave)
         assert (ended.value.instance, ended.value.time) == ("plant", 0.042) and slave.state == "initialized"
         with pytest.raises(SimulationError) as excinfo:
-            master._check_step(3, slave)
+            master.status_check.check_step(3, slave)
         assert excinfo.value.status == "fmi3Error with terminateSimulation = true"
         assert excinfo.value.instance == "plant" and slave.state == "error"
     assert all(s.fmu is None for s in master.slaves.values())
