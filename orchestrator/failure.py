@@ -2,11 +2,16 @@
 
 A run stops early when an FMU call returns fmi2Discard, fmi2Error or fmi2Fatal; the master
 then writes the results recorded so far with ``metrics["failure"]`` (instance, call,
-time_s, status, fmu_message; see ``master.run``). This module turns that into:
+time_s, status, fmu_message, condition; see ``master.run``). The condition is the short name
+of the violated condition, e.g. ``"mu1 <= 0"`` where the control law is singular (mu1 =
+m xi_13 must stay positive, eq. (32) of the paper) or ``"tilt beyond 1.5 rad"`` where B(eta)
+and W(eta) are singular. The project's FMUs report it explicitly: the FMI log category of their
+error message carries it (``fmus/fmu_block.py``, ``slaves.condition_of_category``), and nothing
+here parses it out of the message. This module turns that into:
 
-* ``failure_condition(message)``: the short name of the violated condition, e.g.
-  ``"mu1 <= 0"`` for the Controller's singularity of eq. (32) (paper-model.md §12.8), or
-  ``"tilt beyond 1.5 rad"`` where B(eta) and W(eta) are singular;
+* ``condition_of(failure)``: the condition of a failure, the reported one, else (an FMU that
+  reports none, e.g. one built by another tool) ``failure_condition(fmu_message)``, a text
+  fallback: the first clause of the FMU's message;
 * ``breakdown(metrics)``: ``{"time_s", "instance", "condition"}`` of a failed run, None for a
   completed one (used by the Monte-Carlo statistics and the robustness map);
 * ``describe_failure(results, ...)``: the paragraph the CLI prints: which instance, which
@@ -26,39 +31,89 @@ import numpy as np
 from .store import results_file
 from .status import RunStatus
 
-# (pattern in the FMU's message, condition name); the first match wins
-CONDITIONS = (
-    (re.compile(r"mu1\b[^:]*<=\s*0"), "mu1 <= 0"),
-    (re.compile(r"beyond 1\.5 rad"), "tilt beyond 1.5 rad"),
-    (re.compile(r"non-finite", re.IGNORECASE), "non-finite output"),
-)
 # "<instance>: step failed at t = <time> s: " (fmu_support) is repeated by the report itself
 _PREFIX = re.compile(r"^\s*[\w.]+: (?:step|computing outputs|[\w ]+) failed at t = [-+0-9.eE]+ s: ")
 
 
 def failure_reason(message: str) -> str:
-    """The FMU's message without its "<instance>: step failed at t = ... s: " prefix."""
+    """The FMU's message without its "<instance>: step failed at t = ... s: " prefix.
+
+    Parameters
+    ----------
+    message : str
+        The FMU's message (``metrics["failure"]["fmu_message"]``; messages joined by " | ").
+
+    Returns
+    -------
+    str
+        The first message, without the prefix.
+    """
     first = (message or "").split(" | ")[0].strip()
     return _PREFIX.sub("", first) or first
 
 
 def failure_condition(message: str) -> str:
-    """Short name of the condition an FMU's error message reports (see CONDITIONS), else the
-    reason itself, shortened to its first clause."""
-    for pattern, name in CONDITIONS:
-        if pattern.search(message or ""):
-            return name
+    """The text fallback for an FMU that reports no condition: its message's first clause.
+
+    Only for FMUs that do not carry the condition in the log category of their error message
+    (FMUs built by other tools, or an error without a known condition); the project's FMUs
+    carry it, and ``condition_of`` takes that.
+
+    Parameters
+    ----------
+    message : str
+        The FMU's message.
+
+    Returns
+    -------
+    str
+        The reason (``failure_reason``) up to its first colon, at most 80 characters;
+        ``"unknown"`` for an empty message.
+    """
     reason = failure_reason(message)
     return reason.split(":")[0].strip()[:80] or "unknown"
 
 
+def condition_of(failure: Mapping[str, Any]) -> str | None:
+    """The violated condition of a failure: the one the FMU reported, else the text fallback.
+
+    Parameters
+    ----------
+    failure : mapping
+        ``metrics["failure"]`` of a failed run (``condition``, ``fmu_message``).
+
+    Returns
+    -------
+    str or None
+        ``failure["condition"]`` when the FMU reported one; otherwise
+        ``failure_condition(fmu_message)``; None when there is neither (no message).
+    """
+    condition = failure.get("condition")
+    if condition:
+        return str(condition)
+    message = failure.get("fmu_message") or ""
+    return failure_condition(message) if message else None
+
+
 def breakdown(metrics: Mapping[str, Any]) -> dict | None:
-    """``{"time_s", "instance", "condition"}`` of a run that stopped on an FMU failure, else None."""
+    """Where and why a run stopped on an FMU failure.
+
+    Parameters
+    ----------
+    metrics : mapping
+        The run's metrics (metrics.json).
+
+    Returns
+    -------
+    dict or None
+        ``{"time_s", "instance", "condition"}`` (``condition_of``; ``"unknown"`` if the FMU said
+        nothing) of a failed run, None for any other.
+    """
     failure = metrics.get("failure")
     if metrics.get("status") != RunStatus.FAILED or not isinstance(failure, Mapping):
         return None
     return {"time_s": failure.get("time_s"), "instance": failure.get("instance"),
-            "condition": failure_condition(failure.get("fmu_message") or "")}
+            "condition": condition_of(failure) or "unknown"}
 
 
 def _vector(values) -> str:
@@ -105,10 +160,22 @@ def describe_failure(results, *, scenario: str | None = None, out_dir: str | Pat
                      figures: list | None = None) -> str:
     """One paragraph on a run that stopped early: what failed, where, when, the last values.
 
-    results   the Results of the failed run (``SimulationError.results``): ``.time``, ``.columns``,
-              ``[column]``, ``.metrics`` with ``"failure"`` (and ``"stop_time_s"``)
-    scenario  name for the first words (default: ``metrics["scenario"]``)
-    out_dir   folder the partial results were written to; figures: the figure files drawn
+    Parameters
+    ----------
+    results : Results
+        The Results of the failed run (``SimulationError.results``): ``.time``, ``.columns``,
+        ``[column]``, ``.metrics`` with ``"failure"`` (and ``"stop_time_s"``).
+    scenario : str, optional
+        Name for the first words (default: ``metrics["scenario"]``).
+    out_dir : str or pathlib.Path, optional
+        Folder the partial results were written to.
+    figures : list, optional
+        The figure files drawn (named in the paragraph if any).
+
+    Returns
+    -------
+    str
+        The paragraph.
     """
     metrics = results.metrics
     failure = metrics.get("failure") or {}
@@ -118,7 +185,7 @@ def describe_failure(results, *, scenario: str | None = None, out_dir: str | Pat
     stop = metrics.get("stop_time_s")
     message = failure.get("fmu_message") or ""
     reason = failure_reason(message) or "the FMU logged no message"
-    condition = failure_condition(message) if message else None
+    condition = condition_of(failure)
     when = f"at t = {t_fail:.6g} s" if isinstance(t_fail, (int, float)) else "during initialization"
     of = f" of {stop:g} s" if isinstance(stop, (int, float)) and isinstance(t_fail, (int, float)) else ""
     sentences = [f"{name}: simulation stopped {when}{of}: instance '{instance}' returned"
@@ -149,7 +216,18 @@ def describe_failure(results, *, scenario: str | None = None, out_dir: str | Pat
 
 
 def finite_or_none(value) -> float | None:
-    """``value`` as a float if it is a finite number, else None."""
+    """``value`` as a float if it is a finite number, else None.
+
+    Parameters
+    ----------
+    value : object
+        Anything (a metric read from metrics.json).
+
+    Returns
+    -------
+    float or None
+        The number, or None for a non-finite number, a bool or a non-number.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return None
     return float(value) if math.isfinite(value) else None

@@ -70,7 +70,8 @@ from .buffers import build_buffer
 from .errors import SimulationError
 from .fmi_status import StatusCheck
 from .profiling import ProfiledCoupling, profile_summary
-from .recorder import Recorder, Results, add_domain_metrics
+from .metrics import domain_metrics
+from .recorder import Recorder, Results, add_domain_metrics, register_metrics_hook
 from .system import Schedule, plan_schedule
 from .slaves import STATUS_NAMES, STATUS_NAMES_3, Slave, Termination  # noqa: F401 - re-exported
 from .status import RunStatus
@@ -79,6 +80,8 @@ from .system import System
 log = logging.getLogger(__name__)
 
 __all__ = ["Master", "Schedule", "SimulationError", "Termination", "plan_schedule", "run"]
+
+register_metrics_hook(domain_metrics)      # the quadrotor metrics in every run's metrics.json
 
 
 class Master:

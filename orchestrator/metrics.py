@@ -283,6 +283,24 @@ def _hf_power(time, forces, cutoff, report) -> tuple[float | None, float | None,
     return high / total, high / forces.shape[1], ""
 
 
+def domain_metrics(results, system) -> dict:
+    """The metrics hook of the orchestrator (``recorder.register_metrics_hook``): ``compute``.
+
+    Parameters
+    ----------
+    results : Results
+        The run's recorded outputs.
+    system : System
+        The system run; its intended stop time tells a run that stopped early.
+
+    Returns
+    -------
+    dict
+        ``compute(results, stop_time=system.experiment.stop_time)``.
+    """
+    return compute(results, stop_time=system.experiment.stop_time)
+
+
 def compute(results, stop_time: float | None = None, *, window: tuple[float, float] | None = None,
             f_min: float = F_MIN, f_max: float = F_MAX, hf_cutoff: float = HF_CUTOFF) -> dict:
     """Metrics of one run (see the module docstring for every key, definition and unit).

@@ -11,12 +11,11 @@ UInt64, bool for Boolean). Integers are exact up to 2^53 in magnitude (the float
 Int64 / UInt64 beyond that is recorded rounded to the nearest float64, inside its type's range;
 the values that cross connections are always exact). Strings are not recorded. ``metrics.json``: the generic run metrics of the
 master (status, error, wall time, master steps, simulated seconds per wall second, ...)
-plus whatever the ``metrics_hooks`` add (domain metrics such as position errors).
+plus whatever the registered metrics hooks add (``register_metrics_hook``: domain metrics
+such as position errors).
 """
 from __future__ import annotations
 
-import importlib
-import inspect
 import json
 import logging
 import math
@@ -106,7 +105,7 @@ class Results:
         out.mkdir(parents=True, exist_ok=True)
         write_results(out, self.time, self.columns, self.data, results_format, self.integer_columns())
         with open_atomic(out / "metrics.json", "w") as f:  # last, atomically
-            json.dump(_jsonable(self.metrics), f, indent=2)
+            json.dump(jsonable(self.metrics), f, indent=2)
             f.write("\n")
         return out
 
@@ -135,13 +134,26 @@ class Results:
         return cls(time, columns, data, metrics, metrics.get("column_types"))
 
 
-def _jsonable(value):
+def jsonable(value):
+    """``value`` made writable as JSON: numpy scalars and arrays as Python numbers and lists,
+    non-finite floats as None (null), paths as strings, dict keys as strings.
+
+    Parameters
+    ----------
+    value : object
+        A metric, or a dict / list / tuple of them (converted recursively).
+
+    Returns
+    -------
+    object
+        The converted value (anything else is returned as it is).
+    """
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     if isinstance(value, (np.floating, float)):
         value = float(value)
         return value if math.isfinite(value) else None
@@ -188,32 +200,51 @@ class Recorder:
 
 # --------------------------------------------------------------------------- metrics hooks
 
-def _orchestrator_metrics(results: Results, system) -> dict:
-    """Domain metrics from ``orchestrator.metrics.compute(results, system)``, if that module exists."""
-    try:
-        module = importlib.import_module("orchestrator.metrics")
-    except ModuleNotFoundError as exc:
-        if exc.name == "orchestrator.metrics":
-            return {}
-        raise
-    compute = module.compute
-    # compute(results, system) is the contract; a compute that takes the intended stop
-    # time instead (to tell an early-stopped run from a completed one) gets that
-    parameters = inspect.signature(compute).parameters
-    if "system" in parameters:
-        return compute(results, system=system)
-    if "stop_time" in parameters:
-        return compute(results, stop_time=system.experiment.stop_time)
-    return compute(results)
+#: The signature of a metrics hook: ``hook(results, system) -> dict``, the dict merged into
+#: ``results.metrics`` (a key the master set already is kept).
+MetricsHook = Callable[[Results, Any], dict]
+
+#: The registered hooks, in registration order (``register_metrics_hook``).
+metrics_hooks: list[MetricsHook] = []
 
 
-# Each hook takes (results, system) and returns a dict merged into results.metrics.
-metrics_hooks: list[Callable[[Results, Any], dict]] = [_orchestrator_metrics]
+def register_metrics_hook(hook: MetricsHook) -> MetricsHook:
+    """Register a hook that adds domain metrics to every run's metrics (``add_domain_metrics``).
+
+    The orchestrator registers the quadrotor metrics (``orchestrator.metrics.domain_metrics``)
+    where it sets up a run (``orchestrator.master``, ``orchestrator.reference``); a hook
+    registered twice runs once.
+
+    Parameters
+    ----------
+    hook : callable
+        ``hook(results, system) -> dict``: the Results of the run and its System; the returned
+        keys are added to ``results.metrics``.
+
+    Returns
+    -------
+    callable
+        ``hook`` itself (so this can decorate a function).
+    """
+    if hook not in metrics_hooks:
+        metrics_hooks.append(hook)
+    return hook
 
 
 def add_domain_metrics(results: Results, system) -> None:
-    """Run every hook of ``metrics_hooks``; a failing hook is logged and noted, never fatal."""
-    for hook in metrics_hooks:
+    """Run every registered metrics hook on ``results``.
+
+    A failing hook is logged and noted in ``metrics["metrics_errors"]``, never fatal; a hook
+    never overrides a metric already there.
+
+    Parameters
+    ----------
+    results : Results
+        The run's results; its ``metrics`` are extended in place.
+    system : System
+        The system that was run.
+    """
+    for hook in list(metrics_hooks):
         try:
             extra = hook(results, system)
         except Exception as exc:

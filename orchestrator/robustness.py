@@ -29,7 +29,7 @@ from typing import Any, Callable, Iterable, Mapping
 import numpy as np
 
 from .failure import breakdown
-from .recorder import _jsonable
+from .recorder import jsonable
 from .status import RunStatus
 from .atomic import open_atomic, write_text
 from .sweep import SEED_PARAMETER, describe_values, run_sweep, seed_list
@@ -219,7 +219,7 @@ def run_robustness(scenario: str | os.PathLike, *, scales: Iterable[float], seed
         files += plot_map(cells, out / "figures", fmt, base.name)
     result["files"] = [str(f) for f in files]
     with open_atomic(out / "robustness.json", "w") as f:
-        json.dump(_jsonable(result), f, indent=2)
+        json.dump(jsonable(result), f, indent=2)
         f.write("\n")
     result["table"] = table
     return result
