@@ -175,12 +175,27 @@ def test_model_error_in_step_discards_and_keeps_outputs_finite():
     assert "refused" in messages(block, Fmi2Status.error)[-1]
 
 
+def test_the_condition_of_a_model_error_is_logged_as_its_category():
+    """The fixture raises ModelError(condition="|x| > x_limit"): the error message's FMI log
+    category carries it ("logModelError:<condition>"), so the master need not parse the text."""
+    block = started(SupportIntegrator, x_limit=1.0, noise=0.0)
+    put(block, "u", 1.0)
+    assert block.do_step(0.0, 2.0) is False
+    [error] = [m for m in block.log_queue if m.status == Fmi2Status.error]
+    assert error.category == "logModelError:|x| > x_limit"
+    assert "logModelError" not in error.msg
+    assert block.do_step(2.0, 0.1) is False               # the refusal has no condition of its own
+    assert block.log_queue[-1].category == "logStatusError"
+
+
 def test_non_finite_output_is_an_error():
     block = started(SupportIntegrator, nan_time=0.3)
     assert block.do_step(0.0, 0.25)
     assert block.do_step(0.25, 0.25) is False
     assert math.isfinite(get(block, "x"))
     assert "non-finite output(s): x = nan" in messages(block, Fmi2Status.error)[0]
+    [error] = [m for m in block.log_queue if m.status == Fmi2Status.error]
+    assert error.category == "logModelError:non-finite output"
 
 
 def test_error_in_output_getter_is_logged_and_fails_the_next_step():
@@ -222,6 +237,7 @@ def test_unexpected_exception_is_logged_with_traceback():
     assert block.do_step(0.0, 0.1) is False
     message = messages(block, Fmi2Status.error)[0]
     assert "Traceback" in message and "AttributeError" in message
+    assert block.log_queue[0].category == "logStatusError"      # no known condition: the default
 
 
 def test_invalid_value_reference_is_logged_not_raised():

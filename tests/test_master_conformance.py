@@ -122,6 +122,7 @@ def test_model_error_of_the_project_fmus_still_fails_with_exit_1(tmp_path, real_
     assert metrics["status"] == "failed" and metrics["failure"]["instance"] == "controller"
     assert metrics["failure"]["time_s"] == pytest.approx(0.05) and "termination" not in metrics
     assert "mu1" in metrics["failure"]["fmu_message"]
+    assert metrics["failure"]["condition"] == "mu1 <= 0"        # carried explicitly, not parsed
 
 
 # --------------------------------------------------------------------------- events inside a step

@@ -148,6 +148,7 @@ def test_fmi3_model_error_stops_the_run_naming_instance_and_time(tmp_path, fmi3_
     assert (err.instance, err.call, err.status) == ("controller", "fmi3DoStep", "fmi3Discard")
     assert err.time == pytest.approx(0.05)
     assert "mu1" in err.fmu_message and "t = 0.05 s" in str(err) and str(err).startswith("controller: ")
+    assert err.condition == "mu1 <= 0"       # the FMI 3.0 log category carries it as FMI 2.0's does
     # the results up to the error are kept and written, and equal those of the FMI 2.0 run
     assert err.results.time[-1] == pytest.approx(0.05) and len(err.results.time) == 6
     written = Results.read(out)
