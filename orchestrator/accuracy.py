@@ -21,14 +21,10 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .algorithms import PredictorCorrector
-
-if TYPE_CHECKING:                    # annotations only: master imports this module
-    from .master import Master
 
 log = logging.getLogger(__name__)
 
@@ -58,7 +54,7 @@ def record_times(experiment) -> np.ndarray:
     return np.array(times)
 
 
-def _events(master: Master, times: np.ndarray) -> np.ndarray:
+def _events(master, times: np.ndarray) -> np.ndarray:
     """Instants every step must land on: the recording instants and each instance's own grid."""
     exp = master.experiment
     t0, t_end = exp.start_time, exp.stop_time
@@ -71,13 +67,13 @@ def _events(master: Master, times: np.ndarray) -> np.ndarray:
     return np.array(sorted(events))
 
 
-def run_adaptive(master: Master, algorithm) -> None:
+def run_adaptive(master, algorithm) -> None:
     """Step ``master`` from its start to its stop time under step-size control (module docstring).
 
     Parameters
     ----------
-    master : Master
-        The entered master; its recorder, ``step_log``, ``rejected_steps``, ``steps_done``,
+    master : orchestrator.master.Master
+        The entered master (not imported here: the master imports this module); its recorder, ``step_log``, ``rejected_steps``, ``steps_done``,
         ``simulated_time`` and ``adaptive_time`` are updated as the run goes.
     algorithm : PredictorCorrector
         The master's algorithm, with at least one corrector iteration.

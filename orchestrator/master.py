@@ -8,10 +8,11 @@ exit path (normal end, FMU error, Python exception, Ctrl-C).
 Layers, lowest first: ``orchestrator.slaves`` (the FMI slave layer: one FMU instance, its
 ctypes FMI calls, buffers, FMU states, clean-up), ``orchestrator.fmi_status`` (the status of
 every call and the FMUs' log messages), ``orchestrator.system.graph`` (the calling order),
+``orchestrator.buffers`` (the output buffer and the wiring of the instances to it),
 ``orchestrator.algorithms`` (Gauss-Seidel, Jacobi, predictor-corrector: one communication
 step each), ``orchestrator.accuracy`` (the loop under step-size control),
-``orchestrator.profiling``, and this module: the run (life cycle, the output buffer, recording,
-the fixed-step loop, the run metrics).
+``orchestrator.profiling``, ``orchestrator.run_metrics``, and this module: the run (life
+cycle, recording, the fixed-step loop).
 
 FMI 2.0 and FMI 3.0 instances can be mixed; each instance's version comes from its
 modelDescription (``fmiVersion``) and fixes, at load time, which C functions and argument
@@ -30,14 +31,8 @@ loops; before each record otherwise), the outputs that are only recorded are rea
 recording instants, then the algorithm advances every instance to t_k+1. With
 ``experiment.tolerance`` the step adapts instead (``orchestrator.accuracy``).
 
-What crosses the FMI boundary: after each step only the outputs that feed an input
-(``Slave.n_connected``); the outputs that are only recorded, at the recording instants; the
-others at initialization only. Outputs of the other FMI types (Integer, Boolean, String,
-Enumeration, FMI 3.0 Float32 and Int8 .. UInt64) that are connected or recorded move in their
-own C types (``slaves.TypedValues``): after each step if one of the instance's feeds an input,
-and at the recording instants, where the recorded ones are copied into float64 slots of ``y``
-after the Real outputs (``Results.types`` keeps their type). docs/fmi-support.md lists what
-is supported.
+What crosses the FMI boundary, and where it lands in the system-wide output buffer ``y``, is
+laid out by ``orchestrator.buffers``; docs/fmi-support.md lists the FMI types supported.
 
 FMU-requested termination (FMI 2.0: fmi2DoStep returns fmi2Discard and
 fmi2GetBooleanStatus(fmi2Terminated) is true; FMI 3.0: fmi3DoStep sets terminateSimulation)
@@ -64,7 +59,7 @@ from typing import Callable
 import numpy as np
 
 from . import fmi_logging
-from .accuracy import record_times, run_adaptive, step_size_metrics
+from .accuracy import record_times, run_adaptive
 from .algorithms import ALGORITHMS, Coupling, PredictorCorrector
 from .buffers import build_buffer
 from .errors import SimulationError
@@ -72,6 +67,7 @@ from .fmi_status import StatusCheck
 from .profiling import ProfiledCoupling, profile_summary
 from .metrics import domain_metrics
 from .recorder import Recorder, Results, add_domain_metrics, register_metrics_hook
+from .run_metrics import run_metrics
 from .system import Schedule, plan_schedule
 from .slaves import STATUS_NAMES, STATUS_NAMES_3, Slave, Termination  # noqa: F401 - re-exported
 from .status import RunStatus
@@ -424,7 +420,7 @@ class Master:
             self.simulated_time = k * h
 
     def results(self, status: RunStatus, error: str | None = None) -> Results:
-        """The recorded results so far, with the generic run metrics.
+        """The recorded results so far, with the generic run metrics (``run_metrics``).
 
         Parameters
         ----------
@@ -438,44 +434,7 @@ class Master:
         Results
             Copies of the rows recorded so far, with ``metrics``.
         """
-        exp = self.experiment
-        simulated = self.simulated_time
-        wall = self.stepping_wall_time
-        metrics = {
-            "scenario": self.system.name,
-            "status": status,
-            "error": error,
-            "algorithm": self.schedule.algorithm,
-            "step_s": exp.step,
-            "start_time_s": exp.start_time,
-            "stop_time_s": exp.stop_time,
-            "master_steps": self.steps_done,
-            "simulated_time_s": simulated,
-            "stepping_wall_time_s": wall,
-            "sim_seconds_per_wall_second": simulated / wall if wall > 0 else None,
-            "fmu_warnings": self.warning_count,
-            "step_order": self.schedule.step_order,
-            "fmi_versions": {name: f"{slave.api.fmi}.0" for name, slave in self.slaves.items()},
-            "parameters": self.system.parameter_values,
-        }
-        multipliers = {name: s.multiplier for name, s in self.slaves.items() if s.multiplier != 1}
-        if multipliers:
-            metrics["step_multipliers"] = multipliers
-        algorithm = self.algorithm
-        if isinstance(algorithm, PredictorCorrector):
-            metrics["predictor_corrector"] = {
-                "corrector_iterations": algorithm.iterations,
-                "corrected": [op[0].name for op in algorithm.corrected],
-                "not_corrected": algorithm.uncorrected,
-                "error_estimate": algorithm.error_metrics(),
-                "error_norm": "max over connected outputs of |y_corrected - y_predicted| / (1 + |y_corrected|)",
-            }
-        if getattr(exp, "tolerance", None) is not None:
-            metrics["step_size_control"] = step_size_metrics(exp.tolerance, self.step_log, self.rejected_steps)
-        if self.termination is not None:
-            metrics["termination"] = {"instance": self.termination.instance, "time_s": self.termination.time}
-        if self.profile_data is not None:
-            metrics["profile"] = self.profile_data
+        metrics = run_metrics(self, status, error)
         results = self.recorder.results(metrics)
         if self.step_log:
             results.step_log = np.array(self.step_log)
