@@ -80,6 +80,11 @@ class FmuBlock(ABC):
 
     Must come before the pythonfmu slave class in the bases; its ``__init__`` passes the
     keyword arguments on to it.
+
+    Parameters
+    ----------
+    **kwargs
+        pythonfmu's slave arguments (``instance_name``, ``resources``, ...), passed on.
     """
 
     DIRECT_FEEDTHROUGH: bool = False
@@ -154,7 +159,18 @@ class FmuBlock(ABC):
         self._variable_values = _values_getter(self._variable_names)
 
     def parameter_error(self, message: str) -> ParameterError:
-        """Return the exception for ``apply_parameters`` to raise on an invalid parameter."""
+        """Return the exception for ``apply_parameters`` to raise on an invalid parameter.
+
+        Parameters
+        ----------
+        message : str
+            What is wrong, naming the parameter and its value.
+
+        Returns
+        -------
+        ParameterError
+            The exception (logged by its message, without a traceback).
+        """
         return ParameterError(message)
 
     # ------------------------------------------------------------------ hooks
@@ -183,16 +199,28 @@ class FmuBlock(ABC):
 
     @abstractmethod
     def step(self, t: float, h: float) -> None:
-        """Advance the internal states over [t, t + h] [s] with the inputs held; a block
-        without direct feedthrough also sets its outputs at t + h."""
+        """Advance the internal states over [t, t + h] with the inputs held.
+
+        A block without direct feedthrough also sets its outputs at t + h. Raising
+        ``quadmodel.ModelError`` (with its ``condition``) fails the instance with that condition.
+
+        Parameters
+        ----------
+        t : float
+            The communication point, s.
+        h : float
+            The communication step, s.
+        """
 
     # ------------------------------------------------------------------ FMI: mode changes
     def enter_initialization_mode(self) -> None:
+        """FMI enterInitializationMode: parameters and inputs may be set, outputs are computed anew."""
         self._mode = Mode.INITIALIZATION
         self._needs_initialize = True
         self._outputs_stale = True
 
     def exit_initialization_mode(self) -> None:
+        """FMI exitInitializationMode: derive, initialize and check the outputs; step mode from now."""
         self._initialize_block(final=True)
         self._mode = Mode.STEPPING
 

@@ -3,7 +3,8 @@
 Each algorithm is one class over the same slave layer (``orchestrator.slaves``), driven by
 ``orchestrator.master.Master``, which owns the life cycle, the status handling, the
 recording and the loop over the steps. An algorithm sees the instances as *ops*: tuples,
-resolved once, of the dll's own FMI functions and their argument packs (``Coupling``), and
+resolved once, of the dll's own FMI functions and their argument packs
+(``orchestrator.coupling.Coupling``, re-exported here), and
 the system-wide output buffer ``y`` (one slot per Real output; every output that feeds an
 input is read into it after each step that changes it). Connections of the other FMI types go
 through the same ops, in their own C types (``with_typed_inputs``, ``with_typed_outputs``,
@@ -58,104 +59,19 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-# op tuple fields (resolved once per instance by Coupling)
-(SLAVE, SET_REAL, SET_ARGS, GET_REAL, GET_ARGS, DO_STEP, COMPONENT, TAIL, N_IN, IN_NP, IN_SRC, N_OUT, STOP,
- MULTIPLIER) = range(14)
-
-
-class Coupling:
-    """The run-time view of the instances that every algorithm steps.
-
-    ``ops(names)``: per instance, in the order given, the tuple
-    ``(slave, setReal, its arguments, getReal, its arguments (connected outputs), doStep,
-    component, doStep's arguments after (component, t, h), n_in, input buffer, input sources,
-    n_connected, terminateSimulation flag, multiplier)``; the functions are the dll's own, on
-    which fmpy has set argtypes and restype. An instance with non-Real connections gets wrapped
-    setter and getter functions instead (``with_typed_inputs``, ``with_typed_outputs``) and n_in,
-    n_connected that count them; a Real-only instance gets the dll's functions, as before.
-    ``read_all_outputs``: read every output after every step instead of the connected ones only
-    (a check that the lean path changes nothing).
-    """
-
-    def __init__(self, slaves: dict, y: np.ndarray, check, check_step, schedule, t0: float,
-                 read_all_outputs: bool = False):
-        self.slaves = slaves
-        self.read_all_outputs = read_all_outputs
-        self.y = y
-        self.check = check
-        self.check_step = check_step
-        self.schedule = schedule
-        self.t0 = t0
-
-    def ops(self, names) -> list[tuple]:
-        ops = []
-        for n in names:
-            s = self.slaves[n]
-            dll, api = s.fmu.dll, s.api
-            every = self.read_all_outputs
-            set_real, get_real = getattr(dll, api.set_real), getattr(dll, api.get_real)
-            n_in, n_out = s.n_in, s.n_out if every else s.n_connected
-            if s.typed_inputs:
-                set_real, n_in = with_typed_inputs(s, set_real, n_in, self.check), n_in + len(s.typed_inputs)
-            if s.typed_connected:
-                get_real, n_out = with_typed_outputs(s, get_real, n_out, self.check), n_out + 1
-            ops.append((s, set_real, s.set_args, get_real,
-                        s.get_args if every else s.get_connected_args, getattr(dll, api.do_step),
-                        s.fmu.component, s.step_tail, n_in, s.in_np, s.in_src,
-                        n_out, s.terminate_requested, s.multiplier))
-        return ops
-
-    def propagate(self, ops, k: int | None = None) -> None:
-        """Set inputs and read outputs of the feedthrough instances (``ops``: the propagation order) at
-        the communication point t_k; an instance with a step multiplier m only where k is a multiple
-        of m (elsewhere it is between its own communication points and keeps its outputs)."""
-        y, take, check = self.y, np.take, self.check
-        for s, set_real, set_args, get_real, get_args, _, _, _, n_in, in_np, in_src, n_out, _, m in ops:
-            if m != 1 and k is not None and k % m:
-                continue
-            if n_in:
-                take(y, in_src, out=in_np, mode="clip")
-                status = set_real(*set_args)
-                if status:
-                    check(status, s, s.api.set_real)
-            if n_out:
-                status = get_real(*get_args)
-                if status:
-                    check(status, s, s.api.get_real)
-
-
-def with_typed_inputs(s, set_real, n_real: int, check):
-    """``set_real`` of an instance with non-Real inputs: first each type's inputs from their sources'
-    latest values (``slaves.TypedValues.write``), then the Real ones. Every algorithm sets them where it
-    sets the Real inputs; the predictor-corrector holds them at their latest (end) values, no mean."""
-    ports = s.typed_inputs
-
-    def set_inputs(*args):
-        for port in ports:
-            status = port.write()
-            if status:
-                check(status, s, port.call)
-        return set_real(*args) if n_real else 0
-    return set_inputs
-
-
-def with_typed_outputs(s, get_real, n_real: int, check):
-    """``get_real`` of an instance with non-Real outputs that feed inputs: the Real ones, then each type's
-    (``slaves.TypedValues.read``)."""
-    ports = s.typed_outputs
-
-    def get_outputs(*args):
-        status = get_real(*args) if n_real else 0
-        for port in ports:
-            typed = port.read()
-            if typed:
-                check(typed, s, port.call)
-        return status
-    return get_outputs
+from .coupling import (COMPONENT, DO_STEP, GET_ARGS, GET_REAL, IN_NP, IN_SRC, MULTIPLIER, N_IN,  # noqa: F401
+                       N_OUT, SET_ARGS, SET_REAL, SLAVE, STOP, TAIL, Coupling, with_typed_inputs,
+                       with_typed_outputs)
 
 
 class GaussSeidel:
-    """Sequential stepping in the schedule's order (see the module docstring)."""
+    """Sequential stepping in the schedule's order (see the module docstring).
+
+    Parameters
+    ----------
+    coupling : Coupling
+        The instances to step.
+    """
 
     name = "gauss-seidel"
 
@@ -164,14 +80,36 @@ class GaussSeidel:
         self.step_ops = coupling.ops(coupling.schedule.step_order)
 
     def step(self, t: float, h: float, k: int | None) -> None:
-        """Advance every instance from t to t + h (``k``: the master step index; None: adaptive
-        stepping, every instance stepped every step)."""
+        """Advance every instance from t to t + h.
+
+        Parameters
+        ----------
+        t : float
+            The communication point t_k, s.
+        h : float
+            The master step, s.
+        k : int or None
+            The master step index (instances with a step multiplier step on their own grid);
+            None under step-size control (every instance steps every step).
+        """
         self.sweep(t, h, k)
 
     def accept(self) -> None:
         """Step-size control kept the step just taken (nothing to remember here)."""
 
     def sweep(self, t: float, h: float, k: int | None) -> None:
+        """One Gauss-Seidel sweep: each instance in turn sets its inputs, steps, reads its outputs.
+
+        Parameters
+        ----------
+        t : float
+            The communication point t_k, s.
+        h : float
+            The master step, s.
+        k : int or None
+            The master step index (instances with a step multiplier step on their own grid);
+            None under step-size control (every instance steps every step).
+        """
         c = self.coupling
         y, take, check, check_step, t0 = c.y, np.take, c.check, c.check_step, c.t0
         for s, set_real, set_args, get_real, get_args, do_step, comp, tail, n_in, in_np, in_src, n_out, stop, m \
@@ -197,7 +135,13 @@ class GaussSeidel:
 
 
 class Jacobi:
-    """Parallel-style stepping: every instance with the inputs at t_k (see the module docstring)."""
+    """Parallel-style stepping: every instance with the inputs at t_k (see the module docstring).
+
+    Parameters
+    ----------
+    coupling : Coupling
+        The instances to step.
+    """
 
     name = "jacobi"
 
@@ -211,6 +155,18 @@ class Jacobi:
         self.read_after = [op for op in step_ops if op[SLAVE].name in sched.read_after_step and op[N_OUT]]
 
     def step(self, t: float, h: float, k: int | None) -> None:
+        """Advance every instance from t to t + h with the inputs at t.
+
+        Parameters
+        ----------
+        t : float
+            The communication point t_k, s.
+        h : float
+            The master step, s.
+        k : int or None
+            The master step index (instances with a step multiplier step on their own grid);
+            None under step-size control (every instance steps every step).
+        """
         c = self.coupling
         y, take, check, check_step, t0 = c.y, np.take, c.check, c.check_step, c.t0
 
@@ -245,6 +201,18 @@ def error_norm(corrected: np.ndarray, predicted: np.ndarray) -> float:
     Over the outputs j compared (the connected outputs of an instance, or of all): an absolute
     error where |y| < 1 and a relative one above, so that one tolerance serves outputs in m, rad
     and N alike (the ``atol = rtol = TOL`` convention of ODE solvers, with max instead of RMS).
+
+    Parameters
+    ----------
+    corrected : numpy.ndarray
+        The corrected outputs y^c.
+    predicted : numpy.ndarray
+        The predicted outputs y^p, same shape.
+
+    Returns
+    -------
+    float
+        The measure (0 for no outputs).
     """
     if not len(corrected):
         return 0.0
@@ -254,13 +222,24 @@ def error_norm(corrected: np.ndarray, predicted: np.ndarray) -> float:
 class PredictorCorrector(GaussSeidel):
     """A second-order predictor, then corrector sweeps from the saved FMU states (module docstring).
 
-    predictor   ``"extrapolated"`` (default): one sweep in Gauss-Seidel order in which every
-                instance with inputs steps with each input held at its mean over the step, from
-                the end value where the sweep already has it and from the linear extrapolation
-                through t_k-1 and t_k elsewhere (the inputs that cut a loop); second order alone,
-                no FMU state needed. ``"gauss-seidel"``: a plain Gauss-Seidel sweep (first order).
-    iterations  corrector sweeps per step (0: the predictor alone, no error estimate; 1 gives
-                the estimate; more iterate the implicit trapezoidal coupling).
+    Parameters
+    ----------
+    coupling : Coupling
+        The instances to step.
+    iterations : int, default 1
+        Corrector sweeps per step (0: the predictor alone, no error estimate; 1 gives the
+        estimate; more iterate the implicit trapezoidal coupling).
+    predictor : {"extrapolated", "gauss-seidel"}
+        ``"extrapolated"`` (default): one sweep in Gauss-Seidel order in which every instance
+        with inputs steps with each input held at its mean over the step, from the end value
+        where the sweep already has it and from the linear extrapolation through t_k-1 and t_k
+        elsewhere (the inputs that cut a loop); second order alone, no FMU state needed.
+        ``"gauss-seidel"``: a plain Gauss-Seidel sweep (first order).
+
+    Raises
+    ------
+    ValueError
+        For a negative ``iterations`` or an unknown ``predictor``.
     """
 
     name = "predictor-corrector"
@@ -330,7 +309,13 @@ class PredictorCorrector(GaussSeidel):
 
         The state saved before is freed first: pythonfmu allocates a new state at every get, also
         when given one to update (20 000 gets grew the process by 30 MB), so reusing the pointer
-        would leak every state but the last."""
+        would leak every state but the last.
+
+        Parameters
+        ----------
+        ops : list of tuple
+            The ops of the instances (``Coupling.ops``).
+        """
         check = self.coupling.check
         for op in ops:
             s = op[SLAVE]
@@ -341,7 +326,13 @@ class PredictorCorrector(GaussSeidel):
                 check(status, s, "fmi2GetFMUstate" if s.api.fmi == 2 else "fmi3GetFMUState")
 
     def restore_states(self, ops) -> None:
-        """fmi2SetFMUstate (fmi3SetFMUState) of every instance of ``ops`` from its ``fmu_state``."""
+        """fmi2SetFMUstate (fmi3SetFMUState) of every instance of ``ops`` from its ``fmu_state``.
+
+        Parameters
+        ----------
+        ops : list of tuple
+            The ops of the instances (``Coupling.ops``).
+        """
         check = self.coupling.check
         for op in ops:
             s = op[SLAVE]
@@ -351,8 +342,21 @@ class PredictorCorrector(GaussSeidel):
 
     # ------------------------------------------------------------------ stepping
     def step(self, t: float, h: float, k: int | None, states_saved: bool = False) -> None:
-        """One step; ``states_saved``: the caller has just saved every instance's FMU state at t
-        (step-size control does, for rejection), so the corrector's saves would be the same."""
+        """One step: predictor, then the corrector sweeps and the error estimate (``last_error``).
+
+        Parameters
+        ----------
+        t : float
+            The communication point t_k, s.
+        h : float
+            The master step, s.
+        k : int or None
+            The master step index (instances with a step multiplier step on their own grid);
+            None under step-size control (every instance steps every step).
+        states_saved : bool, default False
+            The caller has just saved every instance's FMU state at t (step-size control does,
+            for rejection), so the corrector's saves would be the same.
+        """
         y, y0, mean = self.coupling.y, self.y0, self.mean
         y0[:] = y
         if self.corrected and not states_saved:

@@ -73,8 +73,21 @@ _next_token = 1
 
 
 def environment(instance_name: str) -> int:
-    """A new FMI 3.0 instanceEnvironment token for ``instance_name``: pass it with ``LOG_MESSAGE_3``
-    to fmi3InstantiateCoSimulation, and ``release_environment`` it once the instance is freed."""
+    """A new FMI 3.0 instanceEnvironment token for ``instance_name``.
+
+    Pass it with ``LOG_MESSAGE_3`` to fmi3InstantiateCoSimulation, and ``release_environment`` it
+    once the instance is freed.
+
+    Parameters
+    ----------
+    instance_name : str
+        The instance whose messages the token routes.
+
+    Returns
+    -------
+    int
+        The token.
+    """
     global _next_token
     token = _next_token
     _next_token += 1
@@ -83,13 +96,25 @@ def environment(instance_name: str) -> int:
 
 
 def release_environment(token: int | None) -> None:
-    """Forget an ``environment`` token (a late message of its instance is then logged as from '?')."""
+    """Forget an ``environment`` token (a late message of its instance is then logged as from '?').
+
+    Parameters
+    ----------
+    token : int or None
+        The token (None: nothing to forget).
+    """
     if token is not None:
         _environments.pop(token, None)
 
 
 def callbacks():
-    """The process-wide callbacks struct, (re)registered with fmpy's proxy; pass it to instantiate()."""
+    """The process-wide callbacks struct, (re)registered with fmpy's proxy; pass it to instantiate().
+
+    Returns
+    -------
+    fmpy.fmi2.fmi2CallbackFunctions
+        The one struct of the process.
+    """
     try:
         from fmpy.logging import addLoggerProxy
         addLoggerProxy(byref(CALLBACKS))
@@ -99,12 +124,28 @@ def callbacks():
 
 
 def add_handler(instance_name: str, handler: Handler) -> None:
-    """Route the log messages of ``instance_name`` to ``handler`` (the latest added wins)."""
+    """Route the log messages of ``instance_name`` to ``handler`` (the latest added wins).
+
+    Parameters
+    ----------
+    instance_name : str
+        The instance.
+    handler : callable
+        ``handler(instance_name, status, category, message)``; called from C, it must not raise.
+    """
     _handlers.setdefault(instance_name, []).append(handler)
 
 
 def remove_handler(instance_name: str, handler: Handler) -> None:
-    """Undo ``add_handler``."""
+    """Undo ``add_handler``.
+
+    Parameters
+    ----------
+    instance_name : str
+        The instance.
+    handler : callable
+        The handler added for it.
+    """
     stack = _handlers.get(instance_name, [])
     if handler in stack:
         stack.remove(handler)

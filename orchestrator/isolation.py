@@ -17,7 +17,13 @@ from .status import RunStatus
 
 
 class ChildDied(Exception):
-    """The child process of an isolated flight ended without an answer (killed or crashed)."""
+    """The child process of an isolated flight ended without an answer (killed or crashed).
+
+    Parameters
+    ----------
+    *args
+        The message, as for any exception.
+    """
 
 
 def _flight(task: tuple) -> tuple:
@@ -35,9 +41,25 @@ def _flight(task: tuple) -> tuple:
 def run_in_child(system, out_dir: str | Path) -> Results:
     """``master.run(system, out_dir=out_dir)`` in a child process (see the module docstring).
 
-    Returns the Results (``metrics["status"]`` "completed", or "interrupted" if the child was
-    stopped by a signal, read back from ``out_dir``); raises SimulationError as ``master.run``
-    does, or ChildDied.
+    Parameters
+    ----------
+    system : System
+        The system to fly.
+    out_dir : str or pathlib.Path
+        The run folder (the child writes the results there).
+
+    Returns
+    -------
+    Results
+        ``metrics["status"]`` ``RunStatus.COMPLETED``, or ``RunStatus.INTERRUPTED`` if the child
+        was stopped by a signal (read back from ``out_dir``).
+
+    Raises
+    ------
+    SimulationError
+        As ``master.run`` does (with the results written by the child).
+    ChildDied
+        If the child ended without an answer.
     """
     from .master import SimulationError
 

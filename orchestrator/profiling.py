@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import time as _time
 
-from .algorithms import Coupling
+from .coupling import Coupling
 
 __all__ = ["ProfiledCoupling", "profile_summary"]
 

@@ -37,12 +37,22 @@ _LARGEST = {"Int64": (-2.0**63, float(np.nextafter(2.0**63, 0))), "UInt64": (0.0
 class Results:
     """Recorded time series of one run.
 
-    time     (n,) s
-    columns  ``<instance>.<variable>`` names, in order
-    data     (n, len(columns)); ``results["plant.x"]`` is one column (a view)
-    metrics  dict written to metrics.json
-    types    the FMI type of every column that is not Real (``{"a.n": "Integer"}``); such a column is
-             returned as int64 (uint64 for UInt64, bool for Boolean) by ``results["a.n"]``, a Real one as a view of ``data``
+    ``results["plant.x"]`` is one column (a view of ``data`` for a Real column; int64, uint64
+    for UInt64 or bool for Boolean for a column of those types), ``results["time"]`` the times.
+
+    Parameters
+    ----------
+    time : numpy.ndarray
+        (n,) sample times, s.
+    columns : list of str
+        The ``<instance>.<variable>`` names, in order.
+    data : numpy.ndarray
+        (n, len(columns)) values.
+    metrics : dict, optional
+        What metrics.json holds (status, error, run and domain metrics).
+    types : dict of str to str, optional
+        The FMI type of every column that is not Real (``{"a.n": "Integer"}``); copied into
+        ``metrics["column_types"]``.
     """
 
     def __init__(self, time: np.ndarray, columns: list[str], data: np.ndarray,
@@ -81,10 +91,12 @@ class Results:
 
     @property
     def status(self) -> str:
+        """How the run ended (``metrics["status"]``, a ``RunStatus`` value; completed if unset)."""
         return self.metrics.get("status", RunStatus.COMPLETED)
 
     @property
     def error(self) -> str | None:
+        """What stopped the run (``metrics["error"]``), None for a completed one."""
         return self.metrics.get("error")
 
     def __repr__(self) -> str:
@@ -94,10 +106,20 @@ class Results:
     # ------------------------------------------------------------------ files
 
     def write(self, out_dir: str | Path, results_format: str | None = None) -> Path:
-        """Write the results file and metrics.json into ``out_dir`` (created); returns the folder.
+        """Write the results file and metrics.json into ``out_dir`` (created).
 
-        results_format  ``"csv"`` (results.csv) or ``"parquet"`` (results.parquet); default
-                        ``store.current_format()`` (csv unless inside ``store.use_format``)
+        Parameters
+        ----------
+        out_dir : str or pathlib.Path
+            The run folder.
+        results_format : {"csv", "parquet"}, optional
+            results.csv or results.parquet; default ``store.current_format()`` (csv unless
+            inside ``store.use_format``).
+
+        Returns
+        -------
+        pathlib.Path
+            The folder.
         """
         from .store import write_results
 
@@ -110,11 +132,23 @@ class Results:
         return out
 
     def integer_columns(self) -> list[str]:
-        """The columns of an integer, Enumeration or Boolean type (written to CSV as integers)."""
+        """The columns of an integer, Enumeration or Boolean type (written to CSV as integers).
+
+        Returns
+        -------
+        list of str
+            Their names, in column order.
+        """
         return [c for c in self.columns if self.types.get(c, "Float32") != "Float32"]
 
     def write_csv(self, path: str | Path) -> None:
-        """Write the table as CSV to ``path`` (any file name)."""
+        """Write the table as CSV (a ``time`` column, then the columns, full precision).
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The file (any name); written atomically.
+        """
         table = np.column_stack([self.time, self.data]) if len(self.time) else np.zeros((0, 1 + len(self.columns)))
         integers = set(self.integer_columns())
         fmt = ["%.17g"] + ["%d" if c in integers else "%.17g" for c in self.columns]
@@ -123,7 +157,18 @@ class Results:
 
     @classmethod
     def read(cls, run_dir: str | Path) -> "Results":
-        """Results from a run folder (results.parquet or results.csv, and metrics.json if present)."""
+        """Results from a run folder (results.parquet or results.csv, and metrics.json if present).
+
+        Parameters
+        ----------
+        run_dir : str or pathlib.Path
+            The folder.
+
+        Returns
+        -------
+        Results
+            With the column types metrics.json records.
+        """
         from .store import read_results
 
         run = Path(run_dir)
@@ -169,11 +214,18 @@ def jsonable(value):
 class Recorder:
     """Copies selected entries of the master's output buffer into a preallocated table.
 
-    columns   names of the recorded outputs
-    types     FMI type of the columns that are not Real (see ``Results``)
-    source    the master's output buffer (numpy view), read at every record
-    indices   position of each column in ``source``
-    capacity  number of rows to preallocate (communication points to record)
+    Parameters
+    ----------
+    columns : list of str
+        Names of the recorded outputs.
+    source : numpy.ndarray
+        The master's output buffer (a numpy view), read at every record.
+    indices : list of int
+        Position of each column in ``source``.
+    capacity : int
+        Number of rows to preallocate (the communication points to record).
+    types : dict of str to str, optional
+        FMI type of the columns that are not Real (see ``Results``).
     """
 
     def __init__(self, columns: list[str], source: np.ndarray, indices: list[int], capacity: int,
@@ -187,13 +239,31 @@ class Recorder:
         self.n = 0
 
     def record(self, t: float) -> None:
+        """Append one row: time ``t`` and the recorded entries of the buffer now.
+
+        Parameters
+        ----------
+        t : float
+            The sample time, s.
+        """
         n = self.n
         self.time[n] = t
         np.take(self.source, self.indices, out=self.data[n], mode="clip")
         self.n = n + 1
 
     def results(self, metrics: dict[str, Any] | None = None) -> Results:
-        """The rows recorded so far (copies), as Results."""
+        """The rows recorded so far (copies), as Results.
+
+        Parameters
+        ----------
+        metrics : dict, optional
+            The run's metrics.
+
+        Returns
+        -------
+        Results
+            The rows, with ``metrics`` and the column types.
+        """
         n = self.n
         return Results(self.time[:n].copy(), self.columns, self.data[:n].copy(), metrics, self.types)
 

@@ -1,7 +1,7 @@
 """Robustness map: how much velocity and angular-rate noise the practical loop survives.
 
 The paper's Section 6 noise (1.0 m/s on the measured velocity, 5.0 rad/s on the measured
-body rates) breaks the loop down within seconds (paper-model.md §14.1). The map answers
+body rates) breaks the loop down within seconds (every seed, by mu1 <= 0). The map answers
 the question the paper leaves open: scale both amplitudes together,
 
     noise_v = s * 1.0 m/s,   noise_w = s * 5.0 rad/s,   s in ``scales`` (0 .. 1),
@@ -35,7 +35,7 @@ from .atomic import open_atomic, write_text
 from .sweep import SEED_PARAMETER, describe_values, run_sweep, seed_list
 from .system import ConfigurationError, load_system
 
-# the paper's amplitudes on the measured velocity and body rates (paper-model.md §11), scale 1
+# the paper's Section 6 noise amplitudes on the measured velocity and body rates, scale 1
 PAPER_NOISE_V = 1.0     # m/s
 PAPER_NOISE_W = 5.0     # rad/s
 NOISE_V, NOISE_W, EPS1 = "sensor.noise_v", "sensor.noise_w", "controller.eps1"
@@ -46,7 +46,20 @@ OUTPUT_INTERVAL = 0.05  # s: 20 Hz samples are plenty for an RMS over [50, 300] 
 
 
 def robustness_points(scales: Iterable[float], eps1: Iterable[float]) -> list[dict[str, float]]:
-    """One point per (scale, eps1), scale outermost: noise_v = s PAPER_NOISE_V, noise_w = s PAPER_NOISE_W."""
+    """The sweep points of the map: one per (scale, eps1), scale outermost.
+
+    Parameters
+    ----------
+    scales : iterable of float
+        Noise scales s: noise_v = s PAPER_NOISE_V, noise_w = s PAPER_NOISE_W.
+    eps1 : iterable of float
+        Values of controller.eps1.
+
+    Returns
+    -------
+    list of dict
+        ``{"sensor.noise_v", "sensor.noise_w", "controller.eps1"}`` per point.
+    """
     # rounded so that 0.03 * 5.0 reads 0.15 in folder names and tables
     return [{NOISE_V: round(s * PAPER_NOISE_V, 12), NOISE_W: round(s * PAPER_NOISE_W, 12), EPS1: e}
             for s in scales for e in eps1]
@@ -65,6 +78,20 @@ def robustness_map(rows: list[dict], scales: list[float], eps1: list[float]) -> 
     ``survived`` (reached the stop time), ``survival`` (fraction), ``rms`` (describe_values
     of the survivors' ``rms_position_error_window``, m), ``breakdown_time_median`` (s, of the
     others), ``breakdown_times`` (in seed order), ``conditions`` ({condition: count}).
+
+    Parameters
+    ----------
+    rows : list of dict
+        The sweep's rows (``parameters``, ``status``, ``metrics``, ``breakdown``).
+    scales : list of float
+        The noise scales mapped.
+    eps1 : list of float
+        The eps1 values mapped.
+
+    Returns
+    -------
+    list of dict
+        The cells.
     """
     cells: dict[tuple[float, float], list[dict]] = {}
     for row in rows:
@@ -108,6 +135,22 @@ def markdown_table(cells: list[dict], *, scenario: str, stop_time: float, window
 
     A cell reads ``survived/runs`` then the survivors' RMS ||p~|| (mean ± std, mm) or, when
     none survived, the median breakdown time.
+
+    Parameters
+    ----------
+    cells : list of dict
+        The map (``robustness_map``).
+    scenario : str
+        Its scenario's name (for the caption).
+    stop_time : float
+        The runs' stop time, s.
+    window : tuple of float, optional
+        The RMS window, s.
+
+    Returns
+    -------
+    str
+        The caption and the table.
     """
     scales = sorted({c["scale"] for c in cells})
     eps1 = sorted({c["eps1"] for c in cells})
@@ -139,7 +182,24 @@ def markdown_table(cells: list[dict], *, scenario: str, stop_time: float, window
 
 
 def plot_map(cells: list[dict], out: Path, fmt: str = "png", title: str = "") -> list[Path]:
-    """Heat maps of the survival fraction and of the survivors' mean RMS error (rows eps1, columns s)."""
+    """Heat maps of the survival fraction and of the survivors' mean RMS error (rows eps1, columns s).
+
+    Parameters
+    ----------
+    cells : list of dict
+        The map (``robustness_map``).
+    out : pathlib.Path
+        The figures folder.
+    fmt : str, default "png"
+        The figure format.
+    title : str, default ""
+        Prefix of the titles (the scenario).
+
+    Returns
+    -------
+    list of pathlib.Path
+        robustness_survival.<fmt> and robustness_rms.<fmt>.
+    """
     from .plots import plot_heatmap
 
     scales = sorted({c["scale"] for c in cells})
@@ -174,14 +234,56 @@ def run_robustness(scenario: str | os.PathLike, *, scales: Iterable[float], seed
                    progress: Callable[[dict], None] | None = None) -> dict:
     """Fly ``scenario`` for every scale, eps1 and seed; write and return the map.
 
-    scales       noise scales s (0 .. 1): noise_v = s * 1.0 m/s, noise_w = s * 5.0 rad/s
-    seeds        number N of seeds (seed_start .. seed_start + N - 1) or a list of seeds
-    eps1         values of controller.eps1 (default: the scenario's)
-    parameters   overrides for every run (``--set``); stop_time, step, algorithm: experiment overrides
-    output_interval, record: what each run records (default: 20 Hz, the columns in RECORD)
-    fmt          figure format, or None for no figures
-    results_format, executor, scheduler: as for ``sweep.run_sweep``
-    Returns ``{"scenario", "stop_time_s", "scales", "eps1", "seeds", "cells", "files"}``.
+    Parameters
+    ----------
+    scenario : str or os.PathLike
+        A shipped scenario's name or a scenario file.
+    scales : iterable of float
+        Noise scales s (0 .. 1): noise_v = s * 1.0 m/s, noise_w = s * 5.0 rad/s.
+    seeds : int or iterable of int
+        Number N of seeds (seed_start .. seed_start + N - 1) or a list of seeds.
+    out_dir : str or os.PathLike
+        Where the sweep's folders, robustness.json, robustness.md and the figures go.
+    eps1 : iterable of float, optional
+        Values of controller.eps1 (default: the scenario's).
+    seed_start : int, default 1
+        The first seed when ``seeds`` is a number.
+    workers : int, optional
+        Parallel runs (as for ``sweep.run_sweep``).
+    parameters : mapping or iterable of str, optional
+        Overrides for every run (``--set``).
+    stop_time, step : float, optional
+        Experiment overrides, s.
+    algorithm : str, optional
+        Experiment override: the master algorithm.
+    output_interval : float, optional
+        What each run records at, s (default: 20 Hz).
+    record : list of str, optional
+        The recorded columns (default: those of RECORD the scenario has).
+    fmu_dirs : iterable of os.PathLike, optional
+        Folders to look for the FMUs in.
+    fmt : str or None, default "png"
+        Figure format, or None for no figures.
+    results_format : str, default "parquet"
+        As for ``sweep.run_sweep``.
+    executor : str, default "process"
+        As for ``sweep.run_sweep``.
+    scheduler : str, optional
+        As for ``sweep.run_sweep`` (the dask scheduler).
+    on_start : callable, optional
+        As for ``sweep.run_sweep``: called with the number of runs.
+    progress : callable, optional
+        As for ``sweep.run_sweep``: called with each finished row.
+
+    Returns
+    -------
+    dict
+        ``{"scenario", "stop_time_s", "scales", "eps1", "seeds", "cells", "files", "table", ...}``.
+
+    Raises
+    ------
+    ConfigurationError
+        For a negative or missing scale, or a scenario with [sweep] cases.
     """
     scales = [float(s) for s in scales]
     if not scales or any(not (s >= 0.0) for s in scales):

@@ -35,6 +35,7 @@ from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback
 
 from . import fmi_logging, fmu_check
 from .errors import SimulationError
+from .typed_values import TypedValues
 
 log = logging.getLogger(__name__)
 
@@ -165,57 +166,6 @@ def _api_of(model_description) -> _Api:
     return _FMI3 if version.startswith("3.") else _FMI2
 
 
-class TypedValues:
-    """Values of one non-Real type of one instance, moved by one FMI call (fmi2GetInteger,
-    fmi3SetUInt8, ...): the outputs it reads or the inputs it sets, in a ctypes array ``values``
-    (a numpy view ``np_values`` for the numeric ones). Strings are copied out of the FMU when read
-    (``strings``): the FMU owns what its getter returns only until its next call.
-
-    ``sources`` (inputs only): per value, the ``(TypedValues, position)`` of the output it takes.
-    """
-
-    def __init__(self, slave: "Slave", kind: str, names: list[str], setting: bool):
-        getter, setter, ctype = slave.api.typed[kind]
-        self.kind, self.names, self.n = kind, list(names), len(names)
-        self.call = setter if setting else getter
-        self.vr = (c_uint * self.n)(*[slave.instance.variables[v].value_reference for v in names])
-        self.values = (ctype * self.n)()
-        self.string = ctype is c_char_p
-        self.strings: list[bytes] = [b""] * self.n
-        self.np_values = None if self.string else np.ctypeslib.as_array(self.values)
-        self.sources: list[tuple["TypedValues", int]] = []
-        self.function = None
-        self.args: tuple = ()
-
-    def bind(self, fmu, with_counts: bool) -> None:
-        self.function = getattr(fmu.dll, self.call)
-        args = (fmu.component, self.vr, self.n, self.values)
-        self.args = args + (self.n,) if with_counts else args
-
-    def read(self) -> int:
-        """Get the outputs (returns the FMI status)."""
-        status = self.function(*self.args)
-        if self.string:
-            self.strings[:] = [b"" if v is None else v for v in self.values]
-        return status
-
-    def write(self) -> int:
-        """Set the inputs from their sources (returns the FMI status)."""
-        values = self.values
-        for i, (source, j) in enumerate(self.sources):
-            values[i] = source.strings[j] if self.string else source.values[j]
-        return self.function(*self.args)
-
-    def snapshot(self):
-        return list(self.strings) if self.string else self.np_values.copy()
-
-    def restore(self, saved) -> None:
-        if self.string:
-            self.strings[:] = saved
-        else:
-            self.np_values[:] = saved
-
-
 class Slave:
     """One FMU instance at run time: fmpy object, value references, preallocated buffers.
 
@@ -224,6 +174,25 @@ class Slave:
     recorded (read at recording instants), then the rest (read at initialization only). The
     values live in a view into the system-wide output buffer ``y_buffer`` at ``offset``.
     ``multiplier``: the instance is stepped every ``multiplier`` master steps (multi-rate).
+
+    Parameters
+    ----------
+    name : str
+        The instance's name.
+    instance : Instance
+        Its description in the system (FMU file, modelDescription, variables, values).
+    y_buffer : ctypes array of c_double
+        The system-wide output buffer.
+    offset : int
+        Where the instance's outputs start in ``y_buffer``.
+    outputs : list of str, optional
+        Its Real outputs in buffer order (default: all, in the modelDescription's order).
+    n_connected : int, optional
+        How many of ``outputs`` (the first) feed an input (default: all).
+    n_recorded : int, default 0
+        How many after those are only recorded.
+    multiplier : int, default 1
+        Step every ``multiplier`` master steps.
     """
 
     def __init__(self, name: str, instance, y_buffer, offset: int, outputs: list[str] | None = None,
@@ -275,6 +244,15 @@ class Slave:
         self.can_vary_step = bool(getattr(cs, "canHandleVariableCommunicationStepSize", False))
 
     def connect_inputs(self, inputs: list[str], sources: list[int]) -> None:
+        """Set up the Real inputs and where their values come from.
+
+        Parameters
+        ----------
+        inputs : list of str
+            The connected Real inputs.
+        sources : list of int
+            Per input, the slot of its source output in the output buffer.
+        """
         self.n_in = len(inputs)
         self.in_vr = (c_uint * max(1, self.n_in))(*[self.instance.variables[i].value_reference for i in inputs])
         self.in_values = (c_double * max(1, self.n_in))()
@@ -282,8 +260,20 @@ class Slave:
         self.in_src = np.array(sources, dtype=np.intp)
 
     def add_typed_outputs(self, names_by_type: dict[str, list[str]], connected: bool) -> dict:
-        """The non-Real outputs the master reads (connected or recorded), one ``TypedValues`` per type;
-        returns {name: (TypedValues, position)}."""
+        """Set up the non-Real outputs the master reads (connected or recorded), one ``TypedValues`` per type.
+
+        Parameters
+        ----------
+        names_by_type : dict of str to list of str
+            The outputs, by FMI type.
+        connected : bool
+            Some of them feed an input (then they are read after every step).
+
+        Returns
+        -------
+        dict
+            ``{name: (TypedValues, position)}``.
+        """
         where = {}
         for kind, names in names_by_type.items():
             port = TypedValues(self, kind, names, setting=False)
@@ -293,6 +283,17 @@ class Slave:
         return where
 
     def connect_typed_inputs(self, kind: str, names: list[str], sources: list[tuple[TypedValues, int]]) -> None:
+        """Set up the connected inputs of one non-Real type.
+
+        Parameters
+        ----------
+        kind : str
+            Their FMI type.
+        names : list of str
+            The inputs.
+        sources : list of tuple
+            Per input, the ``(TypedValues, position)`` of its source output.
+        """
         port = TypedValues(self, kind, names, setting=True)
         port.sources = list(sources)
         self.typed_inputs.append(port)
@@ -368,6 +369,16 @@ class Slave:
         do_step returning False gives fmi2Discard with fmi2Terminated always true, and the project's
         FMUs report model errors that way, with a message. What the FMU logs while being asked is
         dropped, so a plain Discard is reported exactly as before.
+
+        Parameters
+        ----------
+        status : int
+            What doStep returned.
+
+        Returns
+        -------
+        float or None
+            The FMU's last successful time, s, if it asks to end the simulation, else None.
         """
         if self.errors:
             return None
