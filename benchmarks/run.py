@@ -71,6 +71,7 @@ if str(REPO_ROOT) not in sys.path:          # run as a script: the checkout's pa
     sys.path.insert(0, str(REPO_ROOT))
 
 from benchmarks import bridging, breakdown, floor, peers  # noqa: E402
+from orchestrator.status import RunStatus  # noqa: E402
 from benchmarks.summary import (ALGORITHMS, SCENARIOS, STEP, aggregate, ratios, report,  # noqa: E402,F401
                                 targets)
 
@@ -130,7 +131,7 @@ def _load(scenario: str, sim_time: float, algorithm: str | None = None):
 
 def _completed(results, what: str):
     status = results.metrics.get("status")
-    if status != "completed":
+    if status != RunStatus.COMPLETED:
         raise BenchmarkError(f"{what}: the run {status}: {results.metrics.get('error')}")
     return results
 
@@ -231,7 +232,7 @@ def sweep(workers: int, flight: float, work: Path) -> dict:
         wall = _time.perf_counter() - wall0
     finally:
         shutil.rmtree(out, ignore_errors=True)
-    bad = [r for r in rows if r.get("status") != "completed"]
+    bad = [r for r in rows if r.get("status") != RunStatus.COMPLETED]
     if bad:
         raise BenchmarkError(f"sweep on {workers} worker(s): run {bad[0]['index']} {bad[0]['status']}: "
                              f"{bad[0].get('error')}")

@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Callable, Iterator
 
 from .failure import breakdown
+from .status import RunStatus
 from .store import use_format
 from .system import ConfigurationError, default_fmu_dirs, load_system, resolve_scenario
 
@@ -278,15 +279,15 @@ def run_point(task: dict) -> dict:
                 from .reference import run_reference
 
                 results = run_reference(system, task["out_dir"])
-                if results.metrics["status"] != "completed":
+                if results.metrics["status"] != RunStatus.COMPLETED:
                     raise RuntimeError(f"reference stopped at t = {results.metrics['failure_time']} s: "
                                        f"{results.metrics['error']}")
             else:
                 results = run(system, out_dir=task["out_dir"])
-        row.update(status="completed", error=None, metrics=results.metrics)
+        row.update(status=RunStatus.COMPLETED, error=None, metrics=results.metrics)
     except SimulationError as exc:
         metrics = exc.results.metrics if exc.results is not None else {}
-        row.update(status="failed", error=str(exc), metrics=metrics, breakdown=breakdown(metrics))
+        row.update(status=RunStatus.FAILED, error=str(exc), metrics=metrics, breakdown=breakdown(metrics))
     except Exception as exc:        # a point that breaks must not take the sweep down
         row.update(status="error", error=f"{type(exc).__name__}: {exc}", metrics={})
     return row

@@ -31,7 +31,8 @@ from typing import Any, Callable, Iterable, Mapping
 
 from .executors import check_executor, run_on_dask, run_point
 from .failure import breakdown
-from .recorder import _jsonable
+from .recorder import jsonable
+from .status import RunStatus
 from .store import check_format, results_file
 from .sweep_summary import (SEED_PARAMETER, STATISTICS_METRICS, describe_values, seed_statistics,  # noqa: F401
                             statistics_table, write_summary)
@@ -365,7 +366,7 @@ def execute(tasks: list[dict], workers: int, finished: Callable[[dict], None], i
             again = " (also when run again)" if answer.attempts > 1 else ""
             answer = _task_row(task, status="crashed", error=f"{answer.description}{again}")
         elif isinstance(answer, Raised):
-            status = "interrupted" if answer.kind == "interrupted" else "error"
+            status = RunStatus.INTERRUPTED if answer.kind == RunStatus.INTERRUPTED else "error"
             answer = _task_row(task, status=status, error=f"{answer.kind}: {answer.message}"
                                if status == "error" else answer.message)
         if index in retried:
@@ -395,15 +396,15 @@ def _missing_row(task: dict) -> dict:
         metrics = json.loads((Path(task["out_dir"]) / "metrics.json").read_text())
     except (OSError, ValueError):
         metrics = None
-    if isinstance(metrics, dict) and metrics.get("status") == "interrupted":
-        return _task_row(task, status="interrupted", error=metrics.get("error"))
+    if isinstance(metrics, dict) and metrics.get("status") == RunStatus.INTERRUPTED:
+        return _task_row(task, status=RunStatus.INTERRUPTED, error=metrics.get("error"))
     return _task_row(task, status="not run", error="the sweep was interrupted before this point ran")
 
 
 def _run_identity(system) -> dict:
     """What makes two runs the same run: parameter values and experiment, as metrics.json stores them."""
     exp = system.experiment
-    return _jsonable({"parameters": system.parameter_values, "start_time_s": exp.start_time,
+    return jsonable({"parameters": system.parameter_values, "start_time_s": exp.start_time,
                       "stop_time_s": exp.stop_time, "step_s": exp.step})
 
 
@@ -432,14 +433,14 @@ def finished_row(task: dict, identity: Mapping[str, Any]) -> dict | None:
         metrics = json.loads((folder / "metrics.json").read_text())
     except (OSError, ValueError):
         return None
-    if not isinstance(metrics, dict) or metrics.get("status") not in ("completed", "failed") \
+    if not isinstance(metrics, dict) or metrics.get("status") not in (RunStatus.COMPLETED, RunStatus.FAILED) \
             or results_file(folder) is None:
         return None
     if any(metrics.get(key) != value for key, value in identity.items()):
         log.warning("%s: holds a run of other parameters or experiment; running it again", task["folder"])
         return None
-    if metrics["status"] == "completed":
-        return _task_row(task, status="completed", error=None, metrics=metrics)
-    row = _task_row(task, status="failed", error=metrics.get("error"), metrics=metrics)
+    if metrics["status"] == RunStatus.COMPLETED:
+        return _task_row(task, status=RunStatus.COMPLETED, error=None, metrics=metrics)
+    row = _task_row(task, status=RunStatus.FAILED, error=metrics.get("error"), metrics=metrics)
     row["breakdown"] = breakdown(metrics)
     return row

@@ -17,7 +17,8 @@ import numpy as np
 
 from .atomic import open_atomic, write_text
 from .failure import breakdown
-from .recorder import _jsonable
+from .recorder import jsonable
+from .status import RunStatus
 from .store import write_table
 
 _SUMMARY_SKIP = {"retried_after", "parameters", "step_order", "notes", "error", "status", "scenario", "metrics_errors"}
@@ -97,7 +98,7 @@ def seed_statistics(rows: list[dict], metrics: Iterable[str] | None = None) -> l
     for members in groups.values():
         first = members[0]
         parameters = {k: v for k, v in first["parameters"].items() if k != SEED_PARAMETER}
-        failed = [r for r in members if r["status"] != "completed"]
+        failed = [r for r in members if r["status"] != RunStatus.COMPLETED]
         times, conditions = [], {}
         for r in failed:
             info = r.get("breakdown") or breakdown(r.get("metrics") or {})
@@ -191,8 +192,8 @@ def _write_decay_table(out: Path, grid: Mapping[str, list], rows: list[dict]) ->
     from .metrics import decay_table
 
     table = [(float(row["parameters"][EPSILONS[0]]), float(row["parameters"][EPSILONS[1]]),
-              row["metrics"] if row["status"] == "completed" else {}) for row in rows]
-    failed = [f"- {row['folder']}: {row['error']}" for row in rows if row["status"] != "completed"]
+              row["metrics"] if row["status"] == RunStatus.COMPLETED else {}) for row in rows]
+    failed = [f"- {row['folder']}: {row['error']}" for row in rows if row["status"] != RunStatus.COMPLETED]
     text = decay_table(table) + ("\nRuns that did not complete (their cells are empty):\n\n"
                                  + "\n".join(failed) + "\n" if failed else "")
     write_text(out / "decay_table.md", text)
@@ -232,7 +233,7 @@ def write_summary(out: Path, scenario: str, grid: Mapping[str, list], rows: list
     if cases:
         summary["cases"] = {k: dict(v) for k, v in cases.items()}
     summary["points"] = rows
-    unfinished = [row["folder"] for row in rows if row["status"] in ("not run", "interrupted")]
+    unfinished = [row["folder"] for row in rows if row["status"] in ("not run", RunStatus.INTERRUPTED)]
     summary["complete"] = not unfinished
     if unfinished:
         summary["unfinished"] = unfinished      # run them with --resume
@@ -240,7 +241,7 @@ def write_summary(out: Path, scenario: str, grid: Mapping[str, list], rows: list
         summary["statistics"] = seed_statistics(rows)
         _write_statistics_csv(out / "statistics.csv", summary["statistics"])
     with open_atomic(out / "summary.json", "w") as f:
-        json.dump(_jsonable(summary), f, indent=2)
+        json.dump(jsonable(summary), f, indent=2)
         f.write("\n")
     metric_keys: list[str] = []
     for row in rows:

@@ -130,12 +130,29 @@ def test_paper_practical_run_ends_with_a_clear_report_and_partial_results(fmu_di
     assert f"t = {failure['time_s']:.6g} s of 5 s" in report
 
 
-def test_failure_condition_names():
-    assert failure_condition("controller: step failed at t = 1 s: mu1 = m*xi13 = -2 N <= 0: eq. (32)") == "mu1 <= 0"
-    assert failure_condition("measured attitude phi = 1.6 rad, theta = 0 rad is beyond 1.5 rad: B") \
-        == "tilt beyond 1.5 rad"
-    assert failure_condition("x: step failed at t = 2 s: clock stopped: late") == "clock stopped"
+def test_the_reported_condition_is_taken_and_the_text_is_only_a_fallback():
+    message = "controller: step failed at t = 1 s: mu1 = m*xi13 = -2 N <= 0: eq. (32)"
+    reported = {"status": "failed", "failure": {"time_s": 1.0, "instance": "controller",
+                                                "fmu_message": message, "condition": "mu1 <= 0"}}
+    assert breakdown(reported) == {"time_s": 1.0, "instance": "controller", "condition": "mu1 <= 0"}
+    # an FMU that reports no condition (one built by another tool): the first clause of its message
+    foreign = {"status": "failed", "failure": {"time_s": 2.0, "instance": "x", "condition": None,
+                                               "fmu_message": "x: step failed at t = 2 s: clock stopped: late"}}
+    assert breakdown(foreign) == {"time_s": 2.0, "instance": "x", "condition": "clock stopped"}
+    assert failure_condition(message) == "mu1 = m*xi13 = -2 N <= 0"     # the text is not interpreted
+    assert breakdown({"status": "failed", "failure": {"time_s": 3.0, "instance": "y"}})["condition"] == "unknown"
     assert breakdown({"status": "completed"}) is None
+
+
+def test_the_condition_category_is_read_by_the_slave_layer_as_the_fmus_write_it():
+    from fmu_block import CONDITION_CATEGORY, condition_category
+    from orchestrator import slaves
+
+    assert slaves.CONDITION_CATEGORY == CONDITION_CATEGORY
+    assert slaves.condition_of_category(condition_category("tilt beyond 1.5 rad")) == "tilt beyond 1.5 rad"
+    assert condition_category("") is None
+    for other in ("logStatusError", "logAll", "", "logModelError", "logModelError: ", "myTool:mu1 <= 0"):
+        assert slaves.condition_of_category(other) is None, other
 
 
 def test_a_non_finite_output_stops_the_run_with_its_condition(fmu_dirs, tmp_path):
@@ -153,6 +170,7 @@ def test_a_non_finite_output_stops_the_run_with_its_condition(fmu_dirs, tmp_path
     assert metrics["status"] == "failed"
     assert metrics["failure"]["instance"] == "plant" and metrics["failure"]["time_s"] == 0.0
     assert "non-finite output(s)" in metrics["failure"]["fmu_message"]
+    assert metrics["failure"]["condition"] == "non-finite output"      # reported by the FMU, not parsed
     assert breakdown(metrics) == {"time_s": 0.0, "instance": "plant", "condition": "non-finite output"}
     assert np.all(np.isfinite(stopped.value.results.data))      # the infinite values were not recorded
     report = describe_failure(stopped.value.results)
@@ -176,7 +194,8 @@ def _row(seed, status, **metrics):
            "status": status, "metrics": dict(metrics)}
     if status == "failed":
         row["metrics"]["failure"] = {"instance": "controller", "call": "fmi2DoStep", "time_s": metrics["t_end"],
-                                     "status": "fmi2Discard", "fmu_message": "mu1 = m*xi13 = -1 N <= 0"}
+                                     "status": "fmi2Discard", "fmu_message": "mu1 = m*xi13 = -1 N <= 0",
+                                     "condition": "mu1 <= 0"}
         row["metrics"]["status"] = "failed"
     return row
 
@@ -258,7 +277,8 @@ def test_robustness_map_cells_from_rows():
                             "controller.eps1": eps1, SEED_PARAMETER: seed},
              "status": status, "metrics": {"rms_position_error_window": rms, "status": status}}
         if status == "failed":
-            r["metrics"]["failure"] = {"time_s": t, "instance": "controller", "fmu_message": "mu1 = -1 N <= 0"}
+            r["metrics"]["failure"] = {"time_s": t, "instance": "controller", "fmu_message": "mu1 = -1 N <= 0",
+                                       "condition": "mu1 <= 0"}
         return r
     rows = [row(0.03, 0.1, 1, "completed", 0.05), row(0.03, 0.1, 2, "failed", t=3.0),
             row(0.03, 0.1, 3, "failed", t=5.0), row(0.0, 0.1, 1, "completed", 0.04)]
