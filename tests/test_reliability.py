@@ -226,16 +226,16 @@ def test_quiet_and_verbose_after_the_command(decay, tmp_path, capsys):
 
 
 def test_unexpected_error_is_one_line_and_debug_shows_the_traceback(decay, tmp_path, monkeypatch, capsys):
-    from orchestrator import system as system_module
+    from orchestrator.cli import run_commands
 
     def broken(*args, **kwargs):
         raise RuntimeError("something unexpected")
 
-    monkeypatch.setattr(cli, "load_system", broken)
+    monkeypatch.setattr(run_commands, "load_system", broken)     # what the run command calls
     assert main("run", decay, "--no-build", "--no-plot") == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "something unexpected" in err and "--debug" in err
-    with pytest.raises(RuntimeError):
+    with pytest.raises(RuntimeError, match="something unexpected"):
         main("run", decay, "--no-build", "--no-plot", "--debug")
 
 
