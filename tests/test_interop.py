@@ -171,7 +171,7 @@ def test_readme_table_row(tool, scenario, fmu_dir, tmp_path):
 def test_cross_checks_refuse_non_real_connections_in_one_line(tmp_path):
     """Issue 12: the master connects every scalar type, the cross-tool checks only Reals."""
     import c_test_fmus
-    from orchestrator.interop import _check_steps
+    from orchestrator.interop import check_steps
 
     ball = c_test_fmus.build("Bouncer", 2, tmp_path)
     passthrough = c_test_fmus.build("Passthrough", 2, tmp_path)
@@ -180,4 +180,4 @@ def test_cross_checks_refuse_non_real_connections_in_one_line(tmp_path):
                     f'[[instance]]\nname = "ball"\nfmu = "{ball}"\n[[instance]]\nname = "pass"\nfmu = "{passthrough}"\n')
     with pytest.raises(ToolError, match="connection 'ball.bounces -> pass.Integer_in' is Integer: the cross-tool "
                                         "checks handle Real connections only"):
-        _check_steps(load_system(path))
+        check_steps(load_system(path))
