@@ -1,1 +1,2 @@
-"""Performance benchmarks of the co-simulation (issue 8): ``python benchmarks/run.py --help``."""
+"""Performance benchmarks of the co-simulation (issue 8): ``python3 -m benchmarks.run --help``
+(from the checkout root), see benchmarks/README.md."""

@@ -2,7 +2,7 @@
 
 :class:`PlainLoop` instantiates the FMU scripts' own block classes (``fmus/controller.py``,
 ``fmus/quadrotor.py``, ..., whichever scripts the system's FMUs were built from, through
-``build_fmus.FMU_NAMES``) directly in this process, takes them through their FMI
+``orchestrator.fmubuild.FMU_NAMES``) directly in this process, takes them through their FMI
 initialization in Python (``setup_experiment``, ``enter_initialization_mode``, the
 scenario's parameters and start values through ``set_real``/``set_integer``,
 ``exit_initialization_mode``: none of it timed), and then steps them with the blocks'
@@ -37,24 +37,43 @@ import sys
 import time as _time
 from pathlib import Path
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-FMUS_DIR = REPO_ROOT / "fmus"
-
-
-def _importable() -> None:
-    """Make ``fmu_support``/``fmu_block``/``quadmodel`` (fmus/) and ``build_fmus`` importable."""
-    for path in (FMUS_DIR, REPO_ROOT):
-        if str(path) not in sys.path:
-            sys.path.insert(0, str(path))
-
-
 _classes: dict[Path, type] = {}
+
+
+def _load_support_modules() -> None:
+    """Load the FMU support modules under the names the block scripts import them by.
+
+    The scripts say ``from fmu_support import QuadFmuSlave`` (which does ``from fmu_block
+    import ...``) and ``from quadmodel... import``; the builder renames the first two inside
+    an FMU. Here they are loaded from their files (``orchestrator.fmubuild.BLOCK_FILE``,
+    ``SUPPORT_FILE``) into ``sys.modules`` as ``fmu_block`` and ``fmu_support``, once; a
+    module already there under that name is used if it is the same file. ``quadmodel`` is
+    an installed package.
+    """
+    from orchestrator.fmubuild import BLOCK_FILE, SUPPORT_FILE
+
+    for name, path in ((BLOCK_FILE.stem, BLOCK_FILE), (SUPPORT_FILE.stem, SUPPORT_FILE)):
+        loaded = sys.modules.get(name)
+        if loaded is not None:
+            if Path(getattr(loaded, "__file__", "") or "").resolve() != path.resolve():
+                raise RuntimeError(f"a module {name!r} from {getattr(loaded, '__file__', None)} is already imported; "
+                                   f"the physics floor needs the one of {path}")
+            continue
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        try:
+            spec.loader.exec_module(module)
+        except BaseException:
+            del sys.modules[name]
+            raise
 
 
 def block_class(model_identifier: str) -> type:
     """The block class of the FMU script that builds ``model_identifier``.
 
-    The script (``build_fmus.FMU_NAMES``) is imported once, as a module of its own.
+    The script (``orchestrator.fmubuild.FMU_NAMES``) is imported once, as a module of its
+    own, after the support modules it imports (``_load_support_modules``).
 
     Parameters
     ----------
@@ -70,15 +89,17 @@ def block_class(model_identifier: str) -> type:
     ------
     ValueError
         If no FMU script builds it, or the script has no class of that name.
+    RuntimeError
+        If another module is already imported as ``fmu_block`` or ``fmu_support``.
     """
-    _importable()
-    import build_fmus
+    from orchestrator.fmubuild import FMU_NAMES
 
-    script = build_fmus.FMU_NAMES.get(model_identifier)
+    script = FMU_NAMES.get(model_identifier)
     if script is None:
-        raise ValueError(f"no FMU script builds {model_identifier!r} (build_fmus.FMU_NAMES has "
-                         f"{', '.join(build_fmus.FMU_NAMES)})")
+        raise ValueError(f"no FMU script builds {model_identifier!r} (orchestrator.fmubuild.FMU_NAMES has "
+                         f"{', '.join(FMU_NAMES)})")
     if script not in _classes:
+        _load_support_modules()
         spec = importlib.util.spec_from_file_location(f"_benchmark_block_{model_identifier}", script)
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)

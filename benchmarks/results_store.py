@@ -29,10 +29,9 @@ import pyarrow as pa
 import pyarrow.feather as feather
 import pyarrow.parquet as pq
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from orchestrator.store import PARQUET_OPTIONS, read_results, results_table, write_results
 
-from orchestrator.store import PARQUET_OPTIONS, read_results, results_table, write_results  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def best_of(repeat: int, function) -> float:

@@ -2,8 +2,10 @@
 
 Usage::
 
-    python benchmarks/run.py [--quick] [--out FILE.json] [--sim-time S] [--repeats N]
-                             [--only SECTION ...] [--skip-peers] [--main-job]
+    python3 -m benchmarks.run [--quick] [--out FILE.json] [--sim-time S] [--repeats N]
+                              [--only SECTION ...] [--skip-peers] [--main-job]
+
+from the checkout root (``python3 benchmarks/run.py ...`` works too).
 
 It measures the code that is installed (the ``orchestrator`` package and the FMUs of this
 checkout, rebuilt first by ``build_fmus.ensure_built`` when their sources changed), prints
@@ -67,13 +69,22 @@ from importlib import metadata
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-if str(REPO_ROOT) not in sys.path:          # run as a script: the checkout's packages first
-    sys.path.insert(0, str(REPO_ROOT))
+
+if not __package__:
+    # Run as a script (python3 benchmarks/run.py): the interpreter put this folder, not the
+    # checkout, on the module path, so the package ``benchmarks`` of the sibling modules is not
+    # found by name. Load this folder as that package (the module form, python3 -m
+    # benchmarks.run from the checkout root, needs none of this).
+    import importlib.util
+
+    _spec = importlib.util.spec_from_file_location("benchmarks", Path(__file__).with_name("__init__.py"))
+    sys.modules["benchmarks"] = importlib.util.module_from_spec(_spec)
+    _spec.loader.exec_module(sys.modules["benchmarks"])
 
 from benchmarks import bridging, breakdown, floor, peers  # noqa: E402
-from orchestrator.status import RunStatus  # noqa: E402
 from benchmarks.summary import (ALGORITHMS, SCENARIOS, STEP, aggregate, ratios, report,  # noqa: E402,F401
                                 targets)
+from orchestrator.status import RunStatus  # noqa: E402
 
 SECTIONS = ("speed", "floor", "bridging", "breakdown", "peers", "sweep", "main_job")
 WARM_UP = 0.05                              # s, one untimed flight of each system before the rounds
@@ -434,14 +445,14 @@ def _count(text: str) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    """The command line of ``python benchmarks/run.py``.
+    """The command line of ``python3 -m benchmarks.run``.
 
     Returns
     -------
     argparse.ArgumentParser
     """
     p = argparse.ArgumentParser(
-        prog="python benchmarks/run.py",
+        prog="python3 -m benchmarks.run",
         description="Benchmark the co-simulation (issue 8): speed of the ideal and practical systems "
                     "(stepping and whole command, Gauss-Seidel and Jacobi), physics floor, bridging floor, "
                     "per-instance breakdown, libcosim and ecos, sweep on 1 and 2 workers; prints absolute "
@@ -493,7 +504,6 @@ def main(argv: list[str] | None = None) -> int:
 
     from orchestrator.system import ConfigurationError
 
-    floor._importable()
     import build_fmus
 
     try:

@@ -1,6 +1,9 @@
 """benchmarks/run.py and its parts: every section is produced, the ratios are those of the
 absolute figures, and the physics floor runs exactly the co-simulation's arithmetic.
 
+The benchmark runs as ``python3 -m benchmarks.run`` from the checkout root (the documented
+form); one test checks the script form ``python3 benchmarks/run.py`` as well.
+
 No wall-clock limit anywhere: the figures are only checked to be finite and positive.
 """
 import json
@@ -11,11 +14,10 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from benchmarks import peers
+from benchmarks.floor import PlainLoop
 
-from benchmarks import peers  # noqa: E402
-from benchmarks.floor import PlainLoop  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 TINY = ["--quick", "--sim-time", "0.2", "--sweep-time", "0.2", "--repeats", "1"]
 BREAKDOWN_MAY_BE_ZERO = {"set_s", "get_s"}     # an instance without inputs makes no setReal call
@@ -23,7 +25,7 @@ BREAKDOWN_MAY_BE_ZERO = {"set_s", "get_s"}     # an instance without inputs make
 
 def run_benchmark(tmp_path, *options):
     out = tmp_path / "bench.json"
-    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "run.py"), *options, "--out", str(out)],
+    done = subprocess.run([sys.executable, "-m", "benchmarks.run", *options, "--out", str(out)],
                           capture_output=True, text=True, cwd=ROOT)
     assert done.returncode == 0, done.stderr[-3000:]
     return json.loads(out.read_text()), done.stdout
@@ -174,12 +176,39 @@ def test_physics_floor_steps_a_multirate_instance_as_the_master_does(real_fmus, 
     (["--only", "everything"], "--only"),
 ])
 def test_bad_options_give_one_error_line_naming_the_option(tmp_path, options, culprit):
-    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "run.py"), *options,
+    done = subprocess.run([sys.executable, "-m", "benchmarks.run", *options,
                            "--out", str(tmp_path / "x.json")], capture_output=True, text=True, cwd=ROOT)
     assert done.returncode == 2
-    error = [line for line in done.stderr.splitlines() if line.startswith("python benchmarks/run.py: error:")]
+    error = [line for line in done.stderr.splitlines() if line.startswith("python3 -m benchmarks.run: error:")]
     assert len(error) == 1 and culprit in error[0], done.stderr
     assert "Traceback" not in done.stderr and not (tmp_path / "x.json").exists()
+
+
+def test_the_script_form_runs_from_another_folder(tmp_path):
+    """python3 benchmarks/run.py: its sibling modules are found without the checkout on the
+    module path (the script's folder is loaded as the package); an option error is its one line."""
+    script = ROOT / "benchmarks" / "run.py"
+    helped = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, cwd=tmp_path)
+    assert helped.returncode == 0 and helped.stdout.startswith("usage: python3 -m benchmarks.run"), helped.stderr
+    assert "--only SECTION" in helped.stdout
+    done = subprocess.run([sys.executable, str(script), "--repeats", "0", "--out", str(tmp_path / "x.json")],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert done.stderr.splitlines()[-1].startswith("python3 -m benchmarks.run: error: argument --repeats")
+
+
+def test_the_floor_loads_the_block_scripts_without_touching_sys_path():
+    """In a fresh interpreter without fmus/ on the module path: the Controller's class comes
+    from fmus/controller.py, its base from fmus/fmu_support.py, and sys.path is unchanged."""
+    code = ("import sys; before = list(sys.path); from benchmarks.floor import block_class; "
+            "cls = block_class('Controller'); import fmu_support; "
+            "print(sys.path == before, cls.__init__.__code__.co_filename, fmu_support.__file__, "
+            "issubclass(cls, fmu_support.QuadFmuSlave))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    same, script, support, subclass = done.stdout.split()
+    assert same == "True" and subclass == "True"
+    assert Path(script) == ROOT / "fmus" / "controller.py" and Path(support) == ROOT / "fmus" / "fmu_support.py"
 
 
 def test_main_job_times_the_quick_start_command_with_its_figures(tmp_path):

@@ -4,7 +4,9 @@
 - no import cycle between the project's modules (function-level imports included: a
   cycle hidden inside a function is still a cycle);
 - no ``sys.path`` edits inside the packages (``orchestrator``, the FMU sources' support
-  packages): a package finds its modules by being installed, not by patching the path;
+  packages, ``benchmarks``): a package finds its modules by being installed (or, for
+  ``benchmarks``, by being run as ``python3 -m benchmarks.run`` from the checkout root), not
+  by patching the path;
 - no private name imported across modules (``from .x import _y``).
 
 Each rule reports every offender at once, with file and line.
@@ -21,8 +23,9 @@ MAX_LINES = 600
 # The project's Python code: the packages, the FMU sources, the entry points and the scripts.
 CODE_FOLDERS = ("orchestrator", "fmus", "benchmarks", "tools")
 TOP_LEVEL_SCRIPTS = ("build_fmus.py",)
-# Packages: importable code that must not edit sys.path.
-PACKAGES = ("orchestrator", "fmus/quadmodel")
+# Packages: importable code that must not edit sys.path. tools/ is a folder of scripts (no
+# __init__.py), not a package, so it is not listed.
+PACKAGES = ("orchestrator", "fmus/quadmodel", "benchmarks")
 
 
 def _python_files(folders=CODE_FOLDERS, scripts=TOP_LEVEL_SCRIPTS) -> list[Path]:
@@ -148,6 +151,14 @@ def test_no_sys_path_edits_in_the_packages():
              for folder in PACKAGES for path in sorted((ROOT / folder).rglob("*.py"))
              for line, what in _sys_path_edits(ast.parse(path.read_text(), str(path)))]
     assert not edits, "sys.path edits inside packages:\n" + "\n".join(edits)
+
+
+def test_every_code_folder_that_is_a_package_is_checked_for_sys_path_edits():
+    """A folder of CODE_FOLDERS with an ``__init__.py`` (benchmarks; tools/ once it gets one)
+    is a package, so it must be in PACKAGES."""
+    packages = [folder for folder in CODE_FOLDERS if (ROOT / folder / "__init__.py").is_file()]
+    assert "benchmarks" in packages
+    assert not set(packages) - set(PACKAGES), f"packages not in PACKAGES: {sorted(set(packages) - set(PACKAGES))}"
 
 
 @pytest.mark.parametrize("snippet, expected", [
