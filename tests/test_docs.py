@@ -1,6 +1,8 @@
 """The documentation stands alone: its links resolve, nothing refers outside the repository,
 the README stays short, and CI runs the README's test command."""
+import io
 import re
+import tokenize
 import subprocess
 from pathlib import Path
 
@@ -10,8 +12,13 @@ ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 PAGES = [README, *sorted((ROOT / "docs").glob("*.md"))]
 
-# Files that were never part of the repository; nothing in it may send a reader there.
-OUTSIDE = ("paper-model.md", "fmu-interfaces.md", "toolchain-notes.md", "style.md", "../shared")
+# A Markdown document named in a tracked file: "docs/model.md", "../README.md", "README.md".
+# In Python files only strings and comments are read (``fmu.md`` there is an attribute).
+MD_NAME = re.compile(r"(?<![\w/.-])((?:\.\.?/)*[\w-]+(?:/[\w-]+)*\.md)(?![\w.(\[])")
+# A relative path that climbs out of its folder: "../x", "../../y/z".
+UP_PATH = re.compile(r"(?<![\w./])((?:\.\./)+[\w][\w./-]*)")
+# The Markdown files the project writes into run folders (named in its docs and code, not tracked).
+WRITTEN_MD = ("report.md", "decay_table.md", "robustness.md")
 
 # [text](target) and ![alt](target); a target ends at whitespace or ')'.
 LINK = re.compile(r"!?\[[^\]]*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
@@ -71,9 +78,9 @@ def heading_anchors(text: str) -> set[str]:
 
 
 def test_the_link_helpers_find_links_and_anchors():
-    text = ("# Model §2 The plant, eqs. (1)-(5)\n[a](docs/x.md#y) ![b](fig.png) `[c](no.md)`\n"
-            "```\n[d](no.md)\n# not a heading\n```\n## Again\n## Again\n")
-    assert markdown_links(text) == ["docs/x.md#y", "fig.png"]
+    text = ("# Model §2 The plant, eqs. (1)-(5)\n[a](docs/model.md#y) ![b](fig.png) `[c](no.txt)`\n"
+            "```\n[d](no.txt)\n# not a heading\n```\n## Again\n## Again\n")
+    assert markdown_links(text) == ["docs/model.md#y", "fig.png"]
     assert heading_anchors(text) == {"model-2-the-plant-eqs-1-5", "again", "again-1"}
 
 
@@ -116,24 +123,88 @@ def tracked_files() -> list[Path]:
     return [ROOT / name for name in out.decode().split("\0") if name and (ROOT / name).is_file()]
 
 
+def _prose_lines(file: Path, text: str) -> list[tuple[int, str]]:
+    """(line number, text) to read: every line, or in a Python file its strings and comments."""
+    if file.suffix != ".py":
+        return list(enumerate(text.splitlines(), 1))
+    try:
+        tokens = list(tokenize.generate_tokens(io.StringIO(text).readline))
+    except (tokenize.TokenError, SyntaxError):
+        return list(enumerate(text.splitlines(), 1))
+    return [(tok.start[0], tok.string) for tok in tokens if tok.type in (tokenize.STRING, tokenize.COMMENT)]
+
+
+def outside_references(file: Path, text: str, markdown_files: set[str]) -> list[str]:
+    """Return what ``text`` (the content of ``file``) names that a user of the repository cannot open.
+
+    Parameters
+    ----------
+    file : Path
+        The tracked file the text is from; relative paths are resolved from its folder.
+    text : str
+        Its content.
+    markdown_files : set of str
+        The names of the Markdown files of the repository (``"model.md"``, ...).
+
+    Returns
+    -------
+    list of str
+        ``"line: name"`` for every Markdown document that is neither in the repository nor one
+        the project writes (``WRITTEN_MD``), and, in Markdown and TOML files (whose paths a user
+        follows), every ``../`` path that leads out of the repository or to nothing in it.
+    """
+    found = []
+    follow_paths = file.suffix in (".md", ".toml")
+    for number, line in _prose_lines(file, text):
+        for name in MD_NAME.findall(line):
+            if Path(name).name not in markdown_files and Path(name).name not in WRITTEN_MD:
+                found.append(f"{number}: {name}")
+        if follow_paths:
+            for path in UP_PATH.findall(line):
+                target = (file.parent / path.rstrip("./")).resolve()
+                if not (target.is_relative_to(ROOT) and target.exists()):
+                    found.append(f"{number}: {path}")
+    return found
+
+
+def test_the_outside_reference_check_finds_what_a_user_cannot_open():
+    known = {"README.md", "model.md"}
+    page = ROOT / "docs" / "page.md"
+    text = ("see docs/model.md and README.md\n"
+            "see the working notes in notes/design-notes.md\n"         # not in the repository
+            "`fmu.md.modelVariables`, report.md of a run\n"              # an attribute, a written file
+            "[up](../README.md) and ../../elsewhere/spec\n"             # inside, then outside
+            "the notes in ../notes/ are not here\n")                     # inside the root, but absent
+    assert outside_references(page, text, known) == ["2: notes/design-notes.md", "4: ../../elsewhere/spec",
+                                                      "5: ../notes/"]
+    assert outside_references(ROOT / "tests" / "t.py", "../../elsewhere/spec\n", known) == []
+    code = 'fmu.md = read(path)  # see notes/design-notes.md\nprint(fmu.md)\n'
+    assert outside_references(ROOT / "tests" / "t.py", code, known) == ["1: notes/design-notes.md"]
+
+
 def test_no_file_refers_outside_the_repository():
     files = tracked_files()
     if not files:
         pytest.skip("not a git checkout: git ls-files lists nothing")
+    markdown_files = {f.name for f in files if f.suffix == ".md"}
     this = Path(__file__).resolve()
     found = []
     for file in files:
         if file.resolve() == this:
-            continue                                   # this test names the strings it looks for
+            continue            # its toy texts name missing documents on purpose (and nothing outside)
         try:
             text = file.read_text(encoding="utf-8")
         except (UnicodeDecodeError, OSError):
             continue                                   # binary files: figures, FMU fixtures
-        for number, line in enumerate(text.splitlines(), 1):
-            for name in OUTSIDE:
-                if name in line:
-                    found.append(f"{file.relative_to(ROOT)}:{number}: {name}")
+        found += [f"{file.relative_to(ROOT)}:{where}" for where in outside_references(file, text, markdown_files)]
     assert not found, "references to files outside the repository:\n" + "\n".join(found)
+
+
+def test_the_markdown_files_the_project_writes_are_written_by_it():
+    """``WRITTEN_MD`` may only hold names the orchestrator really writes (a string in its code)."""
+    code = "\n".join(p.read_text(encoding="utf-8") for p in (ROOT / "orchestrator").rglob("*.py"))
+    missing = [name for name in WRITTEN_MD if f'"{name}"' not in code]
+    assert not missing, f"not written by orchestrator/: {missing}"
 
 
 def test_readme_is_short():
