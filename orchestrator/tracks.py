@@ -18,6 +18,7 @@ from quadmodel.rotation import rotation_matrix as _rotation_rows
 from .domain import CONTROLLER, FORCE_CHAIN, FORCES, PLANT as PLANT_INSTANCE
 from .recorder import Results
 from .status import RunStatus
+from .store import read_results as read_store, results_file
 
 __all__ = ["RESULT_FILES", "ROTOR_DIRECTIONS", "NEAR_LIMIT", "AT_LIMIT", "AnimationError", "read_results",
            "read_metrics", "Track", "track_from_results", "load_track", "fleet_labels", "rotation_matrix",
@@ -45,9 +46,9 @@ class AnimationError(Exception):
 def read_results(run_dir: str | Path) -> Results:
     """The recorded results of a run folder, with its metrics.json.
 
-    ``results.parquet`` is read when present and pyarrow (or pandas) is importable, else
-    ``results.csv`` (``Results.read``). Both hold a ``time`` column and ``<instance>.<variable>``
-    columns.
+    ``results.parquet`` is read when present, else ``results.csv`` (``store.read_results``,
+    the reader every other command uses). Both hold a ``time`` column and
+    ``<instance>.<variable>`` columns.
 
     Parameters
     ----------
@@ -62,26 +63,19 @@ def read_results(run_dir: str | Path) -> Results:
     Raises
     ------
     AnimationError
-        Naming the folder or file, when neither results file can be read.
+        Naming the folder or file, when there is no results file or it cannot be read.
     """
     run = Path(run_dir)
     if not run.is_dir():
         raise AnimationError(f"{run}: no such run folder")
-    parquet, csv = (run / name for name in RESULT_FILES)
-    if parquet.is_file():
-        table = _read_parquet(parquet)
-        if table is not None:
-            time, columns, data = table
-            return Results(time, columns, data, read_metrics(run))
-        if not csv.is_file():
-            raise AnimationError(f"{parquet}: reading Parquet results needs pyarrow or pandas "
-                                 "(pip install pyarrow), and there is no results.csv")
-    if not csv.is_file():
+    found = results_file(run)
+    if found is None:
         raise AnimationError(f"{run} holds no results.csv (nor results.parquet); give a folder written by 'run'")
     try:
-        return Results.read(run)
-    except (ValueError, OSError) as exc:
-        raise AnimationError(f"{csv}: cannot read the results: {exc}") from None
+        time, columns, data = read_store(found)
+    except (ValueError, OSError) as exc:          # pyarrow's ArrowInvalid is a ValueError
+        raise AnimationError(f"{found}: cannot read the results: {exc}") from None
+    return Results(time, columns, data, read_metrics(run))
 
 
 def read_metrics(run: Path) -> dict:
@@ -109,37 +103,6 @@ def read_metrics(run: Path) -> dict:
         return json.loads(path.read_text())
     except (ValueError, OSError) as exc:
         raise AnimationError(f"{path}: not valid JSON ({exc})") from None
-
-
-def _read_parquet(path: Path):
-    """(time, columns, data) of a Parquet results file, or None if neither pyarrow nor pandas exists."""
-    try:
-        import pyarrow.parquet as pq
-    except ImportError:
-        pq = None
-    try:
-        if pq is not None:
-            table = pq.read_table(path)
-            names = list(table.column_names)
-            arrays = [np.asarray(table.column(n).to_numpy(), dtype=float) for n in names]
-        else:
-            try:
-                import pandas as pd
-            except ImportError:
-                return None
-            frame = pd.read_parquet(path)
-            names = [str(c) for c in frame.columns]
-            arrays = [frame[c].to_numpy(dtype=float) for c in frame.columns]
-    except ImportError:
-        return None
-    except Exception as exc:
-        raise AnimationError(f"{path}: cannot read the Parquet results: {exc}") from None
-    if "time" not in names:
-        raise AnimationError(f"{path}: no 'time' column")
-    k = names.index("time")
-    columns = [n for j, n in enumerate(names) if j != k]
-    data = np.column_stack([a for j, a in enumerate(arrays) if j != k]) if columns else np.zeros((len(arrays[k]), 0))
-    return arrays[k], columns, data
 
 
 # --------------------------------------------------------------------------- one flight

@@ -5,7 +5,6 @@ from a folder outside the checkout builds the FMUs and flies ``paper-ideal`` wit
 installed ``quadrotor-fmi`` command; the FMUs it builds from the installed package data are
 byte-identical to those built from the checkout.
 """
-import ast
 import csv
 import os
 import shutil
@@ -55,18 +54,6 @@ def test_a_checkout_builds_into_its_build_folder():
     assert locations.CHECKOUT_ROOT == ROOT
     assert build_fmus.default_out(2) == ROOT / "build" / "fmus"
     assert build_fmus.FMU_NAMES["Quadrotor"] == ROOT / "fmus" / "quadrotor.py"
-
-
-def test_no_sys_path_edits_in_the_packages():
-    edits = []
-    for path in sorted((ROOT / "orchestrator").rglob("*.py")) + [ROOT / "build_fmus.py"]:
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            target = node.func.value if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) \
-                else None
-            if isinstance(target, ast.Attribute) and target.attr == "path" \
-                    and getattr(target.value, "id", None) == "sys":
-                edits.append(f"{path.relative_to(ROOT)}:{node.lineno}")
-    assert edits == []
 
 
 def test_building_leaves_the_import_system_as_it_was(tmp_path):

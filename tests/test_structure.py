@@ -147,9 +147,11 @@ def test_the_cycle_check_finds_a_cycle_hidden_in_a_function(tmp_path):
 
 
 def test_no_sys_path_edits_in_the_packages():
+    # build_fmus.py too: it is installed as a module (pyproject's py-modules), not run from the checkout only
+    paths = [path for folder in PACKAGES for path in sorted((ROOT / folder).rglob("*.py"))]
+    paths += [ROOT / script for script in TOP_LEVEL_SCRIPTS]
     edits = [f"{path.relative_to(ROOT)}:{line}: {what}"
-             for folder in PACKAGES for path in sorted((ROOT / folder).rglob("*.py"))
-             for line, what in _sys_path_edits(ast.parse(path.read_text(), str(path)))]
+             for path in paths for line, what in _sys_path_edits(ast.parse(path.read_text(), str(path)))]
     assert not edits, "sys.path edits inside packages:\n" + "\n".join(edits)
 
 
