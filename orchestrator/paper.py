@@ -35,11 +35,11 @@ from typing import Callable, Iterable
 
 import numpy as np
 
+from .domain import EPSILONS
 from .recorder import Results
 from .status import RunStatus
 from .sweep import run_sweep, seed_statistics
 
-EPS = ("controller.eps1", "controller.eps2")
 SPEC_TIMES = (0.0, 1.0, 5.0, 10.0, 30.0, 60.0)      # s, the rows of the ideal flight's reference table (README, Section 5)
 
 
@@ -87,13 +87,13 @@ class Plan:
 
 
 FULL = Plan(ideal_stop=None, grid_stop=None,
-            ideal_grid={EPS[0]: [0.1, 0.4, 0.7, 1.0], EPS[1]: [0.5, 1.5, 2.5, 3.5, 4.5]},
+            ideal_grid={EPSILONS[0]: [0.1, 0.4, 0.7, 1.0], EPSILONS[1]: [0.5, 1.5, 2.5, 3.5, 4.5]},
             practical_stop=None,
-            practical_grid={EPS[0]: [0.1, 0.4, 0.7, 1.0], EPS[1]: [0.5, 1.5, 2.5, 3.5, 4.5]},
+            practical_grid={EPSILONS[0]: [0.1, 0.4, 0.7, 1.0], EPSILONS[1]: [0.5, 1.5, 2.5, 3.5, 4.5]},
             breakdown_stop=None, breakdown_seeds=10,
             robustness_scales=(0.0, 0.03, 0.1, 1.0), robustness_eps1=(0.7, 1.0), robustness_seeds=3)
-QUICK = Plan(ideal_stop=2.0, grid_stop=2.0, ideal_grid={EPS[0]: [0.4, 1.0], EPS[1]: [0.5, 2.5]},
-             practical_stop=2.0, practical_grid={EPS[0]: [0.7, 1.0], EPS[1]: [1.5, 2.5]},
+QUICK = Plan(ideal_stop=2.0, grid_stop=2.0, ideal_grid={EPSILONS[0]: [0.4, 1.0], EPSILONS[1]: [0.5, 2.5]},
+             practical_stop=2.0, practical_grid={EPSILONS[0]: [0.7, 1.0], EPSILONS[1]: [1.5, 2.5]},
              breakdown_stop=2.0, breakdown_seeds=2,
              robustness_scales=(0.0, 1.0), robustness_eps1=(1.0,), robustness_seeds=2, robustness_stop=2.0)
 
@@ -414,9 +414,9 @@ def _section6(report, out, practical_rows, grid_rows, breakdown_rows, robustness
     report.add("### The practical grid (`practical-sweep`)", "",
                "Per (ε1, ε2): power of the commanded forces above 5 Hz per rotor `force_hf_power` [10⁻³ N²] "
                "(its fraction `force_hf_fraction`), RMS ‖p~‖ over the window [mm]; or when the run broke down.", "")
-    e1s, e2s = plan.practical_grid[EPS[0]], plan.practical_grid[EPS[1]]
+    e1s, e2s = plan.practical_grid[EPSILONS[0]], plan.practical_grid[EPSILONS[1]]
     for case in ("rf", "helix"):
-        rows = {(float(r["parameters"][EPS[0]]), float(r["parameters"][EPS[1]])): r
+        rows = {(float(r["parameters"][EPSILONS[0]]), float(r["parameters"][EPSILONS[1]])): r
                 for r in grid_rows if r.get("case") == case}
         report.add(f"Case {case}:", "", "| ε1 \\ ε2 | " + " | ".join(_g(v) for v in e2s) + " |",
                    "|---|" + "---|" * len(e2s))

@@ -16,6 +16,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from .atomic import open_atomic, write_text
+from .domain import EPSILONS
 from .failure import breakdown
 from .recorder import jsonable
 from .status import RunStatus
@@ -180,9 +181,6 @@ def _write_statistics_csv(path: Path, statistics: list[dict]) -> None:
                 d = s["metrics"][key]
                 row += ["" if d[x] is None else d[x] for x in ("n", "mean", "std", "min", "max")]
             writer.writerow(row)
-
-
-EPSILONS = ("controller.eps1", "controller.eps2")
 
 
 def _write_decay_table(out: Path, grid: Mapping[str, list], rows: list[dict]) -> None:
