@@ -1,6 +1,6 @@
 """Per-instance breakdown of a co-simulation's stepping time: inside each instance's FMI calls, and the master's own share.
 
-Preferred source: the master's own profile, ``orchestrator.master.run(system, profile=True)``,
+Preferred source: the master's own profile, ``orchestrator.master.runner.run(system, profile=True)``,
 which puts into ``results.metrics["profile"]``::
 
     {"instances": {name: {"set_s": float, "do_step_s": float, "get_s": float, "calls": int}},
@@ -32,7 +32,7 @@ import pstats
 import re
 import time as _time
 
-FALLBACK_NOTE = ("orchestrator.master.run has no profile=True yet: breakdown from timers wrapped around each "
+FALLBACK_NOTE = ("orchestrator.master.runner.run has no profile=True yet: breakdown from timers wrapped around each "
                  "instance's ctypes FMI functions (their own cost, under 1 us per call, counts to the master)")
 CPROFILE_NOTE = ("cProfile fallback (no profile=True, and the master's calls bypass slave.fmu.dll): instance "
                  "times are the FMUs' Python entry points only; the C side of each call counts to the master, "
@@ -40,8 +40,8 @@ CPROFILE_NOTE = ("cProfile fallback (no profile=True, and the master's calls byp
 
 
 def master_has_profile() -> bool:
-    """True when ``orchestrator.master.run`` accepts ``profile=True``."""
-    from orchestrator import master
+    """True when ``orchestrator.master.runner.run`` accepts ``profile=True``."""
+    from orchestrator.master import runner as master
 
     try:
         return "profile" in inspect.signature(master.run).parameters
@@ -71,20 +71,20 @@ def measure(system) -> dict:
     RuntimeError
         If the run did not complete.
     """
-    from orchestrator import master
+    from orchestrator.master import runner as master
 
     if master_has_profile():
         results = master.run(system, profile=True)
         _check_completed(results, system)
         profile = dict(results.metrics["profile"])
-        profile["source"] = "orchestrator.master profile"
+        profile["source"] = "orchestrator.master.runner profile"
         profile["master_steps"] = results.metrics["master_steps"]
         return profile
     return _ctypes_timers(system) or _cprofile(system)
 
 
 def _check_completed(results, system) -> None:
-    from orchestrator.status import RunStatus
+    from orchestrator.core.status import RunStatus
 
     if results.metrics.get("status") != RunStatus.COMPLETED:
         raise RuntimeError(f"{system.name}: run {results.metrics.get('status')}: {results.metrics.get('error')}")
@@ -105,7 +105,7 @@ def _timed(function, entry: dict, key: str, count: bool):
 
 def _ctypes_timers(system) -> dict | None:
     """The breakdown from timers around the instances' ctypes functions; None if they saw no call."""
-    from orchestrator.master import Master
+    from orchestrator.master.runner import Master
 
     instances = {name: {"set_s": 0.0, "do_step_s": 0.0, "get_s": 0.0, "calls": 0} for name in system.instances}
     with Master(system) as m:
@@ -126,7 +126,7 @@ def _ctypes_timers(system) -> dict | None:
 
 
 def _cprofile(system) -> dict:
-    from orchestrator.master import Master
+    from orchestrator.master.runner import Master
 
     profiler = cProfile.Profile()
     with Master(system) as m:

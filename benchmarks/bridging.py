@@ -9,7 +9,7 @@ Two FMUs with 30 Real inputs and 30 Real outputs whose step does nothing:
                 (``fmu_support.QuadFmuSlave``), built with ``build_fmus.build_fmu``: adds
                 what the base class does per call.
 
-Each is loaded by ``orchestrator.master.Master`` as a one-instance system (extract,
+Each is loaded by ``orchestrator.master.runner.Master`` as a one-instance system (extract,
 instantiate, initialize, and at the end terminate and free: the master's own life cycle).
 Then the shared library's own ``fmi2DoStep``, ``fmi2SetReal`` and ``fmi2GetReal`` (the ctypes
 functions, with fmpy's argtypes, that the master's stepping loop calls) are timed in a tight
@@ -142,7 +142,7 @@ def measure(fmu: Path, n_calls: int, sim_time: float) -> dict:
     RuntimeError
         If an FMI call returns a non-zero status.
     """
-    from orchestrator.master import Master
+    from orchestrator.master.runner import Master
 
     system = system_of(fmu, sim_time)
     inst = system.instances["echo"]

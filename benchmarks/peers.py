@@ -4,14 +4,14 @@ The archive is written by ``python -m orchestrator export-ssp SCENARIO OUT.ssp -
 (once per system). Each tool then runs in a child process of its own (``python -m
 benchmarks.peers TOOL ARCHIVE SIM_TIME``), which prints one JSON line and leaves with
 ``os._exit`` (pythonfmu 0.7's binaries can corrupt the heap at a normal process exit, see
-``orchestrator.slaves.release_pythonfmu``; a crash there must not lose the figure).
+``orchestrator.fmi.slaves.release_pythonfmu``; a crash there must not lose the figure).
 
 libcosim  ``CosimExecution.from_ssp_file`` (integer nanosecond step), no observer attached;
           the first step (which initializes the FMUs) is not timed, then
           ``simulate_until(stop)`` is.
 ecos      ``EcosSimulation(ssp_path=..., step_size=h)``; every parameter and input start value
           set explicitly (ecos ignores the SSD's inline ParameterBindings, as
-          ``orchestrator.interop`` explains), ``init``, one untimed ``step``, then
+          ``orchestrator.studies.interop`` explains), ``init``, one untimed ``step``, then
           ``step_until(stop)`` is timed; no CSV writer or listener.
 
 Both tools are Jacobi masters, so the orchestrator's figure they are compared with is its

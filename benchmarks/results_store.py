@@ -10,7 +10,7 @@ temporary folder. Every variant is written from the same float64 table and read 
 pandas DataFrame; each is checked to give back the very same bits (the ``exact`` column; pandas
 3's default CSV parser is exact for %.17g text). Times are the best of ``--repeat`` tries
 (default 5). The last lines print the ratios of the project's
-Parquet settings (``orchestrator.store.PARQUET_OPTIONS``) against the project's CSV writer and
+Parquet settings (``orchestrator.results.store.PARQUET_OPTIONS``) against the project's CSV writer and
 pandas' CSV reader. The results are documented in docs/results-store.md.
 """
 from __future__ import annotations
@@ -29,7 +29,7 @@ import pyarrow as pa
 import pyarrow.feather as feather
 import pyarrow.parquet as pq
 
-from orchestrator.store import PARQUET_OPTIONS, read_results, results_table, write_results
+from orchestrator.results.store import PARQUET_OPTIONS, read_results, results_table, write_results
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -20,7 +20,7 @@ speed           simulated seconds per wall second at a 1 ms master step, for
                 ``paper-ideal`` (Trajectory, Controller, Quadrotor) and
                 ``practical-nonoise-rf`` (plus Saturation, ActuatorLag, Wind, Sensor), with
                 Gauss-Seidel and Jacobi: "stepping" is ``metrics["stepping_wall_time_s"]`` of
-                ``orchestrator.master.run`` (the stepping loop with its recording, no loading or
+                ``orchestrator.master.runner.run`` (the stepping loop with its recording, no loading or
                 writing); "whole command" is the wall clock of ``python -m orchestrator run
                 SCENARIO --stop-time S --step 0.001 --algorithm A --no-plot --out TMP`` in a child
                 process (interpreter start, imports, FMU check, loading, stepping, metrics, CSV).
@@ -41,7 +41,7 @@ peers           libcosim (``simulate_until``) and ecos (``step_until``) stepping
                 of ``python -m orchestrator export-ssp`` alone, recording off
                 (``benchmarks/peers.py``); compared with the orchestrator's Jacobi stepping.
                 Skipped, with a note, for a tool that is not installed.
-sweep           ``orchestrator.sweep.run_sweep`` of paper-ideal over 8 values of controller.eps1
+sweep           ``orchestrator.studies.sweep.run_sweep`` of paper-ideal over 8 values of controller.eps1
                 (flights of 8 s, 2 s with --quick) on 1 and on 2 workers: wall times and the
                 parallel efficiency t1 / (2 t2).
 main_job        with ``--main-job`` (not with --quick): the wall time of the Quick start's
@@ -84,7 +84,7 @@ if not __package__:
 from benchmarks import bridging, breakdown, floor, peers  # noqa: E402
 from benchmarks.summary import (ALGORITHMS, SCENARIOS, STEP, aggregate, ratios, report,  # noqa: E402,F401
                                 targets)
-from orchestrator.status import RunStatus  # noqa: E402
+from orchestrator.core.status import RunStatus  # noqa: E402
 
 SECTIONS = ("speed", "floor", "bridging", "breakdown", "peers", "sweep", "main_job")
 WARM_UP = 0.05                              # s, one untimed flight of each system before the rounds
@@ -148,7 +148,7 @@ def _completed(results, what: str):
 
 
 def stepping(system) -> dict:
-    """One ``orchestrator.master.run``: simulated time and stepping wall time.
+    """One ``orchestrator.master.runner.run``: simulated time and stepping wall time.
 
     Parameters
     ----------
@@ -166,7 +166,7 @@ def stepping(system) -> dict:
     BenchmarkError
         If the run did not complete.
     """
-    from orchestrator.master import run
+    from orchestrator.master.runner import run
 
     m = _completed(run(system), f"{system.name} ({system.experiment.algorithm})").metrics
     return {"simulated_s": m["simulated_time_s"], "wall_s": m["stepping_wall_time_s"]}
@@ -234,7 +234,7 @@ def sweep(workers: int, flight: float, work: Path) -> dict:
     BenchmarkError
         If a run did not complete.
     """
-    from orchestrator.sweep import run_sweep
+    from orchestrator.studies.sweep import run_sweep
 
     out = Path(tempfile.mkdtemp(prefix=f"sweep{workers}-", dir=work))
     try:

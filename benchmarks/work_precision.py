@@ -2,7 +2,7 @@
 monolithic reference, for fixed steps and for step-size control.
 
 For each case (an ideal scenario with its parameters), the monolithic reference
-(``orchestrator.reference``, solve_ivp at rtol 1e-10) is integrated once; then every method
+(``orchestrator.analysis.reference``, solve_ivp at rtol 1e-10) is integrated once; then every method
 flies the same case and is scored by
 
     error = max over the recorded instants (every 20 ms) of ||p - p_ref|| (m),
@@ -106,8 +106,8 @@ def measure(case: str, parameters: dict, stop_time: float, repeats: int, quick: 
     RuntimeError
         If a run's recording instants differ from the reference's.
     """
-    from orchestrator.master import SimulationError, run
-    from orchestrator.reference import run_reference
+    from orchestrator.master.runner import SimulationError, run
+    from orchestrator.analysis.reference import run_reference
     from orchestrator.system import load_system
 
     reference = run_reference(load_system("paper-ideal", stop_time=stop_time, parameters=parameters,

@@ -57,7 +57,7 @@ MODEL_ERRORS = (ArithmeticError, ParameterError)
 #: FMI log category of the error message of a failure whose condition is known (an exception
 #: with a non-empty ``condition`` attribute, such as ``quadmodel.ModelError``): the category is
 #: ``"<CONDITION_CATEGORY>:<condition>"``, e.g. ``"logModelError:mu1 <= 0"``. The importer reads
-#: the condition from the category (``orchestrator.slaves.condition_of_category``), never from
+#: the condition from the category (``orchestrator.fmi.slaves.condition_of_category``), never from
 #: the message text. A category outside the modelDescription's LogCategories is allowed by
 #: FMI 2.0 and 3.0 (they define only the declared ones).
 CONDITION_CATEGORY = "logModelError"

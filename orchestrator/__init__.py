@@ -1,6 +1,6 @@
 """Co-simulation orchestrator: scenario -> system description -> master -> recorder -> results.
 
-Public API (imported lazily, so ``import orchestrator.metrics`` stays light)::
+Public API (imported lazily, so ``import orchestrator.analysis.metrics`` stays light)::
 
     from orchestrator import load_system, run, Results
     system = load_system("paper-ideal", parameters={"controller.eps1": 0.4}, stop_time=60)
@@ -12,9 +12,10 @@ from __future__ import annotations
 _EXPORTS = {
     "load_system": "system", "System": "system", "ConfigurationError": "system",
     "shipped_scenarios": "system",
-    "run": "master", "Master": "master", "SimulationError": "master", "plan_schedule": "master",
-    "Results": "recorder",
-    "run_sweep": "sweep",
+    "plan_schedule": "system",
+    "run": "master.runner", "Master": "master.runner", "SimulationError": "core.errors",
+    "Results": "results.recorder",
+    "run_sweep": "studies.sweep",
 }
 
 __all__ = sorted(_EXPORTS)

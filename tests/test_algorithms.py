@@ -1,7 +1,7 @@
-"""The master algorithms (orchestrator.algorithms): the lean per-step path, multi-rate stepping,
+"""The master algorithms (orchestrator.master.algorithms): the lean per-step path, multi-rate stepping,
 the predictor-corrector's order and error estimate, and step-size control.
 
-Oracles: the monolithic reference (``orchestrator.reference``: the coupled equations integrated
+Oracles: the monolithic reference (``orchestrator.analysis.reference``: the coupled equations integrated
 with scipy's solve_ivp at rtol 1e-10, no co-simulation) for the co-simulation error, the same
 run with every output read after every step for the lean path, and the same run with the
 sensor stepped every master step for multi-rate.
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from orchestrator.cli import main
-from orchestrator.master import Master, run
-from orchestrator.reference import run_reference
+from orchestrator.master.runner import Master, run
+from orchestrator.analysis.reference import run_reference
 from orchestrator.system import ConfigurationError, load_system
 
 
@@ -236,7 +236,7 @@ def test_step_size_control_lands_on_recording_instants_and_keeps_the_estimate(tm
     ends = steps[:, 0] + steps[:, 1]
     assert np.allclose(steps[1:, 0], ends[:-1], rtol=0, atol=1e-12)        # contiguous
     assert abs(ends[-1] - 2.0) < 1e-12
-    from orchestrator.recorder import Results
+    from orchestrator.results.recorder import Results
     results = Results.read(out)
     assert np.allclose(results.time, np.arange(201) * 0.01, rtol=0, atol=1e-12)
     for t in results.time:                                                  # each instant is a step end

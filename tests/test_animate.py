@@ -1,4 +1,4 @@
-"""Animation of run folders (orchestrator/animate.py, 'animate' command): frame count and size of the
+"""Animation of run folders (orchestrator/views/animate.py, 'animate' command): frame count and size of the
 GIF against --fps/--speed/--from/--to, the drawn geometry against an independent rotation, the
 saturation colours, the fleet view, MP4 with and without ffmpeg, Parquet results, bad input."""
 import json
@@ -12,9 +12,9 @@ from matplotlib.figure import Figure
 from PIL import Image
 from scipy.spatial.transform import Rotation
 
-from orchestrator import animate as anim
+from orchestrator.views import animate as anim
 from orchestrator import cli
-from orchestrator.recorder import Results
+from orchestrator.results.recorder import Results
 
 
 def main(*argv):

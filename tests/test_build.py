@@ -23,7 +23,7 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 import build_fmus
-from orchestrator import fmi_metadata
+from orchestrator.core import fmi_metadata
 from orchestrator.fmubuild import locations, sources
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -71,7 +71,7 @@ def loaded(path, instance_name="inst"):
     unzipped = extract(str(path))
     logs = []
 
-    from orchestrator import fmi_logging
+    from orchestrator.fmi import fmu_log as fmi_logging
     handler = lambda name, status, category, text: logs.append((status, text))  # noqa: E731
     fmi_logging.add_handler(instance_name, handler)
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
@@ -426,7 +426,7 @@ def test_an_fmu_built_after_running_fmus_in_the_same_process_has_its_binaries(tm
     binaries): the build still takes the installed package's binaries, and the FMU loads."""
     import fmpy
 
-    from orchestrator.master import run
+    from orchestrator.master.runner import run
     from orchestrator.system import load_system
 
     run(load_system("paper-ideal", stop_time=0.01))

@@ -9,7 +9,7 @@ import pytest
 
 from fixtures.fmus import build_fixture, write_scenario
 from orchestrator import cli
-from orchestrator.recorder import Results
+from orchestrator.results.recorder import Results
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -155,12 +155,12 @@ def test_failing_build_is_a_warning(decay, tmp_path, monkeypatch, capsys):
 
 @pytest.fixture
 def fake_plots(monkeypatch):
-    """A stand-in orchestrator.plots recording what the CLI asks it to draw."""
+    """A stand-in orchestrator.views.plots recording what the CLI asks it to draw."""
     calls = []
-    fake = types.ModuleType("orchestrator.plots")
+    fake = types.ModuleType("orchestrator.views.plots")
     fake.plot_run = lambda folder, fmt: calls.append(("run", Path(folder), fmt)) or []
     fake.plot_sweep = lambda folder, fmt: calls.append(("sweep", Path(folder), fmt)) or []
-    monkeypatch.setitem(sys.modules, "orchestrator.plots", fake)
+    monkeypatch.setitem(sys.modules, "orchestrator.views.plots", fake)
     return calls
 
 
@@ -175,7 +175,7 @@ def test_failing_plot_is_reported_without_traceback(decay, tmp_path, fake_plots,
     def broken(folder, fmt):
         raise ValueError("no plant columns")
 
-    sys.modules["orchestrator.plots"].plot_run = broken
+    sys.modules["orchestrator.views.plots"].plot_run = broken
     out = tmp_path / "out"
     assert main("run", decay, "--no-build", "--out", out) == 0      # the run itself succeeded
     assert "drawing the figures failed (plot_run: no plant columns)" in capsys.readouterr().err

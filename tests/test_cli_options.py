@@ -89,7 +89,7 @@ def test_quiet_sweep_prints_no_line_per_point_only_one_error(tmp_path, fx, capsy
 # --------------------------------------------------------------------------- default output folders
 
 def test_robustness_help_names_the_folder_it_writes(decay, tmp_path, monkeypatch, capsys):
-    import orchestrator.robustness
+    import orchestrator.studies.robustness
 
     named = default_out("robustness", capsys)
     calls = []
@@ -98,7 +98,7 @@ def test_robustness_help_names_the_folder_it_writes(decay, tmp_path, monkeypatch
         calls.append(options["out_dir"])
         return {"table": "", "files": []}
 
-    monkeypatch.setattr(orchestrator.robustness, "run_robustness", fake_run_robustness)
+    monkeypatch.setattr(orchestrator.studies.robustness, "run_robustness", fake_run_robustness)
     monkeypatch.chdir(tmp_path)
     assert main("robustness", decay, "--no-build", "--scales", "0", "--seeds", "1", "-q") == 0
     assert named == "runs/robustness-<scenario name>/"
@@ -106,7 +106,7 @@ def test_robustness_help_names_the_folder_it_writes(decay, tmp_path, monkeypatch
 
 
 def test_reference_help_names_the_folder_it_writes(decay, tmp_path, monkeypatch, capsys):
-    import orchestrator.reference
+    import orchestrator.analysis.reference
 
     named = default_out("reference", capsys)
     calls = []
@@ -115,7 +115,7 @@ def test_reference_help_names_the_folder_it_writes(decay, tmp_path, monkeypatch,
         calls.append(out)
         return types.SimpleNamespace(metrics={"status": "completed"})
 
-    monkeypatch.setattr(orchestrator.reference, "run_reference", fake_run_reference)
+    monkeypatch.setattr(orchestrator.analysis.reference, "run_reference", fake_run_reference)
     monkeypatch.chdir(tmp_path)
     assert main("reference", decay, "--no-build", "--no-plot", "-q") == 0
     assert named == "runs/<scenario name>-reference/"

@@ -11,7 +11,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
-from orchestrator import fmi_logging
+from orchestrator.fmi import fmu_log as fmi_logging
 from quadmodel import disturbances as dist
 from quadmodel.parameters import (ACTUATOR_LAG, FORCE_NAMES, GRAVITY, MASS, SATURATION, SENSOR, STATE_NAMES,
                                   STATE_UNITS, WIND)
@@ -25,7 +25,7 @@ TS = 0.01                                        # 1 / sample_rate [s]
 
 
 # Log messages are collected per instance through the process-wide logger of
-# orchestrator.fmi_logging (fmpy's native proxy keeps only one logger pointer per process).
+# orchestrator.fmi.fmu_log (fmpy's native proxy keeps only one logger pointer per process).
 _LOGS: dict[str, list] = {}
 
 

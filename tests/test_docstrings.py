@@ -404,7 +404,7 @@ def _g(y):
 
 
 def test_checker_sees_private_paths_as_private():
-    assert _is_public_path(Path("orchestrator/store.py"))
+    assert _is_public_path(Path("orchestrator/results/store.py"))
     assert _is_public_path(Path("orchestrator/__init__.py"))
     assert not _is_public_path(Path("orchestrator/__main__.py"))
     assert not _is_public_path(Path("orchestrator/_impl/x.py"))

@@ -1,4 +1,4 @@
-"""Parameter domains (quadmodel.parameters.DOMAINS, orchestrator/domains.py): the FMUs declare
+"""Parameter domains (quadmodel.parameters.DOMAINS, orchestrator/system/domains.py): the FMUs declare
 them as FMI min/max, the orchestrator refuses every value outside them before any FMU runs."""
 import io
 import math
@@ -195,7 +195,7 @@ def test_cli_exit_2_and_one_line_per_violation(real_fmus, capsys):
 
 def test_the_fmu_itself_reports_a_bad_mass_without_a_traceback(real_fmus):
     """For a host that does not validate: the Quadrotor FMU refuses m = -1 in one line."""
-    from orchestrator.master import SimulationError, run
+    from orchestrator.master.runner import SimulationError, run
 
     system = load_system("paper-ideal", stop_time=0.01, fmu_dirs=[real_fmus["Quadrotor"].parent])
     system.instances["plant"].parameters["m"] = -1.0
@@ -206,7 +206,7 @@ def test_the_fmu_itself_reports_a_bad_mass_without_a_traceback(real_fmus):
 
 
 def test_the_fmu_itself_refuses_an_infinite_mass(real_fmus):
-    from orchestrator.master import SimulationError, run
+    from orchestrator.master.runner import SimulationError, run
 
     system = load_system("paper-ideal", stop_time=0.01, fmu_dirs=[real_fmus["Quadrotor"].parent])
     system.instances["plant"].parameters["m"] = math.inf

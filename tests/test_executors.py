@@ -1,4 +1,4 @@
-"""Sweeps on Dask (orchestrator.executors) give what the local process pool gives, bit for bit."""
+"""Sweeps on Dask (orchestrator.studies.executors) give what the local process pool gives, bit for bit."""
 import json
 import shutil
 
@@ -7,10 +7,10 @@ import pandas as pd
 import pytest
 
 from orchestrator.cli import main as cli_main
-from orchestrator.executors import _digest, _run_remote, bundle, run_on_dask, scenario_files
-from orchestrator.robustness import run_robustness
-from orchestrator.recorder import Results
-from orchestrator.sweep import SEED_PARAMETER, run_sweep
+from orchestrator.studies.executors import _digest, _run_remote, bundle, run_on_dask, scenario_files
+from orchestrator.studies.robustness import run_robustness
+from orchestrator.results.recorder import Results
+from orchestrator.studies.sweep import SEED_PARAMETER, run_sweep
 from orchestrator.system import load_system, shipped_scenarios
 
 # measured, not computed: these differ between any two runs, whatever runs them

@@ -1,10 +1,10 @@
-"""orchestrator.fmi_logging: the rules by which FMU log messages reach handlers, driven through the
+"""orchestrator.fmi.fmu_log: the rules by which FMU log messages reach handlers, driven through the
 process-wide C callbacks themselves (as an FMU calls them)."""
 import logging
 
 import pytest
 
-from orchestrator import fmi_logging
+from orchestrator.fmi import fmu_log as fmi_logging
 
 
 def fmi2_log(instance, status, category, message):
@@ -58,10 +58,10 @@ def test_the_latest_handler_wins_and_removing_it_restores_the_previous(collect):
 
 
 def test_without_a_handler_messages_go_to_the_python_log(caplog):
-    with caplog.at_level(logging.DEBUG, logger="orchestrator.fmi_logging"):
+    with caplog.at_level(logging.DEBUG, logger="orchestrator.fmi.fmu_log"):
         fmi2_log(b"log-nobody", 0, b"c", b"just info")
         fmi2_log(b"log-nobody", 2, b"c", b"a discard")
-    levels = [(r.levelno, r.getMessage()) for r in caplog.records if r.name == "orchestrator.fmi_logging"]
+    levels = [(r.levelno, r.getMessage()) for r in caplog.records if r.name == "orchestrator.fmi.fmu_log"]
     assert levels == [(logging.DEBUG, "log-nobody [0]: just info"), (logging.WARNING, "log-nobody [2]: a discard")]
 
 
@@ -90,7 +90,7 @@ def test_fmi3_messages_are_routed_by_environment_token(collect, caplog):
     fmi3_log(token, 0, b"logEvents", b"from three")
     fmi_logging.release_environment(token)
     fmi_logging.release_environment(None)
-    with caplog.at_level(logging.WARNING, logger="orchestrator.fmi_logging"):
+    with caplog.at_level(logging.WARNING, logger="orchestrator.fmi.fmu_log"):
         fmi3_log(token, 3, b"logEvents", b"late")             # a released token: logged as from '?'
     fmi3_log(other, 0, b"c", b"still routed")
     fmi_logging.release_environment(other)

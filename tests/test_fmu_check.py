@@ -1,4 +1,4 @@
-"""orchestrator/fmu_check.py: a broken FMU archive is a message naming it, before anything loads it."""
+"""orchestrator/fmi/fmu_check.py: a broken FMU archive is a message naming it, before anything loads it."""
 import io
 import os
 import re
@@ -11,7 +11,7 @@ import pytest
 
 from fixtures.fmus import build_fixture, write_scenario
 from orchestrator import cli
-from orchestrator.master import SimulationError, run
+from orchestrator.master.runner import SimulationError, run
 from orchestrator.system import ConfigurationError, load_system
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -103,7 +103,7 @@ def test_working_directory_survives_a_failed_load(tmp_path, monkeypatch):
 def test_a_good_fmu_has_no_problems():
     from fmpy import read_model_description
 
-    from orchestrator.fmu_check import archive_problems
+    from orchestrator.fmi.fmu_check import archive_problems
 
     for name in ("FxGain", "FxIntegrator"):
         fmu = build_fixture(name)

@@ -11,7 +11,7 @@ from fmpy.fmi2 import FMU2Slave, fmi2Discard
 from scipy.integrate import solve_ivp
 
 import independent as ind
-from orchestrator import fmi_logging
+from orchestrator.fmi import fmu_log as fmi_logging
 from quadmodel.parameters import DESIRED_NAMES, STATE_NAMES
 
 CORE = ("Quadrotor", "Controller", "Trajectory")

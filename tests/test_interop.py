@@ -1,4 +1,4 @@
-"""Cross-tool runs (orchestrator.interop): the exported SSP in libcosim, ecos and fmpy.ssp.
+"""Cross-tool runs (orchestrator.studies.interop): the exported SSP in libcosim, ecos and fmpy.ssp.
 
 What is asserted, for each tool and scenario (Jacobi, the same step):
 - the tool's plant trajectory equals, bit for bit, ``plain_jacobi`` in the tool's calling order
@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from orchestrator import load_system
-from orchestrator.interop import (TOOL_CALLING_ORDER, TOOLS, ToolError, ToolUnavailable, cross_check,
+from orchestrator.studies.interop import (TOOL_CALLING_ORDER, TOOLS, ToolError, ToolUnavailable, cross_check,
                                   plain_jacobi, position_columns, run_ecos, run_fmpy_ssp, run_libcosim,
                                   run_orchestrator)
 from orchestrator.ssp import export_ssp
@@ -171,7 +171,7 @@ def test_readme_table_row(tool, scenario, fmu_dir, tmp_path):
 def test_cross_checks_refuse_non_real_connections_in_one_line(tmp_path):
     """Issue 12: the master connects every scalar type, the cross-tool checks only Reals."""
     import c_test_fmus
-    from orchestrator.interop import check_steps
+    from orchestrator.studies.interop import check_steps
 
     ball = c_test_fmus.build("Bouncer", 2, tmp_path)
     passthrough = c_test_fmus.build("Passthrough", 2, tmp_path)

@@ -1,4 +1,4 @@
-"""Master algorithm (orchestrator/master.py) and recorder, on toy FMUs with known answers."""
+"""Master algorithm (orchestrator/master/runner.py) and recorder, on toy FMUs with known answers."""
 import json
 import logging
 import math
@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from fixtures.fmus import build_fixture, write_scenario
-from orchestrator import slaves as master_module   # the slave layer: fmpy, FMU2Slave
-from orchestrator import recorder as recorder_module
-from orchestrator.master import SimulationError, plan_schedule, run
-from orchestrator.recorder import Results
+from orchestrator.fmi import slaves as master_module  # the slave layer: fmpy, FMU2Slave
+from orchestrator.results import recorder as recorder_module
+from orchestrator.master.runner import SimulationError, plan_schedule, run
+from orchestrator.results.recorder import Results
 from orchestrator.system import Connection, Experiment, Instance, System, Variable, load_system
 
 
@@ -242,7 +242,7 @@ def test_error_mid_run_keeps_results_and_names_instance_call_time(tmp_path, fx, 
 
 
 def test_fmu_warning_is_logged_with_instance_and_time(tmp_path, fx, caplog):
-    with caplog.at_level(logging.WARNING, logger="orchestrator.master"):
+    with caplog.at_level(logging.WARNING, logger="orchestrator.master.runner"):
         results = run(faulty_system(tmp_path, fx, warn_time=0.3))
     assert results.metrics["status"] == "completed" and results.metrics["fmu_warnings"] == 1
     record = next(r for r in caplog.records if "clock drift" in r.getMessage())

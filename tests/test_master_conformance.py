@@ -13,8 +13,8 @@ import pytest
 import c_test_fmus
 from c_test_fmus import ball
 from orchestrator import cli
-from orchestrator.master import SimulationError, run
-from orchestrator.recorder import Results
+from orchestrator.master.runner import SimulationError, run
+from orchestrator.results.recorder import Results
 from orchestrator.system import ConfigurationError, load_system
 
 VERSIONS = (2, 3)
@@ -169,7 +169,7 @@ def test_every_scalar_type_passes_through_a_chain_exactly(tmp_path, fmus, fmi, a
     """Declared c, b, a (the reverse of the data flow): the schedule orders the feedthrough chain. Every
     value reaches c at every time, bit for bit in its own C type (the master's buffers at the end),
     and is recorded with its type (integers as int64, Booleans as bool; strings are not recorded)."""
-    from orchestrator.master import Master
+    from orchestrator.master.runner import Master
 
     system = load_system(passthrough_chain(tmp_path, fmus, fmi, algorithm))
     with Master(system) as master:
@@ -191,7 +191,7 @@ def test_every_scalar_type_passes_through_a_chain_exactly(tmp_path, fmus, fmi, a
             assert column.dtype == {"Boolean": bool, "UInt64": np.uint64}.get(kind, np.int64), kind
             if abs(value) < 2**53:
                 assert np.all(column == value), kind
-            else:                  # recorded as float64: rounded, documented in orchestrator/recorder.py
+            else:                  # recorded as float64: rounded, documented in orchestrator/results/recorder.py
                 assert np.all(np.abs(column.astype(float) - value) <= 2.0**-52 * abs(value)), kind
     assert "c.String_out" not in results
     assert results.metrics["column_types"]["c.Boolean_out"] == "Boolean"
@@ -331,8 +331,8 @@ def test_an_fmu_that_needs_its_tool_is_named_in_a_warning(tmp_path, fmus):
 def test_a_real_only_system_steps_with_the_dlls_own_functions(tmp_path, fmus, real_fmus):
     """The fast path: without non-Real connections every op holds the dll's fmi2SetReal / fmi2GetReal
     (no wrapper, no per-step cost); with them only the instances concerned get wrappers."""
-    from orchestrator.algorithms import GET_REAL, SET_REAL
-    from orchestrator.master import Master
+    from orchestrator.master.algorithms import GET_REAL, SET_REAL
+    from orchestrator.master.runner import Master
 
     system = load_system("paper-ideal", stop_time=0.01, fmu_dirs=[real_fmus["Controller"].parent])
     with Master(system) as master:
@@ -354,7 +354,7 @@ def test_a_real_only_system_steps_with_the_dlls_own_functions(tmp_path, fmus, re
 
 def test_typed_values_are_saved_and_restored_for_a_rejected_step(tmp_path, fmus):
     """What step-size control does on a rejection (accuracy.run_adaptive): snapshot, then restore."""
-    from orchestrator.master import Master
+    from orchestrator.master.runner import Master
 
     system = load_system(passthrough_chain(tmp_path, fmus, 3))
     with Master(system) as master:
@@ -374,7 +374,7 @@ def test_typed_values_are_saved_and_restored_for_a_rejected_step(tmp_path, fmus)
 
 
 def test_typed_columns_survive_the_parquet_store(tmp_path, fmus):
-    from orchestrator.store import use_format
+    from orchestrator.results.store import use_format
 
     path = scenario(tmp_path, {"ball": (fmus("Bouncer", 2), {})}, experiment="stop_time = 1.0\nstep = 0.1")
     with use_format("parquet"):

@@ -14,9 +14,9 @@ import pytest
 
 import build_fmus
 from orchestrator import cli
-from orchestrator import slaves as master_module   # the slave layer: fmpy, FMU2Slave
-from orchestrator.master import Master, SimulationError, run
-from orchestrator.recorder import Results
+from orchestrator.fmi import slaves as master_module  # the slave layer: fmpy, FMU2Slave
+from orchestrator.master.runner import Master, SimulationError, run
+from orchestrator.results.recorder import Results
 from orchestrator.system import Variable, convert_value, load_system, read_interface
 
 LOOP = ("Trajectory", "Controller", "Quadrotor")      # the blocks of paper-ideal
@@ -180,7 +180,7 @@ def test_terminate_simulation_flag_ends_the_run_or_fails_with_an_error_status(fm
     is a request to end the run at lastSuccessfulTime (issue 12; tests/test_master_conformance.py
     runs it end to end); with fmi3Error it is a failure, and the instance is still terminated and
     freed."""
-    from orchestrator.master import Termination
+    from orchestrator.master.runner import Termination
 
     system = load_system("paper-ideal", stop_time=0.1, fmu_dirs=[fmi3_dir])
     with Master(system) as master:
@@ -204,7 +204,7 @@ def test_fmi3_log_messages_reach_the_log_with_their_instance(tmp_path, fmi3_dir,
     routed by instanceEnvironment to its instance."""
     scenario = tmp_path / "late.toml"
     scenario.write_text('base = "paper-ideal"\n[experiment]\nstart_time = 1.0\nstop_time = 1.01\n')
-    with caplog.at_level(logging.WARNING, logger="orchestrator.master"):
+    with caplog.at_level(logging.WARNING, logger="orchestrator.master.runner"):
         results = run(load_system(scenario, fmu_dirs=[fmi3_dir]))
     assert results.metrics["status"] == "completed" and results.metrics["fmu_warnings"] >= 3
     messages = [r.getMessage() for r in caplog.records]

@@ -1,4 +1,4 @@
-"""orchestrator.metrics against hand-built signals with known answers, and against the reference
+"""orchestrator.analysis.metrics against hand-built signals with known answers, and against the reference
 values of the ideal flight from an independent monolithic simulation of the paper's model."""
 import json
 import math
@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from orchestrator import metrics
-from orchestrator.reference import IdealLoop, simulate
+from orchestrator.analysis import metrics
+from orchestrator.analysis.reference import IdealLoop, simulate
 
 DT = 1e-3
 

@@ -4,7 +4,7 @@ import re
 import pytest
 
 from orchestrator.cli import main as cli_main
-from orchestrator.paper import QUICK, planned_runs
+from orchestrator.studies.paper import QUICK, planned_runs
 
 
 @pytest.fixture(scope="module")

@@ -1,12 +1,14 @@
-"""orchestrator.plots: every figure is written, non-empty, and shows what it claims."""
+"""orchestrator.views.plots: every figure is written, non-empty, and shows what it claims."""
 import json
 
 import numpy as np
 import pytest
 
-from orchestrator import metrics, plots
-from orchestrator.recorder import Results
-from orchestrator.reference import IdealLoop, simulate
+from orchestrator.analysis import metrics
+
+from orchestrator.views import plots
+from orchestrator.results.recorder import Results
+from orchestrator.analysis.reference import IdealLoop, simulate
 
 
 def write_run(folder, time, columns, data, **extra_json):

@@ -1,4 +1,4 @@
-"""orchestrator/pool.py: tasks in child processes that may die."""
+"""orchestrator/studies/pool.py: tasks in child processes that may die."""
 import os
 import signal
 import subprocess
@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.pool import Crash, Raised, describe_exit, run_tasks
+from orchestrator.studies.pool import Crash, Raised, describe_exit, run_tasks
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -66,7 +66,7 @@ def _children(pid: int) -> list[int]:
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
 def test_children_do_not_outlive_a_killed_parent(tmp_path):
     script = ("import sys, time; sys.path.insert(0, %r); sys.path.insert(0, %r)\n"
-              "from orchestrator.pool import run_tasks\nfrom test_pool import sleeper\n"
+              "from orchestrator.studies.pool import run_tasks\nfrom test_pool import sleeper\n"
               "run_tasks(sleeper, [60, 60], workers=2)\n") % (str(ROOT), str(ROOT / "tests"))
     parent = subprocess.Popen([sys.executable, "-c", script])
     children = []

@@ -10,10 +10,10 @@ import pytest
 
 from orchestrator import SimulationError, load_system, run
 from orchestrator.cli import main as cli_main
-from orchestrator.failure import breakdown, describe_failure, failure_condition
-from orchestrator.recorder import Results
-from orchestrator.robustness import PAPER_NOISE_V, PAPER_NOISE_W, robustness_map, run_robustness
-from orchestrator.sweep import SEED_PARAMETER, run_sweep, seed_statistics, statistics_table
+from orchestrator.master.failure import breakdown, describe_failure, failure_condition
+from orchestrator.results.recorder import Results
+from orchestrator.studies.robustness import PAPER_NOISE_V, PAPER_NOISE_W, robustness_map, run_robustness
+from orchestrator.studies.sweep import SEED_PARAMETER, run_sweep, seed_statistics, statistics_table
 
 MG4 = 0.141 * 9.80665 / 4.0                       # N, hover force per rotor
 WIND = 0.141 * 9.80665 / 80.0                     # N, wind amplitude per rotor
@@ -146,7 +146,7 @@ def test_the_reported_condition_is_taken_and_the_text_is_only_a_fallback():
 
 def test_the_condition_category_is_read_by_the_slave_layer_as_the_fmus_write_it():
     from fmu_block import CONDITION_CATEGORY, condition_category
-    from orchestrator import slaves
+    from orchestrator.fmi import slaves
 
     assert slaves.CONDITION_CATEGORY == CONDITION_CATEGORY
     assert slaves.condition_of_category(condition_category("tilt beyond 1.5 rad")) == "tilt beyond 1.5 rad"
@@ -328,7 +328,7 @@ def test_nonoise_flights_reproduce_the_spec_rms(name, spec_rms, fmu_dirs):
 # ------------------------------------------------------------------ sweep cases and figures
 
 def test_practical_sweep_runs_both_cases_into_subfolders_and_draws_them(fmu_dirs, tmp_path):
-    from orchestrator.plots import plot_sweep
+    from orchestrator.views.plots import plot_sweep
 
     out = tmp_path / "ps"
     rows = run_sweep("practical-sweep", {"controller.eps1": ["0.7", "1.0"], "controller.eps2": ["2.5", "3.5"]},
@@ -351,7 +351,7 @@ def test_practical_sweep_runs_both_cases_into_subfolders_and_draws_them(fmu_dirs
 
 
 def test_moving_rms():
-    from orchestrator.plots import moving_rms
+    from orchestrator.views.plots import moving_rms
 
     t = np.arange(0.0, 10.0, 0.01)
     np.testing.assert_allclose(moving_rms(t, np.full(t.size, -3.0), 1.0), 3.0)

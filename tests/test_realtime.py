@@ -1,5 +1,5 @@
-"""Real-time pacing (orchestrator/realtime.py), the master's on_step hook, 'run --realtime/--live' and
-the live terminal view (orchestrator/live.py)."""
+"""Real-time pacing (orchestrator/views/realtime.py), the master's on_step hook, 'run --realtime/--live' and
+the live terminal view (orchestrator/views/live.py)."""
 import io
 import json
 import math
@@ -8,9 +8,10 @@ import time
 import pytest
 
 from fixtures.fmus import build_fixture, write_scenario
-from orchestrator import cli, live
-from orchestrator.master import run
-from orchestrator.realtime import Pacer, add_to_metrics
+from orchestrator import cli
+from orchestrator.views import live
+from orchestrator.master.runner import run
+from orchestrator.views.realtime import Pacer, add_to_metrics
 from orchestrator.system import load_system
 
 

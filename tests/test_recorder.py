@@ -1,4 +1,4 @@
-"""orchestrator.recorder: non-finite metrics are written as JSON null, and a run without a single
+"""orchestrator.results.recorder: non-finite metrics are written as JSON null, and a run without a single
 recorded row still writes a readable results file (the header) and metrics.json."""
 import json
 import math
@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.recorder import Recorder, Results
+from orchestrator.results.recorder import Recorder, Results
 
 COLUMNS = ["plant.x", "controller.f1"]
 

@@ -1,9 +1,9 @@
-"""The monolithic reference (orchestrator.reference) and the co-simulation error it measures."""
+"""The monolithic reference (orchestrator.analysis.reference) and the co-simulation error it measures."""
 import numpy as np
 import pytest
 
 from orchestrator import ConfigurationError, load_system, run
-from orchestrator.reference import IdealLoop, run_reference, simulate
+from orchestrator.analysis.reference import IdealLoop, run_reference, simulate
 
 
 def _fmu_dirs(real_fmus):

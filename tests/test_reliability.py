@@ -13,8 +13,8 @@ import pytest
 
 from fixtures.fmus import build_fixture, write_scenario
 from orchestrator import cli
-from orchestrator.recorder import Results
-from orchestrator.store import results_file
+from orchestrator.results.recorder import Results
+from orchestrator.results.store import results_file
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -101,7 +101,7 @@ def test_isolated_flight_passes_the_signal_on(fmu_dir, tmp_path):
 
 def test_isolated_flight_survives_a_crashing_child(decay, tmp_path, monkeypatch, capsys):
     """A child that dies (here: SIGKILL to itself, as a segfault would) is one error line, exit 1."""
-    from orchestrator import isolation
+    from orchestrator.studies import isolation
 
     monkeypatch.setattr(isolation, "_flight", _suicide)
     assert main("run", decay, "--no-build", "--no-plot", "--isolate", "--out", tmp_path / "o") == 1
@@ -137,7 +137,7 @@ def test_disk_full_leaves_no_half_written_file(decay, tmp_path, monkeypatch, cap
 
 
 def test_unusable_out_is_found_before_the_flight(decay, tmp_path, capsys, monkeypatch):
-    from orchestrator import master
+    from orchestrator.master import runner as master
 
     def no_flight(*args, **kwargs):
         raise AssertionError("the flight started")
@@ -174,7 +174,7 @@ def test_huge_stop_time_is_refused_with_the_numbers(decay, capsys):
 
 
 def test_recording_estimate_against_a_given_memory():
-    from orchestrator.preflight import recording_problem, recording_rows
+    from orchestrator.system.preflight import recording_problem, recording_rows
 
     assert recording_rows(10, 1) == 11 and recording_rows(10, 3) == 5       # 0,3,6,9 and the stop time
     problem, note = recording_problem(10**9, 1, 49, memory=16 << 30)        # 1e9 rows x 50 x 8 B = 400 GB

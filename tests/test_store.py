@@ -1,13 +1,13 @@
-"""The results store (orchestrator.store): CSV and Parquet run results round-trip exactly."""
+"""The results store (orchestrator.results.store): CSV and Parquet run results round-trip exactly."""
 import json
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from orchestrator import plots
-from orchestrator.recorder import Results
-from orchestrator.store import read_results, results_file, use_format, current_format, write_table
+from orchestrator.views import plots
+from orchestrator.results.recorder import Results
+from orchestrator.results.store import read_results, results_file, use_format, current_format, write_table
 
 COLUMNS = ["plant.x", "plant.y", "controller.f1", "trajectory.x_d", "a.b.c"]
 

@@ -1,4 +1,4 @@
-"""orchestrator.sweep on small fixture FMUs: the precedence of the values of one point
+"""orchestrator.studies.sweep on small fixture FMUs: the precedence of the values of one point
 (scenario < case < ``--set`` < grid), a point whose run raises (status "error", the sweep goes
 on), and the summary written when the sweep is interrupted."""
 import json
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from fixtures.fmus import build_fixture, write_scenario
-from orchestrator import master
-from orchestrator.sweep import run_sweep
+from orchestrator.master import runner as master
+from orchestrator.studies.sweep import run_sweep
 
 CASES = '''[sweep.cases.one]
 "b.k" = 2.0
@@ -33,7 +33,7 @@ def _scenario(folder, gain, tail=""):
 
 
 def _final_outputs(folder):
-    from orchestrator.recorder import Results
+    from orchestrator.results.recorder import Results
 
     results = Results.read(folder)
     return {name: float(results[f"{name}.y"][-1]) for name in "abcd"}

@@ -5,7 +5,7 @@ grid from an independent monolithic simulation of the paper's model.
 """
 import pytest
 
-from orchestrator.sweep import run_sweep
+from orchestrator.studies.sweep import run_sweep
 
 # the independent simulation's time scales: (eps1, eps2) -> (t1%_y, t1%_z, t1%_x) [s]
 SPEC = {(0.4, 0.5): (0.16, 2.88, 9.08), (0.4, 4.5): (0.16, 6.08, 9.08),

@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import logging
 
-from .. import signals
-from ..preflight import OutputError
+from ..core import signals
+from ..system.preflight import OutputError
 from ..system import ConfigurationError
 from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, print_error
 from .parser import build_parser

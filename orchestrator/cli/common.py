@@ -115,7 +115,7 @@ def optional_module(name: str):
 
 
 def plot_figures(out: Path, fmt: str, sweep: bool = False) -> None:
-    """Draw the figures of a run or sweep folder with ``orchestrator.plots``, if it exists.
+    """Draw the figures of a run or sweep folder with ``orchestrator.views.plots``, if it exists.
 
     Parameters
     ----------
@@ -134,7 +134,7 @@ def plot_figures(out: Path, fmt: str, sweep: bool = False) -> None:
     """
     name = "plot_sweep" if sweep else "plot_run"
     try:
-        plots = optional_module("orchestrator.plots")
+        plots = optional_module("orchestrator.views.plots")
         function = getattr(plots, name, None) if plots is not None else None
         if function is not None:
             return function(out, fmt)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..preflight import check_output_dir
+from ..system.preflight import check_output_dir
 from ..system import load_system, shipped_scenarios
 from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_OK, RUNS_DIR, fmu_folders, optional_module, print_error
 
@@ -24,7 +24,7 @@ def cmd_plot(args) -> int:
         The exit status (``orchestrator.cli.common.EXIT_*``).
     """
     folder = args.results_dir
-    from ..store import results_file
+    from ..results.store import results_file
 
     is_sweep = (folder / "summary.json").is_file()
     if not is_sweep and results_file(folder) is None:
@@ -33,16 +33,16 @@ def cmd_plot(args) -> int:
         return EXIT_FAILED
     name = "plot_sweep" if is_sweep else "plot_run"
     try:
-        plots = optional_module("orchestrator.plots")
+        plots = optional_module("orchestrator.views.plots")
     except Exception as exc:
-        print_error(f"cannot load orchestrator.plots: {exc}")
+        print_error(f"cannot load orchestrator.views.plots: {exc}")
         return EXIT_FAILED
     if plots is None:
-        print_error("plotting is not available (module orchestrator.plots is missing)")
+        print_error("plotting is not available (module orchestrator.views.plots is missing)")
         return EXIT_FAILED
     function = getattr(plots, name, None)
     if function is None:
-        print_error(f"orchestrator.plots has no {name}()")
+        print_error(f"orchestrator.views.plots has no {name}()")
         return EXIT_FAILED
     try:
         written = function(folder, args.format)
@@ -67,7 +67,7 @@ def cmd_animate(args) -> int:
     int
         The exit status (``orchestrator.cli.common.EXIT_*``).
     """
-    from ..animate import AnimationError, animate, parse_size
+    from ..views.animate import AnimationError, animate, parse_size
 
     out = args.out or args.run_dirs[0] / "flight.gif"
     try:
@@ -170,8 +170,8 @@ def cmd_cross_check(args) -> int:
     orchestrator.system.ConfigurationError
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
-    from ..interop import TOOLS, ToolError, ToolUnavailable, cross_check
-    from ..master import SimulationError
+    from ..studies.interop import TOOLS, ToolError, ToolUnavailable, cross_check
+    from ..master.runner import SimulationError
 
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_folders(args),
                          stop_time=args.stop_time, step=args.step, algorithm="jacobi",

@@ -4,8 +4,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..plots import FORMATS as FIGURE_FORMATS
-from ..store import FORMATS as RESULTS_FORMATS
+from ..views.plots import FORMATS as FIGURE_FORMATS
+from ..results.store import FORMATS as RESULTS_FORMATS
 from ..system import ALGORITHMS
 from .file_commands import cmd_animate, cmd_cross_check, cmd_export_ssp, cmd_list, cmd_plot
 from .run_commands import cmd_reference, cmd_run
@@ -259,7 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Export the scenario to SSP, run it in another co-simulation master "
                                    "(libcosim, ecos, fmpy.ssp) and in this orchestrator, both Jacobi at the "
                                    "same step, and print the largest position difference; also against a "
-                                   "replica of the tool's calling order (see orchestrator.interop).")
+                                   "replica of the tool's calling order (see orchestrator.studies.interop).")
     _add_system_options(p, algorithm=False)
     p.add_argument("--tool", choices=("libcosim", "ecos", "fmpy-ssp", "all"), default="all",
                    help="the other master (default: all three)")

@@ -4,9 +4,9 @@ from __future__ import annotations
 import signal
 from pathlib import Path
 
-from .. import signals
-from ..preflight import check_output_dir
-from ..status import RunStatus
+from ..core import signals
+from ..system.preflight import check_output_dir
+from ..core.status import RunStatus
 from ..system import ConfigurationError, load_system
 from .common import (EXIT_FAILED, EXIT_OK, RUNS_DIR, experiment_options, fmu_folders, plot_figures, print_error,
                      progress_bar)
@@ -21,7 +21,7 @@ def _pacing(args, system):
         raise ConfigurationError("--speed needs --realtime (or --live)")
     if not realtime:
         return None, None, None
-    from ..realtime import Pacer
+    from ..views.realtime import Pacer
 
     try:
         pacer = Pacer(1.0 if args.speed is None else args.speed)
@@ -29,7 +29,7 @@ def _pacing(args, system):
         raise ConfigurationError(f"--speed: {exc}") from None
     view = None
     if args.live:
-        from ..live import open_live_view
+        from ..views.live import open_live_view
 
         view = open_live_view(system, pacer)
 
@@ -47,7 +47,7 @@ def _finish_pacing(out: Path, pacer, view, quiet: bool) -> None:
         view.close()
     if pacer is None:
         return
-    from ..realtime import add_to_metrics
+    from ..views.realtime import add_to_metrics
 
     try:
         add_to_metrics(out, "realtime", pacer.report())
@@ -77,8 +77,8 @@ def cmd_run(args) -> int:
     """
     from tqdm.contrib.logging import logging_redirect_tqdm
 
-    from ..master import SimulationError, run
-    from ..store import use_format
+    from ..master.runner import SimulationError, run
+    from ..results.store import use_format
 
     fmu_dirs = fmu_folders(args)
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_dirs, **experiment_options(args))
@@ -105,7 +105,7 @@ def cmd_run(args) -> int:
         if exc.results is None:
             print_error(f"simulation stopped: {exc}")
             return EXIT_FAILED
-        from ..failure import describe_failure
+        from ..master.failure import describe_failure
 
         figures = plot_figures(out, args.format) if not args.no_plot and len(exc.results.time) > 1 else None
         print_error(describe_failure(exc.results, scenario=system.name, out_dir=out, figures=figures))
@@ -146,8 +146,8 @@ def _summary_line(args, system, results, out) -> None:
 
 def _run_isolated(args, system, out: Path) -> int:
     """``run --isolate``: the flight in a child process (``isolation.run_in_child``)."""
-    from ..isolation import ChildDied, run_in_child
-    from ..master import SimulationError
+    from ..studies.isolation import ChildDied, run_in_child
+    from ..master.runner import SimulationError
 
     try:
         results = run_in_child(system, out)
@@ -158,7 +158,7 @@ def _run_isolated(args, system, out: Path) -> int:
         print_error(f"{system.name}: {exc}")
         return EXIT_FAILED
     except SimulationError as exc:
-        from ..failure import describe_failure
+        from ..master.failure import describe_failure
 
         if exc.results is None:
             print_error(f"simulation stopped: {exc}")
@@ -199,8 +199,8 @@ def cmd_reference(args) -> int:
     orchestrator.system.ConfigurationError
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
-    from ..reference import run_reference
-    from ..store import use_format
+    from ..analysis.reference import run_reference
+    from ..results.store import use_format
 
     _check_tolerance("--rtol", args.rtol)
     _check_tolerance("--atol", args.atol)

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .. import signals
-from ..preflight import check_output_dir
-from ..status import RunStatus
+from ..core import signals
+from ..system.preflight import check_output_dir
+from ..core.status import RunStatus
 from ..system import ConfigurationError
 from .common import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, RUNS_DIR, fmu_folders, plot_figures, print_error,
                      progress_bar, sweep_experiment_options)
@@ -39,7 +39,7 @@ def cmd_sweep(args) -> int:
     orchestrator.system.ConfigurationError
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
-    from ..sweep import parse_grid, run_sweep
+    from ..studies.sweep import parse_grid, run_sweep
 
     fmu_dirs = fmu_folders(args)
     grid = parse_grid(args.grid)
@@ -84,7 +84,7 @@ def cmd_sweep(args) -> int:
         print_error(f"{name}: {len(failures)} of {len(rows)} runs did not complete; see {out}/summary.csv")
     if not args.quiet:
         if args.seeds is not None:
-            from ..sweep import seed_statistics, statistics_table
+            from ..studies.sweep import seed_statistics, statistics_table
 
             print(f"Monte Carlo over {args.seeds} seeds ({args.seed_start}..{args.seed_start + args.seeds - 1});"
                   " std = sample standard deviation:")
@@ -113,7 +113,7 @@ def cmd_robustness(args) -> int:
     orchestrator.system.ConfigurationError
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
-    from ..robustness import run_robustness
+    from ..studies.robustness import run_robustness
 
     fmu_dirs = fmu_folders(args)
     if args.workers is not None and args.workers < 1:
@@ -160,7 +160,7 @@ def cmd_paper(args) -> int:
     orchestrator.system.ConfigurationError
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
-    from ..paper import run_paper
+    from ..studies.paper import run_paper
 
     if args.workers is not None and args.workers < 1:
         raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")

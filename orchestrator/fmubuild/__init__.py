@@ -21,7 +21,7 @@ Reproducible bytes: the GUID is derived from the content, generationDateAndTime 
 ``SOURCE_DATE_EPOCH`` or the commit time of git HEAD (in a source checkout), and the zip has
 sorted entries with fixed timestamps, so two builds of the same sources are byte-identical.
 """
-from ..errors import BuildError
+from ..core.errors import BuildError
 from .archive import ZIP_TIMESTAMP
 from .cache import available, build, ensure_built, is_up_to_date
 from .command import main

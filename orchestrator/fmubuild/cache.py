@@ -12,8 +12,8 @@ import json
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from .. import fmi_metadata
-from ..errors import BuildError
+from ..core import fmi_metadata
+from ..core.errors import BuildError
 from . import locations
 from .archive import write_atomically
 from .locations import QUADMODEL_DIR, project_version, show

@@ -7,7 +7,7 @@ import traceback
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..errors import BuildError
+from ..core.errors import BuildError
 from . import locations
 from .cache import available, build, select
 from .locations import DEFAULT_OUT, DEFAULT_OUT3, show

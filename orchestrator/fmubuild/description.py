@@ -3,14 +3,14 @@
 Completed with what this project's FMUs declare and honour:
 
 - units with SI base-unit exponents (``UnitDefinitions``, from the shared table of
-  :mod:`orchestrator.fmi_metadata`);
+  :mod:`orchestrator.core.fmi_metadata`);
 - parameter ``min`` / ``max`` from ``quadmodel.parameters.DOMAINS``;
 - exact start values (``repr`` of the fresh instance's attribute);
 - ModelStructure with output dependencies (none without direct feedthrough; with it the
   block's ``OUTPUT_DEPENDENCIES`` where it declares them, e.g. one channel each, else all
   inputs) and InitialUnknowns;
 - the capability flags (needsExecutionTool="false", FMU state get/set/serialize "true");
-- a reproducible ``generationDateAndTime`` (:func:`orchestrator.fmi_metadata.generation_time`).
+- a reproducible ``generationDateAndTime`` (:func:`orchestrator.core.fmi_metadata.generation_time`).
 
 The GUID / instantiationToken is left empty here and set from the archive's content by
 :mod:`orchestrator.fmubuild.package`.
@@ -22,8 +22,8 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from types import ModuleType
 
-from ..errors import BuildError
-from ..fmi_metadata import BASE_UNITS, base_unit_exponents, generation_time
+from ..core.errors import BuildError
+from ..core.fmi_metadata import BASE_UNITS, base_unit_exponents, generation_time
 from .locations import CHECKOUT_ROOT, QUADMODEL_DIR, project_version, show
 from .toolchain import package_version
 

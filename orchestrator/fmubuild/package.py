@@ -30,7 +30,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from ..errors import BuildError
+from ..core.errors import BuildError
 from .archive import content_guid, write_atomically, zip_bytes
 from .description import model_description, model_description3, xml_bytes
 from .locations import QUADMODEL_DIR, show

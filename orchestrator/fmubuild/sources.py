@@ -15,7 +15,7 @@ import re
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..errors import BuildError
+from ..core.errors import BuildError
 from .locations import BLOCK_FILE, BLOCK_MODULE, show
 
 __all__ = ["SHIPPED_MODULES", "collect_sources", "sources_hash", "rewrite_imports", "model_class_name"]

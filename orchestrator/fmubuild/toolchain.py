@@ -7,7 +7,7 @@ from importlib import metadata
 from pathlib import Path
 from types import ModuleType
 
-from ..errors import BuildError
+from ..core.errors import BuildError
 from .locations import DEFAULT_OUT, DEFAULT_OUT3, SUPPORT_FILE, SUPPORT_FILE3
 
 __all__ = ["SUPPORTED_FMI_VERSIONS", "PYTHONFMU_SERIES", "PYTHONFMU3_SERIES", "Flavour", "FLAVOURS",

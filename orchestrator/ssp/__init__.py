@@ -18,7 +18,7 @@ With ``parameter_values="ssv"`` the parameter sets are written as ``resources/<i
 files referenced by ``ParameterBinding source=...`` instead of inline.
 The SSD and every parameter set validate against the SSP 1.0 schema that fmpy ships
 (:func:`validate_ssp` checks an archive or a file). The export is reproducible: its
-``generationDateAndTime`` comes from ``orchestrator.fmi_metadata.generation_time`` (as the
+``generationDateAndTime`` comes from ``orchestrator.core.fmi_metadata.generation_time`` (as the
 built FMUs'), its archive members carry a fixed time stamp.
 
 ``read_ssp(path)`` reads an ``.ssp`` archive or an ``.ssd`` file (next to the FMUs it names)
@@ -34,12 +34,12 @@ connection transformations, signal dictionaries.
 
 Other tools and the bindings written here: libcosim (``libcosimpy``) applies them;
 fmpy's ``simulate_ssp`` ignores every ParameterBinding, and ecos (``ecospy``) ignores
-inline ones: pass the parameter values to those two explicitly (``orchestrator.interop``
+inline ones: pass the parameter values to those two explicitly (``orchestrator.studies.interop``
 does).
 
 Modules, in layers: ``common`` (names, namespaces, schema checks), then ``writer``
 (``export_ssp``) and ``reader`` (``read_ssp``, ``extract_ssp``), which build on ``common``,
-``orchestrator.fmi_metadata`` and the lower layers of ``orchestrator.system`` (its model and
+``orchestrator.core.fmi_metadata`` and the lower layers of ``orchestrator.system`` (its model and
 FMU interface reader), never on its loader.
 """
 from __future__ import annotations

@@ -23,7 +23,7 @@ from typing import Any
 
 from lxml import etree
 
-from ..errors import ConfigurationError, Problem
+from ..core.errors import ConfigurationError, Problem
 from ..system.interface import read_interface
 from ..system.model import NAME_RE, RawInstance, RawScenario
 from .common import FMU_TYPE, NS, OSP_ANNOTATION, EXPERIMENT_ANNOTATION, PARAMETER_SET_TYPE, SSC, SSD_NAME, SSV, \

@@ -4,7 +4,7 @@ The archive holds ``SystemStructure.ssd`` and the FMUs under ``resources/`` (see
 package docstring, ``orchestrator.ssp``, for what the SSD carries). It is reproducible: the
 same system gives the same bytes.
 
-Builds on ``orchestrator.ssp.common``, the system's data model and ``orchestrator.fmi_metadata``
+Builds on ``orchestrator.ssp.common``, the system's data model and ``orchestrator.core.fmi_metadata``
 (the unit table and the generation time the FMUs use too).
 """
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import Any, Iterable
 
 from lxml import etree
 
-from ..fmi_metadata import BASE_UNITS, generation_time
+from ..core.fmi_metadata import BASE_UNITS, generation_time
 from ..system.model import System
 from .common import EXPERIMENT_ANNOTATION, FMU_TYPE, NS, OSP_ANNOTATION, RESOURCES, SSC, SSD, SSD_NAME, SSV, \
     schema_problems, ssp_type

@@ -17,17 +17,17 @@ beside it)::
                   scenarios; algebraic loops and plan_schedule (the calling order)
     interface     modelDescription.xml -> Variables; value conversion
     model         System, Instance, Connection, Variable, Experiment, RawScenario, RawInstance
-    ------------  below the package: orchestrator.errors, domains, fmu_check, preflight
+    ------------  below the package: orchestrator.core.errors, domains, fmu_check, preflight
 
-``orchestrator.ssp`` builds on ``model`` and ``interface`` only (and ``orchestrator.errors``,
-``orchestrator.fmi_metadata``); the loader imports it, inside ``load_system``, to read an
+``orchestrator.ssp`` builds on ``model`` and ``interface`` only (and ``orchestrator.core.errors``,
+``orchestrator.core.fmi_metadata``); the loader imports it, inside ``load_system``, to read an
 ``.ssp`` or ``.ssd`` scenario, so there is no cycle.
 
 The names other modules use are re-exported here: ``from orchestrator.system import X``.
 """
 from __future__ import annotations
 
-from ..errors import ConfigurationError, Problem
+from ..core.errors import ConfigurationError, Problem
 from .graph import (Schedule, describe_loop, feedthrough_graph, find_algebraic_loops, plan_schedule,
                     strongly_connected_components)
 from .interface import FMI3_TYPES, FMI_VERSIONS, convert_value, read_interface

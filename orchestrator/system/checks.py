@@ -15,7 +15,7 @@ from __future__ import annotations
 import difflib
 from typing import Any, Callable, Iterable, Mapping
 
-from .. import domains
+from . import domains
 from .graph import describe_loop, find_algebraic_loops
 from .interface import convert_value, declared_type_name
 from .model import CONNECTABLE_TYPES, NAME_RE, Connection, Instance
@@ -137,7 +137,7 @@ def check_domains(inst: Instance, origins: Mapping[str, tuple], problem: Problem
     """Check every parameter and start value of an instance against its domain.
 
     The type's range and the FMI min/max, and the relations of the project's blocks
-    (``orchestrator.domains``).
+    (``orchestrator.system.domains``).
 
     Parameters
     ----------

@@ -22,11 +22,11 @@ strongly connected components of the connection graph in dependency order (a com
 feeding another one goes first); inside a component (a feedback loop), first the instances
 without feedthrough, then the feedthrough ones in dependency order, ties by declaration
 order. That cuts every feedback loop at the input of a block without feedthrough, the only
-place where a one-step delay is unavoidable (see ``orchestrator.algorithms``). Jacobi steps
+place where a one-step delay is unavoidable (see ``orchestrator.master.algorithms``). Jacobi steps
 in declaration order.
 
-Above the model layer; below the loader. The master (``orchestrator.master``) and the
-master algorithms (``orchestrator.algorithms``) use ``plan_schedule``.
+Above the model layer; below the loader. The master (``orchestrator.master.runner``) and the
+master algorithms (``orchestrator.master.algorithms``) use ``plan_schedule``.
 """
 from __future__ import annotations
 

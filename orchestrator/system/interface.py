@@ -15,7 +15,7 @@ from typing import Any
 
 from fmpy import read_model_description
 
-from .. import domains
+from . import domains
 from .model import Instance, Variable
 
 __all__ = ["FMI_VERSIONS", "FMI3_TYPES", "INTEGER_RANGES", "read_interface", "convert_value",

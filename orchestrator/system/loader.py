@@ -16,9 +16,9 @@ import re
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from .. import fmu_check
-from ..errors import ConfigurationError, Problem
-from ..preflight import recording_problem
+from ..fmi import fmu_check
+from ..core.errors import ConfigurationError, Problem
+from .preflight import recording_problem
 from .capabilities import check_capabilities
 from .checks import (check_algebraic_loops, check_connections, check_domains, check_sweep, check_sweep_cases,
                      set_parameter, suggest, unconnected_input_warnings, unknown_variable)

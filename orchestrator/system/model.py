@@ -10,7 +10,7 @@ Two levels:
   from a raw scenario by ``orchestrator.system.loader.load_system`` once every FMU's
   interface (``Variable``) is read and every value is checked.
 
-The lowest layer of ``orchestrator.system``: of the project it imports only ``orchestrator.errors``.
+The lowest layer of ``orchestrator.system``: of the project it imports only ``orchestrator.core.errors``.
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import Problem
+from ..core.errors import Problem
 
 __all__ = ["ALGORITHMS", "PREDICTORS", "DEFAULT_STEP", "NAME_RE", "CONNECTABLE_TYPES", "RECORDABLE_TYPES",
            "Variable", "Instance", "Connection", "Experiment", "System", "RawInstance", "RawScenario"]

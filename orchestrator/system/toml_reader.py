@@ -54,7 +54,7 @@ import os
 import tomllib
 from pathlib import Path
 
-from ..errors import ConfigurationError, Problem
+from ..core.errors import ConfigurationError, Problem
 from .model import NAME_RE, RawInstance, RawScenario
 
 __all__ = ["SCENARIO_DIR", "shipped_scenarios", "resolve_scenario", "scenario_summary", "read_toml_scenario"]

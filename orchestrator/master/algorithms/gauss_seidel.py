@@ -1,0 +1,76 @@
+"""Gauss-Seidel, the default master algorithm (see ``orchestrator.master.algorithms``)."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..coupling import Coupling
+
+
+class GaussSeidel:
+    """Sequential stepping in the schedule's order (see ``orchestrator.master.algorithms``).
+
+    Parameters
+    ----------
+    coupling : Coupling
+        The instances to step.
+    """
+
+    name = "gauss-seidel"
+
+    def __init__(self, coupling: Coupling):
+        self.coupling = coupling
+        self.step_ops = coupling.ops(coupling.schedule.step_order)
+
+    def step(self, t: float, h: float, k: int | None) -> None:
+        """Advance every instance from t to t + h.
+
+        Parameters
+        ----------
+        t : float
+            The communication point t_k, s.
+        h : float
+            The master step, s.
+        k : int or None
+            The master step index (instances with a step multiplier step on their own grid);
+            None under step-size control (every instance steps every step).
+        """
+        self.sweep(t, h, k)
+
+    def accept(self) -> None:
+        """Step-size control kept the step just taken (nothing to remember here)."""
+
+    def sweep(self, t: float, h: float, k: int | None) -> None:
+        """One Gauss-Seidel sweep: each instance in turn sets its inputs, steps, reads its outputs.
+
+        Parameters
+        ----------
+        t : float
+            The communication point t_k, s.
+        h : float
+            The master step, s.
+        k : int or None
+            The master step index (instances with a step multiplier step on their own grid);
+            None under step-size control (every instance steps every step).
+        """
+        c = self.coupling
+        y, take, check, check_step, t0 = c.y, np.take, c.check, c.check_step, c.t0
+        for s, set_real, set_args, get_real, get_args, do_step, comp, tail, n_in, in_np, in_src, n_out, stop, m \
+                in self.step_ops:
+            if m != 1 and k is not None:
+                if (k + 1) % m:
+                    continue
+                ts, hs = t0 + (k + 1 - m) * h, m * h
+            else:
+                ts, hs = t, h
+            if n_in:
+                take(y, in_src, out=in_np, mode="clip")
+                status = set_real(*set_args)
+                if status:
+                    check(status, s, s.api.set_real)
+            status = do_step(comp, ts, hs, *tail)
+            if status or stop.value:
+                check_step(status, s)
+            if n_out:
+                status = get_real(*get_args)
+                if status:
+                    check(status, s, s.api.get_real)

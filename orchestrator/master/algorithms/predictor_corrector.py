@@ -1,0 +1,298 @@
+"""The predictor-corrector master algorithm and its error estimate (see ``orchestrator.master.algorithms``)."""
+from __future__ import annotations
+
+import logging
+from ctypes import byref
+
+import numpy as np
+
+from .gauss_seidel import GaussSeidel
+from ..coupling import COMPONENT, IN_SRC, MULTIPLIER, N_IN, SLAVE, Coupling
+
+log = logging.getLogger(__name__)
+
+
+def error_norm(corrected: np.ndarray, predicted: np.ndarray) -> float:
+    """The error measure of one step: max_j |y^c_j - y^p_j| / (1 + |y^c_j|).
+
+    Over the outputs j compared (the connected outputs of an instance, or of all): an absolute
+    error where |y| < 1 and a relative one above, so that one tolerance serves outputs in m, rad
+    and N alike (the ``atol = rtol = TOL`` convention of ODE solvers, with max instead of RMS).
+
+    Parameters
+    ----------
+    corrected : numpy.ndarray
+        The corrected outputs y^c.
+    predicted : numpy.ndarray
+        The predicted outputs y^p, same shape.
+
+    Returns
+    -------
+    float
+        The measure (0 for no outputs).
+    """
+    if not len(corrected):
+        return 0.0
+    return float(np.max(np.abs(corrected - predicted) / (1.0 + np.abs(corrected))))
+
+
+class PredictorCorrector(GaussSeidel):
+    """A second-order predictor, then corrector sweeps from the saved FMU states.
+
+    Parameters
+    ----------
+    coupling : Coupling
+        The instances to step.
+    iterations : int, default 1
+        Corrector sweeps per step (0: the predictor alone, no error estimate; 1 gives the
+        estimate; more iterate the implicit trapezoidal coupling).
+    predictor : {"extrapolated", "gauss-seidel"}
+        ``"extrapolated"`` (default): one sweep in Gauss-Seidel order in which every instance
+        with inputs steps with each input held at its mean over the step, from the end value
+        where the sweep already has it and from the linear extrapolation through t_k-1 and t_k
+        elsewhere (the inputs that cut a loop); second order alone, no FMU state needed.
+        ``"gauss-seidel"``: a plain Gauss-Seidel sweep (first order).
+
+    Raises
+    ------
+    ValueError
+        For a negative ``iterations`` or an unknown ``predictor``.
+    """
+
+    name = "predictor-corrector"
+    PREDICTORS = ("extrapolated", "gauss-seidel")
+
+    def __init__(self, coupling: Coupling, iterations: int = 1, predictor: str = "extrapolated"):
+        super().__init__(coupling)
+        if iterations < 0:
+            raise ValueError(f"predictor-corrector: iterations must be >= 0, got {iterations}")
+        if predictor not in self.PREDICTORS:
+            raise ValueError(f"predictor-corrector: predictor must be one of {self.PREDICTORS}, got {predictor!r}")
+        self.iterations = iterations
+        self.predictor = predictor
+        #: local error order of the predictor, O(h^(order+1)): the step-size control's exponent
+        self.order = 2 if predictor == "extrapolated" else 1
+        slaves = coupling.slaves
+        held = [op for op in self.step_ops if op[N_IN] and op[MULTIPLIER] == 1]
+        self.corrected = [op for op in held if op[SLAVE].can_get_and_set_state] if iterations else []
+        corrected = {op[SLAVE].name for op in self.corrected}
+        self.uncorrected = [op[SLAVE].name for op in self.step_ops if op[N_IN] and op[SLAVE].name not in corrected]
+        for name in self.uncorrected if iterations else ():
+            s = slaves[name]
+            why = ("its FMU cannot get and set its state (canGetAndSetFMUstate is not true)"
+                   if not s.can_get_and_set_state else f"it has a step multiplier of {s.multiplier}")
+            log.warning("predictor-corrector: %s is stepped once, not corrected, because %s", name, why)
+        self.state_calls = {op[SLAVE].name: op[SLAVE].state_functions() for op in self.corrected}
+
+        def entry(op, kind):
+            s = op[SLAVE]
+            return op, kind, s.instance.feedthrough, slice(s.offset, s.offset + s.n_connected)
+
+        # the sweeps, resolved once: (op, kind, feedthrough, slice of its connected outputs in y), kind
+        # "held" (step with held means), "restored" (set the saved state, then as "held"), "plain"
+        # (Gauss-Seidel: end values), "refresh" (no step: end values in, outputs out)
+        held_ids = {id(op) for op in held}
+        self.predictor_plan = [entry(op, "held" if id(op) in held_ids else "plain") for op in self.step_ops]
+        self.corrector_plan = [entry(op, "restored" if op[SLAVE].name in corrected else "refresh")
+                               for op in self.step_ops
+                               if op[SLAVE].name in corrected or (op[N_IN] and op[SLAVE].instance.feedthrough)]
+        self.predictor_plan = _without_unread_means(self.predictor_plan)
+        self.corrector_plan = _without_unread_means(self.corrector_plan)
+        y = coupling.y
+        self.y0, self.yp, self.mean = np.empty_like(y), np.empty_like(y), np.empty_like(y)
+        self.y_previous = np.empty_like(y)       # outputs at t_k-1 (extrapolation)
+        self.h_previous: float | None = None     # t_k - t_k-1; None before the first accepted step
+        self._h_pending = None
+        # the error estimate: |y^c - y^p| / (1 + |y^c|) at every connected output, max per instance
+        self.names = [n for n, s in slaves.items() if s.n_connected]
+        positions = [np.arange(s.offset, s.offset + s.n_connected) for s in slaves.values() if s.n_connected]
+        self.connected = np.concatenate(positions) if positions else np.zeros(0, dtype=np.intp)
+        self.starts = np.cumsum([0] + [len(q) for q in positions[:-1]]).astype(np.intp)
+        self._yc = np.empty(len(self.connected))
+        self._yq = np.empty(len(self.connected))
+        self.error_max = np.zeros(len(self.names))
+        self.error_sq = np.zeros(len(self.names))
+        self.error_steps = 0
+        self.last_error = 0.0
+        self.last_errors = np.zeros(len(self.names))
+
+    # ------------------------------------------------------------------ FMU states
+    def _state_call(self, s, which: int):
+        calls = self.state_calls.get(s.name)
+        return (calls or s.state_functions())[which]
+
+    def save_states(self, ops) -> None:
+        """fmi2GetFMUstate (fmi3GetFMUState) of every instance of ``ops`` into its ``fmu_state``.
+
+        The state saved before is freed first: pythonfmu allocates a new state at every get, also
+        when given one to update (20 000 gets grew the process by 30 MB), so reusing the pointer
+        would leak every state but the last.
+
+        Parameters
+        ----------
+        ops : list of tuple
+            The ops of the instances (``Coupling.ops``).
+        """
+        check = self.coupling.check
+        for op in ops:
+            s = op[SLAVE]
+            if s.fmu_state:
+                self._state_call(s, 2)(op[COMPONENT], byref(s.fmu_state))
+            status = self._state_call(s, 0)(op[COMPONENT], byref(s.fmu_state))
+            if status:
+                check(status, s, "fmi2GetFMUstate" if s.api.fmi == 2 else "fmi3GetFMUState")
+
+    def restore_states(self, ops) -> None:
+        """fmi2SetFMUstate (fmi3SetFMUState) of every instance of ``ops`` from its ``fmu_state``.
+
+        Parameters
+        ----------
+        ops : list of tuple
+            The ops of the instances (``Coupling.ops``).
+        """
+        check = self.coupling.check
+        for op in ops:
+            s = op[SLAVE]
+            status = self._state_call(s, 1)(op[COMPONENT], s.fmu_state)
+            if status:
+                check(status, s, "fmi2SetFMUstate" if s.api.fmi == 2 else "fmi3SetFMUState")
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, t: float, h: float, k: int | None, states_saved: bool = False) -> None:
+        """One step: predictor, then the corrector sweeps and the error estimate (``last_error``).
+
+        Parameters
+        ----------
+        t : float
+            The communication point t_k, s.
+        h : float
+            The master step, s.
+        k : int or None
+            The master step index (instances with a step multiplier step on their own grid);
+            None under step-size control (every instance steps every step).
+        states_saved : bool, default False
+            The caller has just saved every instance's FMU state at t (step-size control does,
+            for rejection), so the corrector's saves would be the same.
+        """
+        y, y0, mean = self.coupling.y, self.y0, self.mean
+        y0[:] = y
+        if self.corrected and not states_saved:
+            self.save_states(self.corrected)
+        if self.predictor == "extrapolated":
+            if self.h_previous:
+                # mean over [t_k, t_k + h] of the line through (t_k-1, y_k-1) and (t_k, y_k)
+                np.subtract(y0, self.y_previous, out=mean)
+                mean *= 0.5 * h / self.h_previous
+                mean += y0
+            else:
+                mean[:] = y0
+            self._sweep(t, h, k, self.predictor_plan)
+        else:
+            self.sweep(t, h, k)
+        self._h_pending = h
+        if not self.iterations:
+            self.last_error = 0.0
+            if k is not None:
+                self.accept()
+            return
+        self.yp[:] = y
+        for _ in range(self.iterations):
+            np.add(y0, y, out=mean)
+            mean *= 0.5
+            self._sweep(t, h, k, self.corrector_plan)
+        self._estimate()
+        if k is not None:
+            self.accept()
+
+    def accept(self) -> None:
+        """The step just taken is kept: its start values become the extrapolation's previous point."""
+        self.y_previous[:] = self.y0
+        self.h_previous = self._h_pending
+
+    def _sweep(self, t: float, h: float, k: int | None, plan) -> None:
+        """One sweep of ``plan`` (see ``__init__``); ``mean`` holds the inputs of "held" and "restored"
+        instances and takes each instance's new end values as they come."""
+        c = self.coupling
+        y, y0, mean, take, check, check_step, t0 = c.y, self.y0, self.mean, np.take, c.check, c.check_step, c.t0
+        for op, kind, feedthrough, segment in plan:
+            s, set_real, set_args, get_real, get_args, do_step, comp, tail, n_in, in_np, in_src, n_out, stop, m = op
+            if m != 1 and k is not None:
+                if (k + 1) % m:
+                    continue
+                ts, hs = t0 + (k + 1 - m) * h, m * h
+            else:
+                ts, hs = t, h
+            if kind == "plain":
+                if n_in:
+                    take(y, in_src, out=in_np, mode="clip")
+                    status = set_real(*set_args)
+                    if status:
+                        check(status, s, s.api.set_real)
+                status = do_step(comp, ts, hs, *tail)
+                if status or stop.value:
+                    check_step(status, s)
+            elif kind != "refresh":
+                if kind == "restored":
+                    status = self.state_calls[s.name][1](comp, s.fmu_state)
+                    if status:
+                        check(status, s, "fmi2SetFMUstate" if s.api.fmi == 2 else "fmi3SetFMUState")
+                take(mean, in_src, out=in_np, mode="clip")
+                status = set_real(*set_args)
+                if status:
+                    check(status, s, s.api.set_real)
+                status = do_step(comp, ts, hs, *tail)
+                if status or stop.value:
+                    check_step(status, s)
+            if kind == "refresh" or (feedthrough and kind != "plain"):
+                # a feedthrough instance's outputs at t_k+1 follow its inputs at t_k+1
+                take(y, in_src, out=in_np, mode="clip")
+                status = set_real(*set_args)
+                if status:
+                    check(status, s, s.api.set_real)
+            if n_out:
+                status = get_real(*get_args)
+                if status:
+                    check(status, s, s.api.get_real)
+                if segment is not None:
+                    part = mean[segment]      # later instances hold the mean with these end values
+                    np.add(y0[segment], y[segment], out=part)
+                    part *= 0.5
+
+    def _estimate(self) -> None:
+        """The error estimate of the step just taken, per instance (``last_errors``) and overall."""
+        if not len(self.connected):
+            self.last_error = 0.0
+            return
+        yc, yq = self._yc, self._yq
+        np.take(self.coupling.y, self.connected, out=yc)
+        np.take(self.yp, self.connected, out=yq)
+        np.subtract(yc, yq, out=yq)
+        np.abs(yq, out=yq)
+        np.abs(yc, out=yc)
+        yc += 1.0
+        yq /= yc
+        errors = np.maximum.reduceat(yq, self.starts)
+        self.last_errors = errors
+        self.last_error = float(errors.max())
+        np.maximum(self.error_max, errors, out=self.error_max)
+        self.error_sq += errors * errors
+        self.error_steps += 1
+
+    def error_metrics(self) -> dict:
+        """Per instance with connected outputs: max and RMS over the run of the step's error estimate
+        (``error_norm``)."""
+        n = max(1, self.error_steps)
+        return {name: {"max": float(self.error_max[j]), "rms": float((self.error_sq[j] / n) ** 0.5)}
+                for j, name in enumerate(self.names)}
+
+
+def _without_unread_means(plan: list) -> list:
+    """``plan`` with the output slice set to None where no later entry holds a mean of those outputs
+    (the mean of an instance's end values is only needed by instances after it in the sweep)."""
+    out = []
+    for i, (op, kind, feedthrough, segment) in enumerate(plan):
+        positions = set(range(segment.start, segment.stop))
+        later = any(k in ("held", "restored") and positions.intersection(o[IN_SRC].tolist())
+                    for o, k, _, _ in plan[i + 1:])
+        out.append((op, kind, feedthrough, segment if later else None))
+    return out

@@ -1,0 +1,76 @@
+"""The generic metrics of a run, the part of metrics.json the master writes itself.
+
+``run_metrics`` gathers them from a master at the end of its run (or when it failed or was
+interrupted): scenario, status (``RunStatus``) and error, the algorithm, step and times, the
+master steps done, the simulated time and the stepping wall time (and their ratio), the FMU
+warnings, the stepping order, each instance's FMI version, the parameter values; when they
+apply, the step multipliers, the predictor-corrector's corrections and error estimate, the
+step-size control's summary (``accuracy.step_size_metrics``), an FMU-requested termination and
+the profile. The domain metrics are added afterwards by the registered hooks
+(``recorder.add_domain_metrics``).
+"""
+from __future__ import annotations
+
+from .step_control import step_size_metrics
+from .algorithms import PredictorCorrector
+from ..core.status import RunStatus
+
+__all__ = ["run_metrics"]
+
+
+def run_metrics(master, status: RunStatus, error: str | None = None) -> dict:
+    """The generic run metrics of ``master`` (see the module docstring).
+
+    Parameters
+    ----------
+    master : orchestrator.master.runner.Master
+        The master, after (or during) its run.
+    status : RunStatus
+        How the run ended.
+    error : str, optional
+        What stopped it.
+
+    Returns
+    -------
+    dict
+        The metrics, in the order metrics.json lists them.
+    """
+    exp = master.experiment
+    simulated = master.simulated_time
+    wall = master.stepping_wall_time
+    metrics = {
+        "scenario": master.system.name,
+        "status": status,
+        "error": error,
+        "algorithm": master.schedule.algorithm,
+        "step_s": exp.step,
+        "start_time_s": exp.start_time,
+        "stop_time_s": exp.stop_time,
+        "master_steps": master.steps_done,
+        "simulated_time_s": simulated,
+        "stepping_wall_time_s": wall,
+        "sim_seconds_per_wall_second": simulated / wall if wall > 0 else None,
+        "fmu_warnings": master.warning_count,
+        "step_order": master.schedule.step_order,
+        "fmi_versions": {name: f"{slave.api.fmi}.0" for name, slave in master.slaves.items()},
+        "parameters": master.system.parameter_values,
+    }
+    multipliers = {name: s.multiplier for name, s in master.slaves.items() if s.multiplier != 1}
+    if multipliers:
+        metrics["step_multipliers"] = multipliers
+    algorithm = master.algorithm
+    if isinstance(algorithm, PredictorCorrector):
+        metrics["predictor_corrector"] = {
+            "corrector_iterations": algorithm.iterations,
+            "corrected": [op[0].name for op in algorithm.corrected],
+            "not_corrected": algorithm.uncorrected,
+            "error_estimate": algorithm.error_metrics(),
+            "error_norm": "max over connected outputs of |y_corrected - y_predicted| / (1 + |y_corrected|)",
+        }
+    if getattr(exp, "tolerance", None) is not None:
+        metrics["step_size_control"] = step_size_metrics(exp.tolerance, master.step_log, master.rejected_steps)
+    if master.termination is not None:
+        metrics["termination"] = {"instance": master.termination.instance, "time_s": master.termination.time}
+    if master.profile_data is not None:
+        metrics["profile"] = master.profile_data
+    return metrics

@@ -1,0 +1,78 @@
+"""One flight in a child process (``run --isolate``), so that a crash inside an FMU is an error message.
+
+A segfault in an FMU's binary kills the process it runs in; no check can rule it out for an
+FMU someone else built. ``run_in_child`` runs ``master.run`` in a child process
+(``pool.run_tasks``: spawn, its own process group, signals passed on, no orphan) and gives
+back what ``master.run`` would have: the Results (written into ``out_dir`` by the child), a
+SimulationError with its results, or :class:`ChildDied` when the process ended without an
+answer (the results it had recorded are then lost: they were in its memory).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from .pool import Crash, Raised, run_tasks
+from ..results.recorder import Results
+from ..core.status import RunStatus
+
+
+class ChildDied(Exception):
+    """The child process of an isolated flight ended without an answer (killed or crashed).
+
+    Parameters
+    ----------
+    *args
+        The message, as for any exception.
+    """
+
+
+def _flight(task: tuple) -> tuple:
+    """In the child: run the flight; SimulationError is returned as its fields (it does not pickle)."""
+    from ..core import signals
+    from ..master.runner import SimulationError, run
+
+    system, out_dir = task
+    try:
+        return RunStatus.COMPLETED, run(system, out_dir=out_dir, progress=lambda t: signals.raise_pending())
+    except SimulationError as exc:
+        return RunStatus.FAILED, (exc.instance, exc.call, exc.time, exc.status, exc.fmu_message, exc.results)
+
+
+def run_in_child(system, out_dir: str | Path) -> Results:
+    """``master.run(system, out_dir=out_dir)`` in a child process (see the module docstring).
+
+    Parameters
+    ----------
+    system : System
+        The system to fly.
+    out_dir : str or pathlib.Path
+        The run folder (the child writes the results there).
+
+    Returns
+    -------
+    Results
+        ``metrics["status"]`` ``RunStatus.COMPLETED``, or ``RunStatus.INTERRUPTED`` if the child
+        was stopped by a signal (read back from ``out_dir``).
+
+    Raises
+    ------
+    SimulationError
+        As ``master.run`` does (with the results written by the child).
+    ChildDied
+        If the child ended without an answer.
+    """
+    from ..master.runner import SimulationError
+
+    answer = run_tasks(_flight, [(system, str(out_dir))], workers=1, retries=0)[0]
+    if isinstance(answer, Crash):
+        raise ChildDied(f"{answer.description} during the flight (an FMU crashed?); the results it had "
+                        f"recorded are lost")
+    if isinstance(answer, Raised):
+        if answer.kind == RunStatus.INTERRUPTED and (Path(out_dir) / "metrics.json").is_file():
+            return Results.read(out_dir)
+        raise ChildDied(f"the flight raised {answer.kind}: {answer.message}")
+    status, value = answer
+    if status == RunStatus.COMPLETED:
+        return value
+    instance, call, time, fmi_status, message, results = value
+    raise SimulationError(instance, call, time, fmi_status, message, results)
