@@ -331,7 +331,7 @@ def test_an_fmu_that_needs_its_tool_is_named_in_a_warning(tmp_path, fmus):
 def test_a_real_only_system_steps_with_the_dlls_own_functions(tmp_path, fmus, real_fmus):
     """The fast path: without non-Real connections every op holds the dll's fmi2SetReal / fmi2GetReal
     (no wrapper, no per-step cost); with them only the instances concerned get wrappers."""
-    from orchestrator.master.algorithms import GET_REAL, SET_REAL
+    from orchestrator.master.coupling import GET_REAL, SET_REAL
     from orchestrator.master.runner import Master
 
     system = load_system("paper-ideal", stop_time=0.01, fmu_dirs=[real_fmus["Controller"].parent])

@@ -379,7 +379,8 @@ def test_misspelled_fmu_path_keeps_its_folder_in_the_suggestion(tmp_path, fx):
 # --------------------------------------------------------------------------- layers
 
 # orchestrator.system's layers, lowest first; a module may import only those of lower rows
-LAYERS = [{"model"}, {"interface"}, {"toml_reader", "graph", "experiment", "capabilities"}, {"checks"}, {"loader"}]
+LAYERS = [{"model", "domains", "preflight"}, {"interface"}, {"toml_reader", "graph", "experiment", "capabilities"},
+          {"checks"}, {"loader"}]
 LOWER_LAYERS_FOR_SSP = {"model", "interface"}
 
 
@@ -396,7 +397,8 @@ def _project_imports(path):
                 module = ".".join(base + ([node.module] if node.module else []))
             else:
                 module = node.module or ""
-            found |= {f"{module}.{a.name}" for a in node.names} | {module}
+            # "from . import x" imports the submodule x, not the package itself
+            found |= {f"{module}.{a.name}" for a in node.names} | ({module} if node.module else set())
         elif isinstance(node, ast.Import):
             found |= {a.name for a in node.names}
     return {m for m in found if m.startswith("orchestrator")}

@@ -16,8 +16,10 @@ beside it)::
                   flags the master needs; TOML scenario -> RawScenario and the shipped
                   scenarios; algebraic loops and plan_schedule (the calling order)
     interface     modelDescription.xml -> Variables; value conversion
-    model         System, Instance, Connection, Variable, Experiment, RawScenario, RawInstance
-    ------------  below the package: orchestrator.core.errors, domains, fmu_check, preflight
+    model, domains, preflight
+                  System, Instance, Connection, Variable, Experiment, RawScenario, RawInstance;
+                  the parameter domains; the checks before a flight (output folder, recording)
+    ------------  below the package: orchestrator.core (errors), orchestrator.fmi (fmu_check)
 
 ``orchestrator.ssp`` builds on ``model`` and ``interface`` only (and ``orchestrator.core.errors``,
 ``orchestrator.core.fmi_metadata``); the loader imports it, inside ``load_system``, to read an
