@@ -37,7 +37,7 @@ from .locations import QUADMODEL_DIR, show
 from .sources import collect_sources, model_class_name, rewrite_imports, sources_hash
 from .toolchain import FLAVOURS, Flavour, check_fmi, installed_package_dir, require_package
 
-__all__ = ["build_fmu", "module_prefix"]
+__all__ = ["build_fmu", "module_prefix", "python_model_description"]
 
 
 def module_prefix(model_name: str, sources: list[tuple[str, bytes]]) -> str:
@@ -94,11 +94,77 @@ def build_fmu(script: str | Path, out: str | Path, *, model_name: str | None = N
     OSError
         If a source cannot be read or the FMU cannot be written.
     """
+    flavour, package_dir, resources, instance, model_name = _staged_instance(script, model_name, quadmodel,
+                                                                             support, fmi)
+    script = Path(script).resolve()
+    out = Path(out)
+    entries = {f"resources/{name}": data for name, data in resources.items()}
+    binaries = [path for path in sorted((package_dir / "resources" / "binaries").rglob("*"))
+                if path.suffix in (".so", ".dll", ".dylib")]
+    if not binaries:
+        raise BuildError(f"{flavour.package} at {package_dir} has no binaries under resources/binaries: "
+                         "reinstall it (pip install --force-reinstall -e .)")
+    for path in binaries:
+        entries[f"binaries/{path.parent.name}/{model_name}{path.suffix}"] = path.read_bytes()
+    root = _description(instance, model_name, script, fmi)
+    token = "instantiationToken" if fmi == 3 else "guid"
+    entries["modelDescription.xml"] = xml_bytes(root)
+    root.set(token, content_guid(entries))
+    entries["modelDescription.xml"] = xml_bytes(root)
+
+    out.mkdir(parents=True, exist_ok=True)
+    target = out / f"{model_name}.fmu"
+    write_atomically(target, zip_bytes(entries))
+    return target
+
+
+def python_model_description(script: str | Path, *, model_name: str | None = None,
+                             quadmodel: str | Path | None = QUADMODEL_DIR, support: str | Path | None = None,
+                             fmi: int = 2):
+    """The modelDescription.xml root the pythonfmu build of ``script`` writes (GUID still empty).
+
+    The same code path as :func:`build_fmu` (staged sources, a fresh instance of the block,
+    :func:`orchestrator.fmubuild.description.model_description` / ``model_description3``), so
+    that the native build (:mod:`orchestrator.fmubuild.native`) declares the same interface.
+
+    Parameters
+    ----------
+    script : str or pathlib.Path
+        The block script.
+    model_name : str, optional
+        The model class name (default: the script's QuadFmuSlave class).
+    quadmodel : str or pathlib.Path or None, optional
+        The ``quadmodel`` package folder the script imports.
+    support : str or pathlib.Path, optional
+        The support module (default: the flavour's).
+    fmi : int, optional
+        FMI major version, 2 or 3.
+
+    Returns
+    -------
+    xml.etree.ElementTree.Element
+        The ``fmiModelDescription`` root.
+
+    Raises
+    ------
+    BuildError
+        As :func:`build_fmu`.
+    """
+    _, _, _, instance, model_name = _staged_instance(script, model_name, quadmodel, support, fmi)
+    return _description(instance, model_name, Path(script).resolve(), fmi)
+
+
+def _description(instance, model_name: str, script: Path, fmi: int):
+    return model_description3(instance, model_name, script) if fmi == 3 else \
+        model_description(instance, model_name, script)
+
+
+def _staged_instance(script, model_name, quadmodel, support, fmi):
+    """(flavour, pythonfmu package folder, resources, fresh instance, model name) of a script."""
     check_fmi(fmi)
     flavour = FLAVOURS[fmi]
     package = require_package(flavour)
     script = Path(script).resolve()
-    out = Path(out)
     model_name = model_name or model_class_name(script)
     support = Path(support) if support is not None else flavour.support
     sources = collect_sources(script, support, Path(quadmodel) if quadmodel is not None else None,
@@ -118,28 +184,7 @@ def build_fmu(script: str | Path, out: str | Path, *, model_name: str | None = N
         resources[f"{flavour.package}/{path.name}"] = path.read_bytes()
 
     instance = _instantiate(resources, prefix, script_module, model_name, script, flavour)
-    entries = {f"resources/{name}": data for name, data in resources.items()}
-    binaries = [path for path in sorted((package_dir / "resources" / "binaries").rglob("*"))
-                if path.suffix in (".so", ".dll", ".dylib")]
-    if not binaries:
-        raise BuildError(f"{flavour.package} at {package_dir} has no binaries under resources/binaries: "
-                         "reinstall it (pip install --force-reinstall -e .)")
-    for path in binaries:
-        entries[f"binaries/{path.parent.name}/{model_name}{path.suffix}"] = path.read_bytes()
-    if fmi == 3:
-        root = model_description3(instance, model_name, script)
-        token = "instantiationToken"
-    else:
-        root = model_description(instance, model_name, script)
-        token = "guid"
-    entries["modelDescription.xml"] = xml_bytes(root)
-    root.set(token, content_guid(entries))
-    entries["modelDescription.xml"] = xml_bytes(root)
-
-    out.mkdir(parents=True, exist_ok=True)
-    target = out / f"{model_name}.fmu"
-    write_atomically(target, zip_bytes(entries))
-    return target
+    return flavour, package_dir, resources, instance, model_name
 
 
 class _StagingFinder(importlib.abc.MetaPathFinder):
