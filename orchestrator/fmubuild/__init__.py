@@ -14,6 +14,7 @@ One module per concern:
 - :mod:`.description`: the completed FMI 2.0 / 3.0 modelDescription.xml;
 - :mod:`.archive`: the deterministic zip and the content-derived GUID;
 - :mod:`.package`: packaging one FMU (:func:`build_fmu`);
+- :mod:`.native`: packaging one native FMU (C, no Python at run time: :func:`build_native_fmu`);
 - :mod:`.cache`: many FMUs, the manifest, :func:`ensure_built`;
 - :mod:`.command`: the command line.
 
@@ -23,14 +24,16 @@ sorted entries with fixed timestamps, so two builds of the same sources are byte
 """
 from ..errors import BuildError
 from .archive import ZIP_TIMESTAMP
-from .cache import available, build, ensure_built, is_up_to_date
+from .cache import available, build, default_folder, ensure_built, is_up_to_date
 from .command import main
-from .locations import (BLOCK_FILE, DEFAULT_OUT, DEFAULT_OUT3, FMU_NAMES, FMUS_DIR, QUADMODEL_DIR, SUPPORT_FILE,
-                        SUPPORT_FILE3)
+from .locations import (BLOCK_FILE, DEFAULT_OUT, DEFAULT_OUT3, DEFAULT_OUT3_NATIVE, DEFAULT_OUT_NATIVE, FMU_NAMES,
+                        FMUS_DIR, QUADMODEL_DIR, SUPPORT_FILE, SUPPORT_FILE3)
+from .native import NoCompilerError, build_native_fmu, find_compiler
 from .package import build_fmu
 from .sources import SHIPPED_MODULES
 from .toolchain import SUPPORTED_FMI_VERSIONS, default_out
 
-__all__ = ["BuildError", "ZIP_TIMESTAMP", "available", "build", "ensure_built", "is_up_to_date", "main",
-           "BLOCK_FILE", "DEFAULT_OUT", "DEFAULT_OUT3", "FMU_NAMES", "FMUS_DIR", "QUADMODEL_DIR", "SUPPORT_FILE",
+__all__ = ["BuildError", "ZIP_TIMESTAMP", "available", "build", "default_folder", "ensure_built", "is_up_to_date",
+           "main", "BLOCK_FILE", "DEFAULT_OUT", "DEFAULT_OUT3", "DEFAULT_OUT_NATIVE", "DEFAULT_OUT3_NATIVE",
+           "NoCompilerError", "build_native_fmu", "find_compiler", "FMU_NAMES", "FMUS_DIR", "QUADMODEL_DIR", "SUPPORT_FILE",
            "SUPPORT_FILE3", "build_fmu", "SHIPPED_MODULES", "SUPPORTED_FMI_VERSIONS", "default_out"]

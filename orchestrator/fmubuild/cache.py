@@ -15,6 +15,7 @@ from pathlib import Path
 from .. import fmi_metadata
 from ..errors import BuildError
 from . import locations
+from . import native as native_build
 from .archive import write_atomically
 from .locations import QUADMODEL_DIR, project_version, show
 from .package import build_fmu
@@ -22,14 +23,15 @@ from .sources import collect_sources, sources_hash
 from .toolchain import FLAVOURS, check_fmi, package_version
 
 __all__ = ["MANIFEST_NAME", "README_NAME", "LOCK_NAME", "build", "ensure_built", "is_up_to_date", "available",
-           "select"]
+           "select", "default_folder"]
 
 MANIFEST_NAME = "manifest.json"
 README_NAME = "README.txt"
 LOCK_NAME = ".build.lock"
 
 
-def build(names: Iterable[str] | None = None, out: str | Path | None = None, fmi: int = 2) -> list[Path]:
+def build(names: Iterable[str] | None = None, out: str | Path | None = None, fmi: int = 2,
+          native: bool = False) -> list[Path]:
     """Build FMUs unconditionally.
 
     Parameters
@@ -42,6 +44,9 @@ def build(names: Iterable[str] | None = None, out: str | Path | None = None, fmi
         Output folder, created if needed (default: ``default_out(fmi)``).
     fmi : int, optional
         FMI major version: 2 (pythonfmu, default) or 3 (pythonfmu3).
+    native : bool, optional
+        Build the native FMUs (C, :mod:`orchestrator.fmubuild.native`; default folder
+        ``build/fmus-native`` / ``build/fmus3-native``) instead of the pythonfmu ones.
 
     Returns
     -------
@@ -52,13 +57,14 @@ def build(names: Iterable[str] | None = None, out: str | Path | None = None, fmi
     ------
     BuildError
         Unknown name, missing script, unsupported FMI version, missing pythonfmu, or a script
-        that cannot be packaged (the message says which and why).
+        that cannot be packaged (the message says which and why); for ``native`` also no C
+        compiler (:class:`orchestrator.fmubuild.native.NoCompilerError`) or no C code.
     """
-    return list(_build_many(names, out, fmi, reuse=False).values())
+    return list(_build_many(names, out, fmi, reuse=False, native=native).values())
 
 
 def ensure_built(out: str | Path | None = None, names: Iterable[str] | None = None,
-                 fmi: int = 2) -> dict[str, Path]:
+                 fmi: int = 2, native: bool = False) -> dict[str, Path]:
     """Build what is missing or out of date.
 
     An FMU is up to date when the manifest records the same hash of its inputs (its script,
@@ -76,6 +82,9 @@ def ensure_built(out: str | Path | None = None, names: Iterable[str] | None = No
         FMU names (case-insensitive); None: every FMU whose script exists.
     fmi : int, optional
         FMI major version, 2 (default) or 3.
+    native : bool, optional
+        The native FMUs (as for :func:`build`; their hash also covers ``fmus/native/`` and
+        the C compiler's version).
 
     Returns
     -------
@@ -87,10 +96,11 @@ def ensure_built(out: str | Path | None = None, names: Iterable[str] | None = No
     BuildError
         As :func:`build`.
     """
-    return _build_many(names, out, fmi, reuse=True)
+    return _build_many(names, out, fmi, reuse=True, native=native)
 
 
-def is_up_to_date(out: str | Path | None = None, names: Iterable[str] | None = None, fmi: int = 2) -> bool:
+def is_up_to_date(out: str | Path | None = None, names: Iterable[str] | None = None, fmi: int = 2,
+                  native: bool = False) -> bool:
     """Whether every FMU whose script exists is built in ``out`` from its current inputs.
 
     Parameters
@@ -101,6 +111,8 @@ def is_up_to_date(out: str | Path | None = None, names: Iterable[str] | None = N
         FMU names (case-insensitive); None: every FMU whose script exists.
     fmi : int, optional
         FMI major version, 2 (default) or 3.
+    native : bool, optional
+        The native FMUs.
 
     Returns
     -------
@@ -113,10 +125,32 @@ def is_up_to_date(out: str | Path | None = None, names: Iterable[str] | None = N
         Unknown name or unsupported FMI version.
     """
     check_fmi(fmi)
-    out = Path(out) if out is not None else FLAVOURS[fmi].default_out
+    out = Path(out) if out is not None else default_folder(fmi, native)
     manifest = _read_manifest(out)
-    return all(_is_current(manifest, out, name, _inputs_hash(name, locations.FMU_NAMES[name], fmi))
+    compiler = _compiler_tag(native)
+    return all(_is_current(manifest, out, name, _inputs_hash(name, locations.FMU_NAMES[name], fmi, compiler))
                for name in select(names, require_sources=False)[0])
+
+
+def default_folder(fmi: int = 2, native: bool = False) -> Path:
+    """The default output folder of the FMUs of FMI version ``fmi``, pythonfmu or native.
+
+    Parameters
+    ----------
+    fmi : int, optional
+        2 (default) or 3.
+    native : bool, optional
+        The native FMUs' folder (``build/fmus-native``, ``build/fmus3-native``).
+
+    Returns
+    -------
+    pathlib.Path
+        The folder.
+    """
+    check_fmi(fmi)
+    if native:
+        return locations.DEFAULT_OUT3_NATIVE if fmi == 3 else locations.DEFAULT_OUT_NATIVE
+    return FLAVOURS[fmi].default_out
 
 
 def available() -> dict[str, bool]:
@@ -168,21 +202,27 @@ def select(names: Iterable[str] | None, require_sources: bool) -> tuple[list[str
     return present, missing
 
 
-def _build_many(names: Iterable[str] | None, out: str | Path | None, fmi: int, reuse: bool) -> dict[str, Path]:
+def _build_many(names: Iterable[str] | None, out: str | Path | None, fmi: int, reuse: bool,
+                native: bool = False) -> dict[str, Path]:
     check_fmi(fmi)
-    out = Path(out) if out is not None else FLAVOURS[fmi].default_out
+    out = Path(out) if out is not None else default_folder(fmi, native)
     present, _ = select(names, require_sources=names is not None)
+    compiler = native_build.find_compiler() if native else None
+    tag = _compiler_tag(native, compiler)
     built: dict[str, Path] = {}
     out.mkdir(parents=True, exist_ok=True)
     with _locked(out):
         manifest = _read_manifest(out)
         for name in present:
             script = locations.FMU_NAMES[name]
-            inputs = _inputs_hash(name, script, fmi)
+            inputs = _inputs_hash(name, script, fmi, tag)
             if reuse and _is_current(manifest, out, name, inputs):
                 built[name] = out / manifest[name]["file"]
                 continue
-            path = build_fmu(script, out, model_name=name, fmi=fmi)
+            if native:
+                path = native_build.build_native_fmu(script, out, model_name=name, fmi=fmi, compiler=compiler)
+            else:
+                path = build_fmu(script, out, model_name=name, fmi=fmi)
             manifest[name] = {
                 "file": path.name,
                 "script": show(script),
@@ -190,22 +230,39 @@ def _build_many(names: Iterable[str] | None, out: str | Path | None, fmi: int, r
                 "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
             }
             built[name] = path
-        _write_manifest(out, manifest, fmi)
+        _write_manifest(out, manifest, fmi, native)
     return built
 
 
 def _builder_sources() -> list[tuple[str, bytes]]:
     """The builder's own modules and the shared unit table: a change to them rebuilds."""
-    files = sorted(Path(__file__).parent.glob("*.py")) + [Path(fmi_metadata.__file__)]
-    return [(path.name, path.read_bytes()) for path in files]
+    folder = Path(__file__).parent
+    files = sorted(folder.rglob("*.py")) + [Path(fmi_metadata.__file__)]
+    return [(path.relative_to(folder).as_posix() if path.is_relative_to(folder) else path.name, path.read_bytes())
+            for path in files]
 
 
-def _inputs_hash(name: str, script: Path, fmi: int) -> str:
+def _compiler_tag(native: bool, compiler: list[str] | None = None) -> str | None:
+    """None for pythonfmu FMUs; for native ones the compiler's version ("none" without one)."""
+    if not native:
+        return None
+    try:
+        compiler = compiler or native_build.find_compiler()
+    except BuildError:
+        return "none"
+    return native_build.compiler_version(compiler)
+
+
+def _inputs_hash(name: str, script: Path, fmi: int, compiler: str | None = None) -> str:
     flavour = FLAVOURS[fmi]
     digest = hashlib.sha256()
     for part in (name, str(fmi), project_version(), package_version(flavour.package)):
         digest.update(part.encode() + b"\0")
     digest.update(sources_hash(_builder_sources()).encode())
+    if compiler is not None:
+        digest.update(b"native\0" + compiler.encode() + b"\0")
+        native_files = sorted(path for path in native_build.NATIVE_DIR.glob("*") if path.is_file())
+        digest.update(sources_hash([(path.name, path.read_bytes()) for path in native_files]).encode())
     sources = collect_sources(script, flavour.support, QUADMODEL_DIR, flavour.support_module)
     digest.update(sources_hash(sources).encode())
     return digest.hexdigest()
@@ -227,10 +284,31 @@ def _read_manifest(out: Path) -> dict:
     return data.get("fmus", {}) if isinstance(data, dict) else {}
 
 
-def _write_manifest(out: Path, fmus: dict, fmi: int = 2) -> None:
+def _write_manifest(out: Path, fmus: dict, fmi: int = 2, native: bool = False) -> None:
     manifest = {"generator": "build_fmus.py (quadrotor-fmi)", "fmi": fmi, "fmus": fmus}
+    if native:
+        manifest["native"] = True
     write_atomically(out / MANIFEST_NAME, (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode())
-    write_atomically(out / README_NAME, _readme(fmus, fmi).encode())
+    write_atomically(out / README_NAME, (_readme_native(fmus, fmi) if native else _readme(fmus, fmi)).encode())
+
+
+def _readme_native(fmus: dict, fmi: int) -> str:
+    lines = [
+        "This folder holds the native FMUs of quadrotor-fmi, built by build_fmus.py --native from the block",
+        f"scripts in fmus/ and the C layer in fmus/native/. It is generated: do not edit; "
+        f"`python build_fmus.py --native --fmi {fmi}` rebuilds it.",
+        "",
+        f"Each <Name>.fmu is an FMI {fmi}.0 co-simulation FMU with a binary compiled here (no Python needed",
+        "at run time) and its C sources in sources/ (buildDescription.xml), for any FMI host",
+        "(docs/non-python-hosts.md).",
+        "",
+        f"{MANIFEST_NAME}: for each FMU its script, the hash of its build inputs and of the file.",
+        f"{LOCK_NAME}: lock file that keeps concurrent builds from interleaving.",
+        "",
+        "FMUs:",
+    ]
+    lines += [f"  {entry['file']:<18} from {entry['script']}" for _, entry in sorted(fmus.items())]
+    return "\n".join(lines) + "\n"
 
 
 def _readme(fmus: dict, fmi: int = 2) -> str:

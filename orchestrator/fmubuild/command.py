@@ -10,7 +10,8 @@ from pathlib import Path
 from ..errors import BuildError
 from . import locations
 from .cache import available, build, select
-from .locations import DEFAULT_OUT, DEFAULT_OUT3, show
+from .locations import DEFAULT_OUT, DEFAULT_OUT3, DEFAULT_OUT3_NATIVE, DEFAULT_OUT_NATIVE, show
+from .native import NoCompilerError, find_compiler
 from .toolchain import check_fmi
 
 __all__ = ["parser", "main"]
@@ -22,7 +23,7 @@ def parser() -> argparse.ArgumentParser:
     Returns
     -------
     argparse.ArgumentParser
-        Options ``--only``, ``--out``, ``--fmi``, ``--validate`` and ``--list``.
+        Options ``--only``, ``--out``, ``--fmi``, ``--native``, ``--validate`` and ``--list``.
     """
     result = argparse.ArgumentParser(
         prog="build_fmus.py",
@@ -41,6 +42,11 @@ def parser() -> argparse.ArgumentParser:
                              "for FMI 3)")
     result.add_argument("--fmi", type=int, default=2, metavar="VERSION",
                         help="FMI major version of the FMUs: 2 (default) or 3")
+    result.add_argument("--native", action="store_true",
+                        help="build native FMUs instead: the blocks' C code (generated from the same Python model) "
+                             "and the FMI layer of fmus/native/, compiled with the system C compiler (cc, gcc or "
+                             "clang; $CC); no Python at run time; sources/ inside (default folder: "
+                             f"{show(DEFAULT_OUT_NATIVE)}, {show(DEFAULT_OUT3_NATIVE)} for FMI 3)")
     result.add_argument("--validate", action="store_true",
                         help="check every built FMU with fmpy.validation.validate_fmu (needs fmpy)")
     result.add_argument("--list", action="store_true", help="list the FMU names and whether their script exists")
@@ -81,6 +87,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         _check_out(args.out)
     except BuildError as error:
         arguments.error(str(error))
+    if args.native:
+        try:
+            find_compiler()
+        except NoCompilerError as error:
+            print(f"error: --native: {error}", file=sys.stderr)
+            return 2
     if args.validate:
         try:
             from fmpy.validation import validate_fmu
@@ -91,7 +103,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         _, missing = select(args.only, require_sources=args.only is not None)
         for name in missing:
             print(f"skipped {name}: {show(locations.FMU_NAMES[name])} does not exist yet")
-        built = build(args.only, args.out, args.fmi)
+        built = build(args.only, args.out, args.fmi, native=args.native)
     except BuildError as error:
         print(f"error: {error}", file=sys.stderr)
         if error.__cause__ is not None:

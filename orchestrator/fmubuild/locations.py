@@ -25,7 +25,7 @@ from importlib import metadata
 from pathlib import Path
 
 __all__ = ["FMUS_DIR", "QUADMODEL_DIR", "CHECKOUT_ROOT", "SUPPORT_FILE", "SUPPORT_FILE3", "BLOCK_FILE",
-           "BLOCK_MODULE", "DEFAULT_OUT", "DEFAULT_OUT3", "FMU_NAMES", "DISTRIBUTION", "user_cache_dir",
+           "BLOCK_MODULE", "DEFAULT_OUT", "DEFAULT_OUT3", "DEFAULT_OUT_NATIVE", "DEFAULT_OUT3_NATIVE", "FMU_NAMES", "DISTRIBUTION", "user_cache_dir",
            "project_version", "show"]
 
 #: The distribution name of the project (its ``pyproject.toml`` name).
@@ -100,6 +100,9 @@ BLOCK_MODULE = "fmu_block"
 _OUT_ROOT = CHECKOUT_ROOT / "build" if CHECKOUT_ROOT is not None else user_cache_dir()
 DEFAULT_OUT = _OUT_ROOT / "fmus"
 DEFAULT_OUT3 = _OUT_ROOT / "fmus3"
+#: The native FMUs (C, no Python at run time: orchestrator.fmubuild.native) have folders of their own.
+DEFAULT_OUT_NATIVE = _OUT_ROOT / "fmus-native"
+DEFAULT_OUT3_NATIVE = _OUT_ROOT / "fmus3-native"
 
 #: FMU name (= model class name and modelIdentifier) -> the script that defines it.
 FMU_NAMES: dict[str, Path] = {
