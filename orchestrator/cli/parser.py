@@ -7,6 +7,7 @@ from pathlib import Path
 from ..plots import FORMATS as FIGURE_FORMATS
 from ..store import FORMATS as RESULTS_FORMATS
 from ..system import ALGORITHMS
+from .compare_command import cmd_compare
 from .file_commands import cmd_animate, cmd_cross_check, cmd_export_ssp, cmd_list, cmd_plot
 from .run_commands import cmd_reference, cmd_run
 from .sweep_commands import cmd_paper, cmd_robustness, cmd_sweep
@@ -218,9 +219,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "s = 1; p and eta noise as in the scenario). Reports per cell the fraction of "
                                    "seeds that reach the stop time without breakdown and their RMS position "
                                    "error; writes robustness.json, robustness.md and heat maps into the output "
-                                   "folder (default: runs/robustness-<scenario>/). Each run records a few "
+                                   "folder (default: runs/<scenario>-robustness/). Each run records a few "
                                    "columns every 0.05 s unless --output-interval says otherwise.")
-    _add_experiment_options(p, out_default="runs/robustness-<scenario name>/")
+    _add_experiment_options(p, out_default="runs/<scenario name>-robustness/")
     p.add_argument("--scales", required=True, metavar="S1,S2,...", type=_float_list,
                    help="noise scales s, e.g. 0,0.01,0.03,0.1,0.3,1")
     p.add_argument("--eps1", metavar="E1,E2,...", type=_float_list,
@@ -295,6 +296,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--to", type=float, dest="t_to", metavar="T", help="last simulated time, s (default: end)")
     p.add_argument("--size", default="640x480", metavar="WxH", help="frame size in pixels (default: 640x480)")
     p.set_defaults(handler=cmd_animate)
+
+    p = sub.add_parser("compare", help="the largest difference of every variable between runs",
+                       description="Compare run folders (of 'run', 'reference' or a sweep's points): for every "
+                                   "variable RUN_A and RUN_B both recorded, print the largest |A - B|, the time it "
+                                   "occurs and both values there; write differences.csv (and .parquet) and the "
+                                   "position difference p_A - p_B over time (position_difference.png) into the "
+                                   "output folder. With more folders, each is compared with RUN_A. RUN_B is "
+                                   "interpolated linearly onto RUN_A's times when they recorded different times. "
+                                   "A co-simulation against its 'reference' gives the co-simulation error.")
+    p.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR", help="RUN_A RUN_B [RUN_C ...]")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="output folder (default: runs/compare/<A>-vs-<B>/; with three or more runs one "
+                        "<A>-vs-<X>/ subfolder per comparison)")
+    p.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="figure format (default: png)")
+    p.set_defaults(handler=cmd_compare)
 
     p = sub.add_parser("paper", help="run the paper's Sections 5 and 6 and write one report",
                        description="Run Section 5 (the ideal flight paper-ideal with its monolithic reference, "

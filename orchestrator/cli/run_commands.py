@@ -8,6 +8,7 @@ from .. import signals
 from ..preflight import check_output_dir
 from ..status import RunStatus
 from ..system import ConfigurationError, load_system
+from .compare_command import matching_run_line
 from .common import (EXIT_FAILED, EXIT_OK, RUNS_DIR, experiment_options, fmu_folders, plot_figures, print_error,
                      progress_bar)
 
@@ -232,6 +233,9 @@ def cmd_reference(args) -> int:
     if not args.quiet:
         print(f"{system.name} (reference): {m['simulated_time_s']:g} s in {m['wall_time_s']:.3g} s, "
               f"{m['rhs_evaluations']} right-hand-side evaluations; results in {out}/")
+        line = matching_run_line(out, system)
+        if line:
+            print(line)
     return EXIT_OK
 
 
