@@ -152,6 +152,26 @@ def _worker_count(client) -> int:
 _ANNOUNCED: set[str] = set()     # schedulers announced already (a LocalCluster is announced every time)
 
 
+#: what to install for the Dask executor
+DASK_EXTRA = 'pip install -e ".[dask]" (or: pip install "dask[distributed]" bokeh)'
+
+
+def require_dask() -> None:
+    """Check that the Dask executor can be used: the packages of the ``dask`` extra are installed.
+
+    Raises
+    ------
+    ConfigurationError
+        One line naming what is missing and the command that installs it.
+    """
+    import importlib.util
+
+    missing = [name for name in ("dask", "distributed") if importlib.util.find_spec(name) is None]
+    if missing:
+        raise ConfigurationError(f"--executor dask needs {' and '.join(missing)}, which the base install "
+                                 f"leaves out: {DASK_EXTRA}")
+
+
 def run_on_dask(tasks: list[dict], system, *, workers: int, scheduler: str | None = None,
                 announce: Callable[[str], None] | None = _announce) -> Iterator[dict]:
     """Run the sweep's ``tasks`` on a Dask cluster; yield each point's row as it finishes.
@@ -184,6 +204,7 @@ def run_on_dask(tasks: list[dict], system, *, workers: int, scheduler: str | Non
     ConfigurationError
         If ``scheduler`` cannot be reached.
     """
+    require_dask()
     from distributed import Client, LocalCluster, as_completed
 
     import logging

@@ -249,6 +249,9 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
     if executor == "dask" and scheduler is None:
         import logging
 
+        from .executors import require_dask
+
+        require_dask()
         from distributed import LocalCluster
 
         for name in ("distributed", "bokeh", "tornado"):

@@ -7,6 +7,7 @@ from .. import signals
 from ..preflight import check_output_dir
 from ..status import RunStatus
 from ..system import ConfigurationError
+from ..executors import require_dask
 from .common import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, RUNS_DIR, fmu_folders, plot_figures, print_error,
                      progress_bar, sweep_experiment_options)
 
@@ -15,6 +16,8 @@ __all__ = ["cmd_sweep", "cmd_robustness", "cmd_paper"]
 
 def _executor(args) -> dict:
     executor = "dask" if args.scheduler else args.executor
+    if executor == "dask":
+        require_dask()
     return dict(executor=executor, scheduler=args.scheduler, results_format=args.results_format or "parquet")
 
 
@@ -46,6 +49,7 @@ def cmd_sweep(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
     name = Path(args.scenario).stem
+    executor = _executor(args)
     out = check_output_dir(args.out or RUNS_DIR / name)
     bar = progress_bar(None, args.quiet, unit="run", desc=name)
     failures = []
