@@ -145,8 +145,11 @@ def check_value(variable, value: Any, fmi_version: str = "2.0") -> str | None:
     low, high = variable.min, variable.max
     if (low is not None and value < low) or (high is not None and value > high):
         unit = f" {variable.unit}" if variable.unit else ""
+        hint = ""
+        if variable.unit == "rad" and kind == "Real" and abs(value) > 1.0:
+            hint = f"; the value is in radians ({value:g} degrees is {math.radians(value):.6g} rad)"
         return (f"{variable.name} = {value!r}{unit} is out of range: must be {range_text(low, high)}"
-                f" (modelDescription min/max)")
+                f" (modelDescription min/max){hint}")
     return None
 
 

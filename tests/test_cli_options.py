@@ -101,7 +101,7 @@ def test_robustness_help_names_the_folder_it_writes(decay, tmp_path, monkeypatch
     monkeypatch.setattr(orchestrator.robustness, "run_robustness", fake_run_robustness)
     monkeypatch.chdir(tmp_path)
     assert main("robustness", decay, "--no-build", "--scales", "0", "--seeds", "1", "-q") == 0
-    assert named == "runs/robustness-<scenario name>/"
+    assert named == "runs/<scenario name>-robustness/"
     assert [Path(c) for c in calls] == [Path(named.replace("<scenario name>", "decay"))]
 
 

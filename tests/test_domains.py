@@ -24,6 +24,11 @@ def _expected_bounds(domain):
     """The (min, max) an FMU must declare, computed here from the Domain's fields."""
     low = None if domain.low is None else (TINY if domain.low_strict and domain.low == 0 else float(domain.low))
     high = None if domain.high is None else float(domain.high)
+    # a strict bound elsewhere (the tilt (-pi/2, pi/2)): the next double inside
+    if low is not None and domain.low_strict and domain.low != 0:
+        low = math.nextafter(low, math.inf)
+    if high is not None and domain.high_strict:
+        high = math.nextafter(high, -math.inf)
     return low, high
 
 

@@ -4,6 +4,8 @@ Each table maps a parameter name (the FMU parameter name, docs/blocks.md) to
 ``(default, unit, description)``. The unit string ``""`` means dimensionless.
 """
 
+import math as _math
+
 GRAVITY = 9.80665
 MASS = 0.141
 
@@ -212,8 +214,11 @@ SEED_DOMAIN = Domain(0, INT32_MAX)
 
 PLANT_DOMAINS = {"m": POSITIVE, "l": POSITIVE, "Ixx": POSITIVE, "Iyy": POSITIVE, "Izz": POSITIVE,
                  "kappa": POSITIVE, "g": NON_NEGATIVE}
-#: the Quadrotor's initial state x0 .. wz0 (any finite value)
-PLANT_INITIAL_DOMAINS = {name + "0": FINITE for name in STATE_NAMES}
+#: the Quadrotor's initial state x0 .. wz0: any finite value, but roll and pitch (radians) inside
+#: (-pi/2, pi/2): the plant's Euler-angle rates divide by cos(theta), the control law's B(eta)
+#: and W(eta) are singular at cos(phi) = 0 or cos(theta) = 0
+TILT = Domain(-_math.pi / 2, _math.pi / 2, low_strict=True, high_strict=True)
+PLANT_INITIAL_DOMAINS = {name + "0": TILT if name in ("phi", "theta") else FINITE for name in STATE_NAMES}
 CONTROLLER_DOMAINS = {"eps1": POSITIVE, "eps2": POSITIVE}
 for _name in CONTROLLER:
     if _name.startswith("Kpw_"):

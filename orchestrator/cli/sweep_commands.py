@@ -74,7 +74,7 @@ def cmd_sweep(args) -> int:
         rows = run_sweep(args.scenario, grid, out_dir=out, workers=args.workers, parameters=args.overrides,
                          fmu_dirs=fmu_dirs, seeds=args.seeds, seed_start=args.seed_start,
                          reference=args.reference, on_start=start, progress=progress, resume=args.resume,
-                         isolate=args.isolate, **_executor(args), **sweep_experiment_options(args))
+                         isolate=args.isolate, **executor, **sweep_experiment_options(args))
     except KeyboardInterrupt as exc:
         bar.close()
         print_error(f"interrupted by {signals.signal_name(exc)}; finished points and the summary so far written to "
@@ -123,7 +123,8 @@ def cmd_robustness(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
     name = Path(args.scenario).stem
-    out = check_output_dir(args.out or RUNS_DIR / f"robustness-{name}")
+    executor = _executor(args)
+    out = check_output_dir(args.out or RUNS_DIR / f"{name}-robustness")
     bar = progress_bar(None, args.quiet, unit="run", desc=f"robustness {name}")
     experiment = dict(stop_time=args.stop_time, step=args.step, algorithm=args.algorithm)
     if args.output_interval is not None:
@@ -133,7 +134,7 @@ def cmd_robustness(args) -> int:
                                 eps1=args.eps1, out_dir=out, workers=args.workers, parameters=args.overrides,
                                 fmu_dirs=fmu_dirs, fmt=None if args.no_plot else args.format,
                                 on_start=lambda n: bar.reset(total=n), progress=lambda row: bar.update(1),
-                                **_executor(args), **experiment)
+                                **executor, **experiment)
     except KeyboardInterrupt as exc:
         bar.close()
         print_error(f"interrupted by {signals.signal_name(exc)}; finished runs written to {out}/")
