@@ -3,7 +3,8 @@
 ``run_metrics`` gathers them from a master at the end of its run (or when it failed or was
 interrupted): scenario, status (``RunStatus``) and error, the algorithm, step and times, the
 master steps done, the simulated time and the stepping wall time (and their ratio), the FMU
-warnings, the stepping order, each instance's FMI version, the parameter values; when they
+warnings, the stepping order, each instance's FMI version, the parameter values, each
+instance's FMU (model identifier) and the connections (as "a.y -> b.u"); when they
 apply, the step multipliers, the predictor-corrector's corrections and error estimate, the
 step-size control's summary (``accuracy.step_size_metrics``), an FMU-requested termination and
 the profile. The domain metrics are added afterwards by the registered hooks
@@ -16,6 +17,13 @@ from .algorithms import PredictorCorrector
 from .status import RunStatus
 
 __all__ = ["run_metrics"]
+
+
+def _model_identifier(instance) -> str:
+    """The FMU's model identifier (its co-simulation one, else its model name)."""
+    md = instance.model_description
+    cs = getattr(md, "coSimulation", None)
+    return str(getattr(cs, "modelIdentifier", None) or getattr(md, "modelName", "") or "")
 
 
 def run_metrics(master, status: RunStatus, error: str | None = None) -> dict:
@@ -54,6 +62,8 @@ def run_metrics(master, status: RunStatus, error: str | None = None) -> dict:
         "step_order": master.schedule.step_order,
         "fmi_versions": {name: f"{slave.api.fmi}.0" for name, slave in master.slaves.items()},
         "parameters": master.system.parameter_values,
+        "instances": {name: _model_identifier(inst) for name, inst in master.system.instances.items()},
+        "connections": [str(c) for c in master.system.connections],
     }
     multipliers = {name: s.multiplier for name, s in master.slaves.items() if s.multiplier != 1}
     if multipliers:
