@@ -39,7 +39,7 @@ no algebraic loop: the loop Sensor -> Controller -> Saturation -> ActuatorLag ->
 Quadrotor -> Sensor is cut by the Quadrotor and the ActuatorLag, which have no feedthrough.
 """
 from fmu_support import QuadFmuSlave
-from quadmodel.disturbances import (advance_noise, check_sensor, make_generator, noise_amplitudes,
+from quadmodel.disturbances import (advance_noise, check_sensor, make_generator, measurement, noise_amplitudes,
                                     sample_index)
 from quadmodel.parameters import SENSOR, SENSOR_NOISE_GROUPS, STATE_DESCRIPTIONS, STATE_NAMES, STATE_UNITS
 
@@ -128,5 +128,4 @@ class Sensor(QuadFmuSlave):
             return
         self._taken_at = self.time
         d = self.__dict__
-        for name, source, amplitude, unit in zip(STATE_NAMES, _INPUT_NAMES, self._amplitudes, self._unit):
-            d[name] = d[source] + amplitude * unit
+        d.update(zip(STATE_NAMES, measurement([d[source] for source in _INPUT_NAMES], self._amplitudes, self._unit)))

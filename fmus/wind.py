@@ -6,7 +6,7 @@ communication time. Direct feedthrough, no states: the outputs are recomputed af
 step (at the new time) even when the inputs did not change.
 """
 from fmu_support import QuadFmuSlave
-from quadmodel.disturbances import check_wind, wind_force
+from quadmodel.disturbances import check_wind, wind_forces
 from quadmodel.parameters import FORCE_NAMES, WIND
 
 _INPUT_NAMES = tuple(name + "_in" for name in FORCE_NAMES)
@@ -52,10 +52,9 @@ class Wind(QuadFmuSlave):
 
     def compute_outputs(self):
         """Each output its input plus the wind force at the current time."""
-        w = wind_force(self.time, self.amplitude, self.period)
         d = self.__dict__
-        for name, source in zip(FORCE_NAMES, _INPUT_NAMES):
-            d[name] = d[source] + w
+        d.update(zip(FORCE_NAMES, wind_forces([d[source] for source in _INPUT_NAMES], self.time, self.amplitude,
+                                              self.period)))
 
     def step(self, t, h):
         """Nothing to advance: the block has no states (the outputs follow the new time).

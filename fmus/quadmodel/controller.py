@@ -109,11 +109,163 @@ def rotor_forces(mu1: float, mu2: float, mu3: float, mu4: float, cos_phi: float,
     ]
 
 
+# The singularity checks of the law, shared by Controller.evaluate and Controller.state_rates.
+# Each is a predicate on values the arithmetic computes (so a traced copy of the arithmetic,
+# orchestrator.fmubuild.native_trace, yields them as outputs) and the error it raises.
+def thrust_is_singular(x12: float) -> bool:
+    """True where eq. (32) is singular: xi13 = p_d''_z + g - nu_p1_z is not > 0 (mu1 <= 0).
+
+    Parameters
+    ----------
+    x12 : float
+        xi13, the third entry of xi1, eq. (31) [m/s^2] (NaN counts as singular).
+
+    Returns
+    -------
+    bool
+    """
+    return not x12 > 0.0
+
+
+def thrust_error(m: float, x12: float, time: float | None = None) -> ModelError:
+    """The error for a singular thrust (``thrust_is_singular``).
+
+    Parameters
+    ----------
+    m : float
+        The mass [kg].
+    x12 : float
+        xi13 [m/s^2].
+    time : float, optional
+        Simulation time [s], for the message.
+
+    Returns
+    -------
+    ModelError
+        With the condition ``"mu1 <= 0"``.
+    """
+    return ModelError(
+        f"mu1 = m*xi13 = {m * x12:.6g} N <= 0: the desired-attitude construction of "
+        "eq. (32) is singular (commanded vertical acceleration <= -g)",
+        condition="mu1 <= 0", time=time)
+
+
+def tilt_is_singular(cos_phi: float, cos_theta: float) -> bool:
+    """True where the measured attitude is beyond the tilt limit (B(eta), W(eta) near singular).
+
+    Parameters
+    ----------
+    cos_phi, cos_theta : float
+        Cosines of the measured roll and pitch.
+
+    Returns
+    -------
+    bool
+        ``cos_phi < TILT_LIMIT_COS or cos_theta < TILT_LIMIT_COS``.
+    """
+    return cos_phi < TILT_LIMIT_COS or cos_theta < TILT_LIMIT_COS
+
+
+def tilt_error(phi: float, theta: float, time: float | None = None) -> ModelError:
+    """The error for a measured attitude beyond the tilt limit (``tilt_is_singular``).
+
+    Parameters
+    ----------
+    phi, theta : float
+        The measured roll and pitch [rad].
+    time : float, optional
+        Simulation time [s], for the message.
+
+    Returns
+    -------
+    ModelError
+        With the condition ``"tilt beyond 1.5 rad"``.
+    """
+    return ModelError(
+        f"measured attitude phi = {phi:.4g} rad, theta = {theta:.4g} rad is beyond 1.5 rad: "
+        "B(eta) and W(eta) are singular at cos(phi) = 0 or cos(theta) = 0",
+        condition="tilt beyond 1.5 rad", time=time)
+
+
+#: the attributes of Controller that controller_gains derives, in this order
+GAIN_NAMES = ("Kpw", "Kiw", "Kf1", "Kf2", "Kpo", "Kpp", "Kdp", "m", "g", "I", "l", "kappa")
+
+
+def check_controller_parameters(p: dict) -> None:
+    """Check the controller parameters before the gains are derived from them.
+
+    Parameters
+    ----------
+    p : dict
+        A value for every ``CONTROLLER`` parameter.
+
+    Raises
+    ------
+    ValueError
+        If eps1 or eps2 is not > 0, the mass or an inertia is not positive, or ``l`` or
+        ``kappa`` is zero.
+    """
+    eps1, eps2 = p["eps1"], p["eps2"]
+    if not eps1 > 0 or not eps2 > 0:
+        raise ValueError(f"eps1 and eps2 must be > 0 (got eps1={eps1}, eps2={eps2})")
+    if p["m"] <= 0 or p["Ixx"] <= 0 or p["Iyy"] <= 0 or p["Izz"] <= 0:
+        raise ValueError("mass and inertias must be positive")
+    if p["l"] == 0 or p["kappa"] == 0:
+        raise ValueError("l and kappa must be non-zero (B(eta) needs them)")
+
+
+def controller_gains(p: dict) -> dict:
+    """The gains of eqs. (37)-(39) and the plant constants the law uses (the arithmetic only).
+
+    Parameters
+    ----------
+    p : dict
+        A value for every ``CONTROLLER`` parameter (``check_controller_parameters``).
+
+    Returns
+    -------
+    dict
+        ``{name: value}`` for the ``GAIN_NAMES``; the per-axis gains and ``I`` as 3-tuples.
+    """
+    eps1, eps2 = p["eps1"], p["eps2"]
+    axes = ("x", "y", "z")
+    return {
+        "Kpw": tuple(p[f"Kpw_{a}"] / eps1 for a in axes),
+        "Kiw": tuple(p[f"Kiw_{a}"] / eps1 for a in axes),
+        "Kf1": tuple(p[f"Kf1_{a}"] / eps1 for a in axes),
+        "Kf2": tuple(p[f"Kf2_{a}"] / eps1 for a in axes),
+        "Kpo": tuple(p[f"Kpo_{a}"] / eps2 for a in axes),
+        "Kpp": tuple(p[f"Kpp_{a}"] for a in axes),
+        "Kdp": tuple(p[f"Kdp_{a}"] for a in axes),
+        "m": p["m"], "g": p["g"], "I": (p["Ixx"], p["Iyy"], p["Izz"]), "l": p["l"], "kappa": p["kappa"],
+    }
+
+
+def check_controller_gains(gains: dict) -> None:
+    """Check the derived gains (``controller_gains``).
+
+    Parameters
+    ----------
+    gains : dict
+        The derived gains.
+
+    Raises
+    ------
+    ValueError
+        If an entry of Kpw is zero (y1 uses Kpw^-1 Kiw).
+    """
+    if any(k == 0 for k in gains["Kpw"]):
+        raise ValueError("Kpw entries must be non-zero (y1 uses Kpw^-1 Kiw)")
+
+
 class Controller:
     """Steps 1-8 of Section 3.3 with the gains (37)-(39).
 
-    ``evaluate`` is the one implementation of the control law; it is used by the FMU, the
-    monolithic reference and the tests.
+    ``evaluate`` computes the whole law (forces, state derivatives, diagnostics) and is used by
+    the FMU's outputs, the monolithic reference and the tests; ``state_rates`` computes the state
+    derivatives only, for an integrator step with held inputs, in the same operations as
+    ``evaluate``'s (a test compares them). Both apply the same singularity checks
+    (``thrust_is_singular``, ``tilt_is_singular``). The native FMUs' C code is traced from both.
 
     Parameters
     ----------
@@ -151,27 +303,22 @@ class Controller:
             If eps1 or eps2 is not > 0, the mass or an inertia is not positive, ``l`` or ``kappa``
             is zero, or an entry of Kpw is zero.
         """
-        eps1, eps2 = p["eps1"], p["eps2"]
-        if not eps1 > 0 or not eps2 > 0:
-            raise ValueError(f"eps1 and eps2 must be > 0 (got eps1={eps1}, eps2={eps2})")
-        if p["m"] <= 0 or p["Ixx"] <= 0 or p["Iyy"] <= 0 or p["Izz"] <= 0:
-            raise ValueError("mass and inertias must be positive")
-        if p["l"] == 0 or p["kappa"] == 0:
-            raise ValueError("l and kappa must be non-zero (B(eta) needs them)")
+        check_controller_parameters(p)
+        gains = controller_gains(p)
+        check_controller_gains(gains)
         self.params = dict(p)
-        axes = ("x", "y", "z")
-        self.Kpw = tuple(p[f"Kpw_{a}"] / eps1 for a in axes)
-        self.Kiw = tuple(p[f"Kiw_{a}"] / eps1 for a in axes)
-        self.Kf1 = tuple(p[f"Kf1_{a}"] / eps1 for a in axes)
-        self.Kf2 = tuple(p[f"Kf2_{a}"] / eps1 for a in axes)
-        self.Kpo = tuple(p[f"Kpo_{a}"] / eps2 for a in axes)
-        self.Kpp = tuple(p[f"Kpp_{a}"] for a in axes)
-        self.Kdp = tuple(p[f"Kdp_{a}"] for a in axes)
-        if any(k == 0 for k in self.Kpw):
-            raise ValueError("Kpw entries must be non-zero (y1 uses Kpw^-1 Kiw)")
-        self.m, self.g = p["m"], p["g"]
-        self.I = (p["Ixx"], p["Iyy"], p["Izz"])
-        self.l, self.kappa = p["l"], p["kappa"]
+        self.set_gains(gains)
+
+    def set_gains(self, gains: dict) -> None:
+        """Use derived gains (``controller_gains``) as they are, without checks.
+
+        Parameters
+        ----------
+        gains : dict
+            A value for every name of ``GAIN_NAMES``.
+        """
+        for name in GAIN_NAMES:
+            setattr(self, name, gains[name])
 
     def evaluate(self, c, s, d, full: bool = True, time: float | None = None):
         """One evaluation of the control law.
@@ -220,11 +367,8 @@ class Controller:
         n1dd2 = -Kf1[2] * (n1d2 - n2d2)
         # Step 4: xi1 (31) and its derivatives (Appendix); mu1 (33).
         x10, x11, x12 = d[6] - n10, d[7] - n11, d[8] + self.g - n12
-        if not x12 > 0.0:
-            raise ModelError(
-                f"mu1 = m*xi13 = {self.m * x12:.6g} N <= 0: the desired-attitude construction of "
-                "eq. (32) is singular (commanded vertical acceleration <= -g)",
-                condition="mu1 <= 0", time=time)
+        if thrust_is_singular(x12):
+            raise thrust_error(self.m, x12, time)
         a0, a1, a2 = d[9] - n1d0, d[10] - n1d1, d[11] - n1d2
         b0, b1, b2 = d[12] - n1dd0, d[13] - n1dd1, d[14] - n1dd2
         mu1 = self.m * x12
@@ -236,11 +380,8 @@ class Controller:
         phi, theta, psi = s[6], s[7], s[8]
         wx, wy, wz = s[9], s[10], s[11]
         cf, sf, ct, st = cos(phi), sin(phi), cos(theta), sin(theta)
-        if cf < TILT_LIMIT_COS or ct < TILT_LIMIT_COS:
-            raise ModelError(
-                f"measured attitude phi = {phi:.4g} rad, theta = {theta:.4g} rad is beyond 1.5 rad: "
-                "B(eta) and W(eta) are singular at cos(phi) = 0 or cos(theta) = 0",
-                condition="tilt beyond 1.5 rad", time=time)
+        if tilt_is_singular(cf, ct):
+            raise tilt_error(phi, theta, time)
         sfwy_cfwz = sf * wy + cf * wz
         phi_dot = wx + st / ct * sfwy_cfwz
         theta_dot = cf * wy - sf * wz
@@ -336,7 +477,7 @@ class Controller:
         phi, theta, psi = s[6], s[7], s[8]
         wx, wy, wz = s[9], s[10], s[11]
         cf, sf, ct, st = cos(phi), sin(phi), cos(theta), sin(theta)
-        tilted = cf < TILT_LIMIT_COS or ct < TILT_LIMIT_COS
+        tilted = tilt_is_singular(cf, ct)
         kpo0, kpo1 = Kpo[0], Kpo[1]
         r2 = psi_dot + Kpo[2] * (psi_d - psi)
         st_r2, sfct_r2, cfct_r2 = st * r2, sf * ct * r2, cf * ct * r2
@@ -352,11 +493,8 @@ class Controller:
             n1d1 = kf11 * (n11 - n21)
             n1d2 = kf12 * (n12 - n22)
             x0, x1, s2 = d6 - n10, d7 - n11, d8g - n12
-            if not s2 > 0.0:
-                raise ModelError(
-                    f"mu1 = m*xi13 = {m * s2:.6g} N <= 0: the desired-attitude construction of "
-                    "eq. (32) is singular (commanded vertical acceleration <= -g)",
-                    condition="mu1 <= 0", time=time)
+            if thrust_is_singular(s2):
+                raise thrust_error(m, s2, time)
             a0, a1, s2_d = d9 - n1d0, d10 - n1d1, d11 - n1d2
             # desired_attitude, first derivatives only
             u1 = sp * x0 - cp * x1
@@ -368,10 +506,7 @@ class Controller:
             phi_d_d = (s1 * u1_d - u1 * s1_d) / (u1 * u1 + s1 * s1)
             theta_d_d = (s2 * u2_d - u2 * s2_d) / (u2 * u2 + s2 * s2)
             if tilted:
-                raise ModelError(
-                    f"measured attitude phi = {phi:.4g} rad, theta = {theta:.4g} rad is beyond 1.5 rad: "
-                    "B(eta) and W(eta) are singular at cos(phi) = 0 or cos(theta) = 0",
-                    condition="tilt beyond 1.5 rad", time=time)
+                raise tilt_error(phi, theta, time)
             r0 = phi_d_d + kpo0 * (atan(u1 / s1) - phi)
             r1 = theta_d_d + kpo1 * (atan(u2 / s2) - theta)
             return [r0 - st_r2 - wx, cf * r1 + sfct_r2 - wy, msf * r1 + cfct_r2 - wz,

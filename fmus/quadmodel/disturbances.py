@@ -165,6 +165,29 @@ def wind_force(t: float, amplitude: float, period: float) -> float:
     return amplitude * math.sin(2.0 * math.pi * t / period)
 
 
+def wind_forces(forces: list[float], t: float, amplitude: float, period: float) -> list[float]:
+    """The rotor forces with the wind force at time ``t`` added to each (``wind_force``).
+
+    Parameters
+    ----------
+    forces : list of float
+        The rotor forces before the wind [N].
+    t : float
+        Time [s].
+    amplitude : float
+        The amplitude [N].
+    period : float
+        The period [s].
+
+    Returns
+    -------
+    list of float
+        ``f + wind_force(t, amplitude, period)`` per rotor [N].
+    """
+    w = wind_force(t, amplitude, period)
+    return [f + w for f in forces]
+
+
 # ---------------------------------------------------------------- sensor
 def check_sensor(amplitudes: dict[str, float], sample_rate: float) -> None:
     """Check the sensor parameters.
@@ -224,6 +247,26 @@ def sample_index(t: float, start_time: float, sample_rate: float) -> int:
         k (negative before ``start_time``).
     """
     return math.floor((t - start_time) * sample_rate + SAMPLE_TOLERANCE)
+
+
+def measurement(true_state: list[float], amplitudes: list[float], unit: list[float]) -> list[float]:
+    """The measured state of a sample: each component plus its amplitude times its unit draw.
+
+    Parameters
+    ----------
+    true_state : list of float
+        The 12 true state components at the sample.
+    amplitudes : list of float
+        The 12 noise amplitudes (``noise_amplitudes``).
+    unit : list of float
+        The 12 unit draws of the sample (``unit_noise``).
+
+    Returns
+    -------
+    list of float
+        ``x + A u`` per component.
+    """
+    return [x + a * u for x, a, u in zip(true_state, amplitudes, unit)]
 
 
 def make_generator(seed: int) -> random.Random:

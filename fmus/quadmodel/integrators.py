@@ -57,12 +57,34 @@ def rk4(derivatives, y: list, h: float, max_substep: float = DEFAULT_MAX_SUBSTEP
         The state at the end of the step.
     """
     n, dt = substeps(h, max_substep)
+    for _ in range(n):
+        y = rk4_substep(derivatives, y, dt, args)
+    return y
+
+
+def rk4_substep(derivatives, y: list, dt: float, args: tuple = ()) -> list:
+    """One classical Runge-Kutta 4 step of length ``dt`` (the arithmetic of :func:`rk4`).
+
+    Parameters
+    ----------
+    derivatives : callable
+        ``derivatives(y, *args)`` -> the rates, a sequence as long as ``y``.
+    y : list of float
+        The state at the start of the sub-step.
+    dt : float
+        The sub-step [s].
+    args : tuple, optional
+        Further arguments of ``derivatives``.
+
+    Returns
+    -------
+    list of float
+        The state after ``dt``.
+    """
     half = 0.5 * dt
     sixth = dt / 6.0
-    for _ in range(n):
-        k1 = derivatives(y, *args)
-        k2 = derivatives([a + half * b for a, b in zip(y, k1)], *args)
-        k3 = derivatives([a + half * b for a, b in zip(y, k2)], *args)
-        k4 = derivatives([a + dt * b for a, b in zip(y, k3)], *args)
-        y = [a + sixth * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]
-    return y
+    k1 = derivatives(y, *args)
+    k2 = derivatives([a + half * b for a, b in zip(y, k1)], *args)
+    k3 = derivatives([a + half * b for a, b in zip(y, k2)], *args)
+    k4 = derivatives([a + dt * b for a, b in zip(y, k3)], *args)
+    return [a + sixth * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]

@@ -37,7 +37,7 @@ from .locations import QUADMODEL_DIR, show
 from .sources import collect_sources, model_class_name, rewrite_imports, sources_hash
 from .toolchain import FLAVOURS, Flavour, check_fmi, installed_package_dir, require_package
 
-__all__ = ["build_fmu", "module_prefix"]
+__all__ = ["build_fmu", "module_prefix", "block_instance"]
 
 
 def module_prefix(model_name: str, sources: list[tuple[str, bytes]]) -> str:
@@ -140,6 +140,50 @@ def build_fmu(script: str | Path, out: str | Path, *, model_name: str | None = N
     target = out / f"{model_name}.fmu"
     write_atomically(target, zip_bytes(entries))
     return target
+
+
+def block_instance(script: str | Path, model_name: str | None = None, fmi: int = 2):
+    """A fresh instance of a block script's model class, staged and imported as :func:`build_fmu` does.
+
+    Its ``vars`` are the declared variables by value reference and its attributes their start
+    values; the native C code generator (:mod:`orchestrator.fmubuild.native_codegen`) reads
+    the block's declaration from it.
+
+    Parameters
+    ----------
+    script : str or pathlib.Path
+        The FMU script.
+    model_name : str, optional
+        The model class name (default: the script's class derived from QuadFmuSlave).
+    fmi : int, optional
+        FMI major version of the support module used (default 2).
+
+    Returns
+    -------
+    QuadFmuSlave
+        The instance (instance name ``"build"``).
+
+    Raises
+    ------
+    BuildError
+        As :func:`build_fmu`.
+    """
+    check_fmi(fmi)
+    flavour = FLAVOURS[fmi]
+    require_package(flavour)
+    script = Path(script).resolve()
+    model_name = model_name or model_class_name(script)
+    sources = collect_sources(script, flavour.support, QUADMODEL_DIR, flavour.support_module)
+    prefix = module_prefix(model_name, sources)
+    renames = {"fmu_support": flavour.support_module}
+    resources = {prefix + arcname: rewrite_imports(data, arcname, prefix, renames) if arcname.endswith(".py")
+                 else data for arcname, data in sources}
+    script_module = prefix + script.stem
+    if fmi == 3:
+        entry_module = prefix + "fmi3_entry"
+        resources[entry_module + ".py"] = _fmi3_entry(script_module, model_class_name(script), model_name)
+        script_module = entry_module
+    return _instantiate(resources, prefix, script_module, model_name, script, flavour)
 
 
 class _StagingFinder(importlib.abc.MetaPathFinder):
