@@ -9,12 +9,12 @@ with every kind. All derivatives are analytic.
 from fmu_support import QuadFmuSlave
 from quadmodel.errors import ModelError
 from quadmodel.parameters import DESIRED_DESCRIPTIONS, DESIRED_NAMES, DESIRED_UNITS, TRAJECTORY, TRAJECTORY_KINDS
-from quadmodel.trajectory import (RF_DENSE_INTERVAL, RF_DENSE_ORDER, helix_desired, hover_desired, rf_advance,
+from quadmodel.trajectory import (RF_DENSE_LIMIT, RF_DENSE_ORDER, helix_desired, hover_desired, rf_advance,
                                   rf_dense_desired, rf_dense_polynomials, rf_taylor_coefficients,
                                   rf_taylor_sum, yaw_desired)
 
 # the dense output is re-expanded once it would be used beyond RF_DENSE_INTERVAL (plus round-off)
-_INTERVAL = RF_DENSE_INTERVAL * (1.0 + 1e-9)
+_INTERVAL = RF_DENSE_LIMIT
 
 
 class Trajectory(QuadFmuSlave):

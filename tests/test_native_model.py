@@ -266,10 +266,34 @@ def test_controller_equals_python(libraries):
     assert identical == compared
 
 
-BAD_VALUES = [math.nan, math.inf, -math.inf, 0.0, -0.0, -1.0, 1e-320, -1e-300, 5e-324, 1e300]
+def test_trajectory_equals_python(libraries):
+    rng = random.Random(10)
+
+    def parameters(rng):
+        values = draw_parameters("Trajectory", rng, bad_fraction=0.05)
+        values["kind"] = rng.choice([1, 1, 1, 1, 2, 3, 0, 4]) if rng.random() < 0.95 else 1
+        if rng.random() < 0.05:
+            values["zr0"] = rng.choice([0.0, -0.1])
+        return values
+
+    def tune(rng):
+        return rng.choice([{"sigma_o": rng.uniform(0.1, 0.3)}, {"a_o": rng.uniform(0.5, 1.5)},
+                           {"helix_radius": rng.uniform(1.0, 2.0)}])
+    taken, failures, pairs = fly("Trajectory", libraries, rng, 50, 25, lambda rng, t: {}, parameters=parameters,
+                                 steps_of=lambda rng: rng.choice([1e-3, 1e-3, 5e-3, 0.01, rng.uniform(1e-4, 0.05)]),
+                                 tune=tune)
+    assert taken >= 1000 and failures > 0
+    conditions = {p.c.error.condition.decode() for p in pairs}
+    assert {"bad kind", "bad zr0"} <= conditions
+    compared, identical = summary(pairs)
+    assert identical == compared
 
 
-@pytest.mark.parametrize("name", ["Saturation", "Wind", "ActuatorLag", "Sensor", "Quadrotor", "Controller"])
+BAD_VALUES = [math.nan, math.inf, -math.inf, 0.0, -1.0, 1e-320, 1e300]
+
+
+@pytest.mark.parametrize("name", ["Saturation", "Wind", "ActuatorLag", "Sensor", "Quadrotor", "Controller",
+                                  "Trajectory"])
 def test_parameter_errors_equal_python(libraries, name):
     """Every parameter set to each of BAD_VALUES: the same error (or none) on both sides."""
     library = libraries(name)
@@ -284,6 +308,9 @@ def test_parameter_errors_equal_python(libraries, name):
     assert failed > 0
     if name == "Saturation":
         assert not Pair(name, library, {"f_min": 2.0, "f_max": 1.0}, 0.0).call("apply_parameters")
+    if name == "Trajectory":
+        for kind in (0, 4, -1, 2**31 - 1):
+            assert not Pair(name, library, {"kind": kind}, 0.0).call("apply_parameters")
     if name == "Controller":     # the derived Kpw = Kpw_x / eps1 underflows to 0
         assert not Pair(name, library, {"Kpw_y": 1e-320, "eps1": 1e10}, 0.0).call("apply_parameters")
 

@@ -198,6 +198,9 @@ def rf_advance(r, h: float, sigma: float, gamma: float, alpha: float, coefficien
 
 RF_DENSE_ORDER = 10          # Taylor order of the dense output (relative error ~3e-14 at 10 ms)
 RF_DENSE_INTERVAL = RF_MAX_SUBSTEP   # [s]; the dense output is used at most this far from its expansion point
+#: [s] the Trajectory FMU expands the dense output again once it would be used beyond this
+#: (``RF_DENSE_INTERVAL`` plus round-off)
+RF_DENSE_LIMIT = RF_DENSE_INTERVAL * (1.0 + 1e-9)
 
 
 def rf_dense_polynomials(X: list, Y: list, Z: list, a_o: float = 1.0) -> list:
