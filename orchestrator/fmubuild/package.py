@@ -37,7 +37,7 @@ from .locations import QUADMODEL_DIR, show
 from .sources import collect_sources, model_class_name, rewrite_imports, sources_hash
 from .toolchain import FLAVOURS, Flavour, check_fmi, installed_package_dir, require_package
 
-__all__ = ["build_fmu", "module_prefix", "python_model_description"]
+__all__ = ["build_fmu", "module_prefix", "python_model_description", "block_instance"]
 
 
 def module_prefix(model_name: str, sources: list[tuple[str, bytes]]) -> str:
@@ -185,6 +185,35 @@ def _staged_instance(script, model_name, quadmodel, support, fmi):
 
     instance = _instantiate(resources, prefix, script_module, model_name, script, flavour)
     return flavour, package_dir, resources, instance, model_name
+
+
+def block_instance(script: str | Path, model_name: str | None = None, fmi: int = 2):
+    """A fresh instance of a block script's model class, staged and imported as :func:`build_fmu` does.
+
+    Its ``vars`` are the declared variables by value reference and its attributes their start
+    values; the native C code generator (:mod:`orchestrator.fmubuild.native_codegen`) reads
+    the block's declaration from it.
+
+    Parameters
+    ----------
+    script : str or pathlib.Path
+        The FMU script.
+    model_name : str, optional
+        The model class name (default: the script's class derived from QuadFmuSlave).
+    fmi : int, optional
+        FMI major version of the support module used (default 2).
+
+    Returns
+    -------
+    QuadFmuSlave
+        The instance (instance name ``"build"``).
+
+    Raises
+    ------
+    BuildError
+        As :func:`build_fmu`.
+    """
+    return _staged_instance(script, model_name, QUADMODEL_DIR, None, fmi)[3]
 
 
 class _StagingFinder(importlib.abc.MetaPathFinder):
