@@ -34,7 +34,10 @@ def fmu_folders(args) -> list[Path]:
     """The folders to look up FMUs in, in order.
 
     The ``--fmu-dir`` folders, then the folder ``build_fmus.ensure_built()`` fills (unless
-    ``--no-build``), then the default folders of the FMI version ``--fmi``.
+    ``--no-build``), then the default folders of the FMI version ``--fmi``. With ``--native``
+    (or :data:`NATIVE_DEFAULT`), the native FMUs' folder instead of the pythonfmu ones; without
+    a C compiler an explicit ``--native`` is an error (one line, exit 2), the default falls
+    back to the pythonfmu FMUs and says so in one line.
 
     Parameters
     ----------
@@ -48,6 +51,12 @@ def fmu_folders(args) -> list[Path]:
     """
     fmi = getattr(args, "fmi", 2)
     dirs = list(args.fmu_dir)
+    if _wants_native(args):
+        from ..fmubuild import default_folder
+        if not args.no_build:
+            dirs += _ensure_built(fmi, native=True)
+        folder = default_folder(fmi, native=True)
+        return dirs if folder in dirs else dirs + [folder]
     if not args.no_build:
         dirs += _ensure_built(fmi)
     for d in default_fmu_dirs(fmi):
@@ -56,13 +65,42 @@ def fmu_folders(args) -> list[Path]:
     return dirs
 
 
-def _ensure_built(fmi: int = 2) -> list[Path]:
+#: Whether the commands fly the native FMUs when neither ``--native`` is given (the default,
+#: chosen from measurement: docs/non-python-hosts.md).
+NATIVE_DEFAULT = False
+
+
+def _wants_native(args) -> bool:
+    """Whether to fly the native FMUs: ``--native``, else :data:`NATIVE_DEFAULT` if a C compiler exists."""
+    from ..fmubuild import NoCompilerError, find_compiler
+    explicit = getattr(args, "native", None)
+    if not explicit and not (explicit is None and NATIVE_DEFAULT):
+        return False
+    try:
+        find_compiler()
+    except NoCompilerError as error:
+        if explicit:
+            print_error(f"--native: {error}")
+            raise SystemExit(EXIT_CONFIG) from None
+        print(f"note: {error}; flying the pythonfmu FMUs instead", file=sys.stderr)
+        return False
+    return True
+
+
+def _ensure_built(fmi: int = 2, native: bool = False) -> list[Path]:
     try:
         build_fmus = importlib.import_module("build_fmus")
     except ImportError:
         print("note: build_fmus is not importable (install the package to build the FMUs);"
               " using the FMUs as found", file=sys.stderr)
         return []
+    if native:
+        try:
+            built = build_fmus.ensure_built(fmi=fmi, native=True)
+        except Exception as exc:
+            print_error(f"--native: building the native FMUs failed: {exc}")
+            raise SystemExit(EXIT_CONFIG) from None
+        return sorted({Path(p).parent for p in (built or {}).values()})
     try:
         # FMI 2.0: called as before fmi existed (an ensure_built without that argument still works)
         built = build_fmus.ensure_built(fmi=fmi) if fmi != 2 else build_fmus.ensure_built()

@@ -43,6 +43,7 @@ def _add_experiment_options(p: argparse.ArgumentParser, out_default: str = "runs
                    help="also look for FMUs here (before the build folder; repeatable)")
     p.add_argument("--no-build", action="store_true",
                    help="do not call build_fmus.ensure_built() before running")
+    _add_native_option(p)
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                    help="FMI version of the project's FMUs: 2 (default) looks up the scenario's FMUs in "
                         "build/fmus, 3 in build/fmus3 (the FMI 3.0 variants, built by build_fmus.py --fmi 3, "
@@ -92,6 +93,14 @@ def _add_system_options(p: argparse.ArgumentParser, algorithm: bool = True) -> N
                    help="also look for FMUs here (before the build folder; repeatable)")
     p.add_argument("--no-build", action="store_true",
                    help="do not call build_fmus.ensure_built() first")
+    _add_native_option(p)
+
+
+def _add_native_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--native", action="store_true", default=None,
+                   help="fly the native FMUs (C, no Python inside; build_fmus.py --native, built on demand into "
+                        "build/fmus-native or build/fmus3-native with --fmi 3) instead of the pythonfmu ones; "
+                        "needs a C compiler (exit 2 without one)")
 
 
 def _add_executor_options(p: argparse.ArgumentParser) -> None:
@@ -329,6 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fmu-dir", action="append", type=Path, default=[], metavar="DIR",
                    help="also look for FMUs here (before the build folder; repeatable)")
     p.add_argument("--no-build", action="store_true", help="do not call build_fmus.ensure_built() first")
+    _add_native_option(p)
     p.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="figure format (default: png)")
     p.set_defaults(handler=cmd_paper, results_format=None)
 
