@@ -12,10 +12,13 @@ random: qfmi_random.c is compared with random.Random on many seeds.
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import math
+import os
 import random
 import shutil
 import subprocess
+import sys
 
 import pytest
 
@@ -289,6 +292,75 @@ def test_trajectory_equals_python(libraries):
     assert identical == compared
 
 
+STATE = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "wx", "wy", "wz")
+DESIRED = ("x_d", "y_d", "z_d", "vx_d", "vy_d", "vz_d", "ax_d", "ay_d", "az_d",
+           "jx_d", "jy_d", "jz_d", "sx_d", "sy_d", "sz_d", "psi_d", "psi_d_dot", "psi_d_ddot")
+FORCES = ("f1", "f2", "f3", "f4")
+
+
+def fly_chain(libraries, stop_time, h=1e-3):
+    """The practical chain of Fig. 8 (practical-rf's parameters), Gauss-Seidel at h, in C and in Python.
+
+    Every block's hooks run on both sides; each side's inputs come from its own side's
+    outputs; Pair.call compares every output after every hook. Returns the pairs.
+    """
+    plant0 = {"x0": 0.16, "y0": 0.1, "z0": 1.1, "vx0": -0.014288, "vy0": 0.0427808}
+    parameters = {
+        "Trajectory": {}, "Controller": {"eps1": 1.0, "eps2": 1.0}, "Saturation": {}, "ActuatorLag": {},
+        "Wind": {}, "Quadrotor": plant0,
+        "Sensor": {"noise_p": 0.01, "noise_v": 0.0, "noise_eta": 0.05, "noise_w": 0.0, "seed": 12345},
+    }
+    pairs = {name: Pair(name, libraries(name), values, 0.0) for name, values in parameters.items()}
+    for pair in pairs.values():
+        assert pair.call("apply_parameters") and pair.call("initialize")
+
+    def connect(dst, dst_names, src, src_names):
+        d, s_ = pairs[dst], pairs[src]
+        for a, b in zip(dst_names, src_names):
+            setattr(d.py, a, getattr(s_.py, b))
+            d.c[a] = s_.c[b]
+
+    def propagate():
+        connect("Sensor", [n + "_in" for n in STATE], "Quadrotor", STATE)
+        assert pairs["Sensor"].call("compute_outputs")
+        connect("Controller", STATE, "Sensor", STATE)
+        connect("Controller", DESIRED, "Trajectory", DESIRED)
+        assert pairs["Controller"].call("compute_outputs")
+        connect("Saturation", [n + "_in" for n in FORCES], "Controller", FORCES)
+        assert pairs["Saturation"].call("compute_outputs")
+        connect("ActuatorLag", [n + "_in" for n in FORCES], "Saturation", FORCES)
+        connect("Wind", [n + "_in" for n in FORCES], "ActuatorLag", FORCES)
+        assert pairs["Wind"].call("compute_outputs")
+        connect("Quadrotor", FORCES, "Wind", FORCES)
+
+    t = 0.0
+    for k in range(round(stop_time / h)):
+        propagate()
+        for pair in pairs.values():
+            assert pair.call("step", t, h)
+        t = (k + 1) * h
+        for pair in pairs.values():
+            pair.at(t)
+    propagate()
+    return pairs
+
+
+def test_practical_chain_flies_alike_in_c_and_python(libraries):
+    """1 s of the practical chain (all seven blocks, the noise on): every output bit-identical at every step."""
+    pairs = fly_chain(libraries, 1.0)
+    compared, identical = summary(pairs.values())
+    assert compared > 100000 and identical == compared
+    assert abs(pairs["Quadrotor"].c["z"] - 1.0) < 0.5          # it flew, near the reference's altitude
+
+
+@pytest.mark.slow
+def test_practical_chain_60_s_flies_alike_in_c_and_python(libraries):
+    """60 s of the practical chain, bit-identical (several minutes: the Python side)."""
+    pairs = fly_chain(libraries, 60.0)
+    compared, identical = summary(pairs.values())
+    assert identical == compared
+
+
 BAD_VALUES = [math.nan, math.inf, -math.inf, 0.0, -1.0, 1e-320, 1e300]
 
 
@@ -379,6 +451,17 @@ def test_g_format_equals_python(helpers, precision):
     for x in _floats(random.Random(9), 1000):
         helpers.qfmi_format_g(buffer, 64, x, precision)
         assert buffer.value.decode() == format(x, f".{precision}g"), x
+
+
+def test_block_sources_are_the_same_in_another_process():
+    """CasADi's graphs (and so the C) do not depend on the process (addresses, hash seeds)."""
+    from orchestrator.fmubuild.native_codegen import block_sources
+
+    code = ("import hashlib; from orchestrator.fmubuild.native_codegen import block_sources; "
+            "print(hashlib.sha256(b''.join(block_sources('Controller').values())).hexdigest())")
+    child = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True,
+                           env={**os.environ, "PYTHONHASHSEED": "12345"})
+    assert child.stdout.strip() == hashlib.sha256(b"".join(block_sources("Controller").values())).hexdigest()
 
 
 def test_block_sources_are_deterministic():
