@@ -361,6 +361,44 @@ def test_practical_chain_60_s_flies_alike_in_c_and_python(libraries):
     assert identical == compared
 
 
+@pytest.mark.parametrize("name", sorted(MODULES))
+def test_state_is_plain_data(libraries, name):
+    """Bytes of block_state copied mid-run and put back (what the layer's FMU state does) repeat the run exactly."""
+    library = libraries(name)
+    rng = random.Random(11)
+    block = nh.NativeBlock(library)
+    values = {"Sensor": {"sample_rate": 300.0}, "Quadrotor": {"z0": 1.0}}.get(name, {})
+    for key, value in values.items():
+        block[key] = value
+    assert block.call("apply_parameters") is None and block.call("initialize") is None
+    fixed = {"Controller": {"z_d": 1.0, "z": 0.99, "psi_d_dot": 0.1, "wx": 0.01},
+             "Quadrotor": {f"f{i}": HOVER for i in range(1, 5)}, "Sensor": state_in(rng, 0.0),
+             "Trajectory": {}}.get(name, None)
+    if fixed is None:
+        fixed = forces_in(rng, 0.0)
+    for key, value in fixed.items():
+        block[key] = value
+
+    def run(t, n):
+        out = []
+        for _ in range(n):
+            block.data.time = t
+            assert block.call("step", t, 2.5e-3) is None
+            t += 2.5e-3
+            block.data.time = t
+            assert not block.cls.direct_feedthrough or block.call("compute_outputs") is None
+            out.append(list(block.real))
+        return t, out
+    t, _ = run(0.0, 20)
+    saved_state, saved_real = block.state.raw, list(block.real)
+    _, first = run(t, 20)
+    ctypes.memmove(block.state, saved_state, len(saved_state))
+    for i, value in enumerate(saved_real):
+        block.real[i] = value
+    _, again = run(t, 20)
+    assert again == first
+
+
 BAD_VALUES = [math.nan, math.inf, -math.inf, 0.0, -1.0, 1e-320, 1e300]
 
 

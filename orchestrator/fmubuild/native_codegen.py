@@ -18,7 +18,7 @@ A block's C file has three parts:
   mirrors the Python block's hooks line for line and calls the traced functions; the
   control flow (sub-steps, sample instants, the dense-output schedule) and the checks with
   their messages. They live with the block descriptions (:mod:`.native_blocks`,
-  :mod:`.native_trajectory`); tests/test_native_model.py compares every block with its
+  :mod:`.native_controller`, :mod:`.native_trajectory`); tests/test_native_model.py compares every block with its
   Python original.
 
 The output is deterministic: the same sources give the same bytes (no time stamps, no
@@ -83,10 +83,12 @@ def block_declaration(name: str) -> tuple[list[tuple[int, str, str, str, float]]
 
 
 def _describe(name: str) -> BlockCode:
-    from . import native_blocks, native_trajectory
+    from . import native_blocks, native_controller, native_trajectory
 
     if name == "Trajectory":
         return native_trajectory.trajectory()
+    if name == "Controller":
+        return native_controller.controller()
     return getattr(native_blocks, name.lower())()
 
 
