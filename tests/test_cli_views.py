@@ -6,7 +6,16 @@ import importlib.util
 
 import pytest
 
+from fixtures.fmus import build_fixture, write_scenario
 from orchestrator import cli
+
+
+@pytest.fixture(scope="module")
+def fx_decay(tmp_path_factory):
+    integ, gain = build_fixture("FxIntegrator"), build_fixture("FxGain")
+    return write_scenario(tmp_path_factory.mktemp("decay"), [("integ", integ, {"x0": 1.0}), ("gain", gain, {"k": -2.0})],
+                          ["integ.x -> gain.u", "gain.y -> integ.u"], name="decay",
+                          experiment={"stop_time": 0.2, "step": 0.01})
 
 
 def main(*argv):
@@ -36,3 +45,63 @@ def test_the_dask_executor_without_dask_says_what_to_install(monkeypatch, tmp_pa
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "needs distributed" in err[0] and 'pip install -e ".[dask]"' in err[0]
     assert not out.exists()                                  # refused before the folder was made
+
+
+def test_a_run_into_a_folder_of_an_earlier_run_leaves_no_stale_file(real_fmus, tmp_path, capsys):
+    fmu_dir = next(iter(real_fmus.values())).parent
+    out = tmp_path / "run"
+    common = ["--no-build", "--fmu-dir", fmu_dir, "--out", out]
+    # an earlier, practical run: figures 9 and 11 and a results.parquet the ideal run below does not write
+    assert main("run", "practical-rf", *common, "--stop-time", "0.2", "--results-format", "parquet", "-q") == 0
+    (out / "notes.txt").write_text("mine")
+    earlier = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    assert {"figures/fig9_path_speed.png", "figures/fig11_rotor_forces.png", "results.parquet"} <= earlier
+    assert main("run", "paper-ideal", *common, "--stop-time", "0.1") == 0
+    captured = capsys.readouterr()
+    assert f"{out}/ held an earlier run" in captured.err
+    now = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    assert now == {"results.csv", "metrics.json", "notes.txt", "figures/fig3_path.png", "figures/fig4_errors.png",
+                   "figures/fig5_fast_states.png", "figures/fig6_time_scales.png",
+                   "figures/fig7_thrust_torques.png"}
+
+
+def test_a_sweep_into_a_folder_of_a_larger_sweep_keeps_only_its_points(fx_decay, tmp_path):
+    scenario, out = fx_decay, tmp_path / "sweep"
+    assert main("sweep", scenario, "--no-build", "--grid", "gain.k=-1,-2,-3", "--workers", "1", "--out", out,
+                "--no-plot", "-q") == 0
+    three = sorted(p.name for p in out.iterdir() if p.is_dir())
+    assert len(three) == 3
+    assert main("sweep", scenario, "--no-build", "--grid", "gain.k=-1", "--workers", "1", "--out", out,
+                "--no-plot", "-q") == 0
+    assert len([p for p in out.iterdir() if p.is_dir()]) == 1
+
+
+def test_the_summary_line_names_its_figures_with_units_and_v_adds_the_details(real_fmus, tmp_path, capsys):
+    fmu_dir = next(iter(real_fmus.values())).parent
+    argv = ["run", "paper-ideal", "--no-build", "--fmu-dir", fmu_dir, "--stop-time", "0.1", "--no-plot",
+            "--out", tmp_path / "r"]
+    assert main(*argv) == 0
+    plain = capsys.readouterr().out
+    assert "RMS position error " in plain and " m, final position error " in plain and "rms_position" not in plain
+    assert main(*argv, "-v") == 0
+    verbose = capsys.readouterr().out
+    assert "master: predictor-corrector, step 0.001 s, 100 steps" in verbose
+    assert "files: metrics.json, results.csv" in verbose
+
+
+def test_help_groups_the_options_and_shows_defaults(capsys):
+    with pytest.raises(SystemExit):
+        main("run", "--help")
+    text = capsys.readouterr().out
+    titles = [line[:-1] for line in text.splitlines() if line.endswith(":") and not line.startswith(" ")]
+    assert titles == ["positional arguments", "options", "experiment", "algorithm", "output", "pacing", "debugging"]
+    with pytest.raises(SystemExit):
+        main("reference", "--help")
+    text = capsys.readouterr().out
+    for option in ("--predictor", "--corrector-iterations", "--tolerance", "--algorithm", "--realtime"):
+        assert option not in text
+    with pytest.raises(SystemExit):
+        main("robustness", "--help")
+    text = " ".join(capsys.readouterr().out.split())
+    assert "noise seeds (sensor.seed) per cell (required)" in text
+    assert "first seed; the seeds are S, S+1, ..., S+N-1 (default: 1)" in text

@@ -12,7 +12,7 @@ from pathlib import Path
 from ..system import default_fmu_dirs
 
 __all__ = ["EXIT_OK", "EXIT_FAILED", "EXIT_CONFIG", "EXIT_INTERRUPTED", "RUNS_DIR", "print_error", "fmu_folders",
-           "progress_bar", "optional_module", "plot_figures", "experiment_options",
+           "progress_bar", "cleared", "optional_module", "plot_figures", "experiment_options",
            "sweep_experiment_options"]
 
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -91,6 +91,23 @@ def progress_bar(total: float, quiet: bool, **kwargs):
     """
     from tqdm import tqdm
     return tqdm(total=total, disable=True if quiet else None, dynamic_ncols=True, **kwargs)
+
+
+def cleared(removed: list, out: Path, quiet: bool) -> None:
+    """Say, in one line, that the files of an earlier run in ``out`` were removed (``outputs.clear_*``).
+
+    Parameters
+    ----------
+    removed : list of pathlib.Path
+        What was removed.
+    out : pathlib.Path
+        The output folder.
+    quiet : bool
+        ``-q``: say nothing.
+    """
+    if removed and not quiet:
+        print(f"note: {out}/ held an earlier run; removed its {len(removed)} files and folders first",
+              file=sys.stderr)
 
 
 def optional_module(name: str):

@@ -54,6 +54,27 @@ def cmd_plot(args) -> int:
     return EXIT_OK
 
 
+#: ``animate`` without --from/--to draws at most the first this many simulated seconds
+DEFAULT_SPAN = 15.0
+
+
+def _default_end(run_dir: Path, quiet: bool) -> float | None:
+    """The end of ``animate``'s default span: the first ``DEFAULT_SPAN`` s of a longer run (said
+    in one line), else None (the whole run)."""
+    from ..store import read_results
+
+    try:
+        time = read_results(run_dir, columns=[])[0]
+    except (OSError, ValueError):
+        return None                  # animate reports the folder itself
+    if not len(time) or time[-1] - time[0] <= DEFAULT_SPAN:
+        return None
+    if not quiet:
+        print(f"note: animating the first {DEFAULT_SPAN:g} s of the {time[-1] - time[0]:g} s run "
+              f"(--from/--to choose another span)")
+    return float(time[0] + DEFAULT_SPAN)
+
+
 def cmd_animate(args) -> int:
     """``animate``: write the animation (GIF, MP4) or a still (PNG) of run folders.
 
@@ -70,8 +91,11 @@ def cmd_animate(args) -> int:
     from ..animate import AnimationError, animate, parse_size
 
     out = args.out or args.run_dirs[0] / "flight.gif"
+    t_to = args.t_to
+    if args.t_from is None and t_to is None and Path(out).suffix.lower() != ".png":
+        t_to = _default_end(args.run_dirs[0], args.quiet)
     try:
-        done = animate(args.run_dirs, out, speed=args.speed, fps=args.fps, t_from=args.t_from, t_to=args.t_to,
+        done = animate(args.run_dirs, out, speed=args.speed, fps=args.fps, t_from=args.t_from, t_to=t_to,
                        size=parse_size(args.size), progress=not args.quiet)
     except AnimationError as exc:
         print_error(str(exc))

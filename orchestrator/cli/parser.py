@@ -15,49 +15,67 @@ from .sweep_commands import cmd_paper, cmd_robustness, cmd_sweep
 __all__ = ["build_parser"]
 
 
-def _add_experiment_options(p: argparse.ArgumentParser, out_default: str = "runs/<scenario name>/") -> None:
+GROUPS = ("experiment", "algorithm", "execution", "output", "pacing", "debugging")
+
+
+def _add_experiment_options(p: argparse.ArgumentParser, out_default: str = "runs/<scenario name>/",
+                            algorithm: bool = True) -> None:
     """The options of the commands that fly a scenario (run, sweep, robustness, reference).
 
     Parameters
     ----------
     p : argparse.ArgumentParser
-        The subcommand's parser.
+        The subcommand's parser (a ``_Parser``, whose ``group`` gives its argument groups).
     out_default : str
         The default output folder the command uses, as ``--help`` names it.
+    algorithm : bool, optional
+        Offer the master algorithm and its step-size control (not for a monolithic solve).
     """
     p.add_argument("scenario", metavar="SCENARIO",
                    help="shipped scenario name (see 'list') or path of a scenario TOML file, an SSP 1.0 "
                         "archive (.ssp) or an .ssd file next to the FMUs it names")
-    p.add_argument("--stop-time", type=float, metavar="T", help="stop time, s (default: the scenario's)")
-    p.add_argument("--step", type=float, metavar="H", help="master step, s (default: the scenario's, else 1e-3)")
-    p.add_argument("--algorithm", choices=ALGORITHMS,
-                   help="master algorithm (default: the scenario's); predictor-corrector is second order "
-                        "(docs/master-algorithms.md)")
-    p.add_argument("--output-interval", type=float, metavar="DT",
+    g = p.group("experiment")
+    g.add_argument("--stop-time", type=float, metavar="T", help="stop time, s (default: the scenario's)")
+    if algorithm:
+        g.add_argument("--step", type=float, metavar="H",
+                       help="master step, s (default: the scenario's, else 1e-3)")
+    else:
+        g.add_argument("--step", type=float, metavar="H",
+                       help="recording interval when --output-interval is not given, s (default: the "
+                            "scenario's step)")
+    g.add_argument("--output-interval", type=float, metavar="DT",
                    help="recording interval, s, a multiple of the step (default: the scenario's)")
-    _add_control_options(p)
-    p.add_argument("--set", action="append", default=[], metavar="INSTANCE.PARAM=VALUE", dest="overrides",
+    g.add_argument("--set", action="append", default=[], metavar="INSTANCE.PARAM=VALUE", dest="overrides",
                    help="override a parameter, e.g. --set controller.eps1=0.4 (repeatable)")
-    p.add_argument("--out", type=Path, metavar="DIR", help=f"output folder (default: {out_default})")
-    p.add_argument("--fmu-dir", action="append", type=Path, default=[], metavar="DIR",
+    g.add_argument("--fmu-dir", action="append", type=Path, default=[], metavar="DIR",
                    help="also look for FMUs here (before the build folder; repeatable)")
-    p.add_argument("--no-build", action="store_true",
+    g.add_argument("--no-build", action="store_true",
                    help="do not call build_fmus.ensure_built() before running")
-    p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+    g.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                    help="FMI version of the project's FMUs: 2 (default) looks up the scenario's FMUs in "
                         "build/fmus, 3 in build/fmus3 (the FMI 3.0 variants, built by build_fmus.py --fmi 3, "
                         "which ensure_built does first unless --no-build; $QUADROTOR_FMU3_DIR replaces that "
                         "folder as $QUADROTOR_FMU_DIR does build/fmus). FMUs found in the scenario's folder or "
                         "in --fmu-dir run as the version they are, so FMI 2.0 and 3.0 FMUs can be mixed")
-    p.add_argument("--no-plot", action="store_true", help="do not draw figures after the run")
-    p.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="figure format (default: png)")
-    p.add_argument("--results-format", choices=RESULTS_FORMATS, metavar="{csv,parquet}",
+    if algorithm:
+        p.group("algorithm").add_argument(
+            "--algorithm", choices=ALGORITHMS,
+            help="master algorithm (default: the scenario's); predictor-corrector is second order "
+                 "(docs/master-algorithms.md)")
+        _add_control_options(p.group("algorithm"))
+    g = p.group("output")
+    g.add_argument("--out", type=Path, metavar="DIR",
+                   help=f"output folder (default: {out_default}); the files an earlier run wrote there are "
+                        "removed first, other files are left alone")
+    g.add_argument("--no-plot", action="store_true", help="do not draw figures after the run")
+    g.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="figure format (default: png)")
+    g.add_argument("--results-format", choices=RESULTS_FORMATS, metavar="{csv,parquet}",
                    help="file of each run's time series: results.csv or results.parquet (full float64, "
                         "about 4x smaller and 25x faster to write; docs/results-store.md). Default: csv for a single "
                         "run, parquet for the runs of a sweep")
 
 
-def _add_control_options(p: argparse.ArgumentParser) -> None:
+def _add_control_options(p) -> None:
     """Step-size control and the predictor-corrector's settings."""
     p.add_argument("--tolerance", type=float, metavar="TOL",
                    help="step-size control (needs --algorithm predictor-corrector): adapt the step so that each "
@@ -95,6 +113,7 @@ def _add_system_options(p: argparse.ArgumentParser, algorithm: bool = True) -> N
 
 
 def _add_executor_options(p: argparse.ArgumentParser) -> None:
+    p = p.group("execution")
     p.add_argument("--executor", choices=("process", "dask"), default="process",
                    help="where the runs execute: worker processes of this machine (default) or a Dask cluster "
                         "(a LocalCluster of --workers processes, or the one of --scheduler; the FMUs and the "
@@ -112,6 +131,7 @@ def _float_list(text: str) -> list[float]:
 
 
 def _add_seed_options(p: argparse.ArgumentParser, required: bool) -> None:
+    p = p.group("experiment")
     p.add_argument("--seeds", type=int, metavar="N", required=required,
                    help="Monte Carlo: run every point under N noise seeds (sensor.seed) and report the mean "
                         "and spread of the metrics" if not required else "noise seeds (sensor.seed) per cell")
@@ -135,10 +155,47 @@ def _add_global_options(p: argparse.ArgumentParser, default) -> None:
                    help="show the traceback of an unexpected error (otherwise one line)")
 
 
+class _Help(argparse.HelpFormatter):
+    """Help that shows every option's default (where its text does not already say it) and marks
+    the required options."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if action.required and action.option_strings:
+            text += " (required)"
+        default = action.default
+        shown = default not in (None, False, [], argparse.SUPPRESS) and not isinstance(default, bool)
+        if shown and action.option_strings and "default" not in text:
+            text += " (default: %(default)s)"
+        return text
+
+
 class _Parser(argparse.ArgumentParser):
     """An ArgumentParser that adds the -v counted after the subcommand to those before it, and
     takes export-ssp's optional OUT.ssp also after options (``export-ssp SCENARIO --no-build
     OUT.ssp``), where argparse would have matched it as empty right after SCENARIO."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _Help)
+        super().__init__(*args, **kwargs)
+        self.groups = {}
+
+    def group(self, title: str):
+        """The argument group ``title`` (one of ``GROUPS``), created on first use.
+
+        Parameters
+        ----------
+        title : str
+            The group's title in ``--help``.
+
+        Returns
+        -------
+        argparse._ArgumentGroup
+            The group; ``add_argument`` on it adds the option to this parser.
+        """
+        if title not in self.groups:
+            self.groups[title] = self.add_argument_group(title)
+        return self.groups[title]
 
     def parse_known_args(self, args=None, namespace=None):
         namespace, rest = super().parse_known_args(args, namespace)
@@ -155,7 +212,9 @@ class _Subcommands(argparse._SubParsersAction):
 
     def add_parser(self, name, **kwargs):
         parser = super().add_parser(name, **kwargs)
-        _add_global_options(parser, default=False)
+        for title in GROUPS:         # in this order in --help; an empty group is not shown
+            parser.group(title)
+        _add_global_options(parser.group("debugging"), default=False)
         return parser
 
 
@@ -170,22 +229,23 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="python -m orchestrator",
         description="Co-simulation of the quadrotor FMUs: run scenarios, sweep parameters, plot results.")
-    _add_global_options(parser, default=True)
+    _add_global_options(parser.group("debugging"), default=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, action=_Subcommands)
 
     p = sub.add_parser("run", help="run one scenario",
                        description="Run one scenario and write results.csv (or results.parquet, "
                                    "--results-format), metrics.json and figures/ into the output folder.")
     _add_experiment_options(p)
-    p.add_argument("--realtime", action="store_true",
+    pacing = p.group("pacing")
+    pacing.add_argument("--realtime", action="store_true",
                    help="pace the stepping to real time (times --speed) on a monotonic clock; late steps "
                         "(overruns) are reported on screen and in metrics.json's 'realtime'")
-    p.add_argument("--speed", type=float, metavar="X",
+    pacing.add_argument("--speed", type=float, metavar="X",
                    help="with --realtime or --live: X simulated seconds per wall-clock second (default: 1)")
-    p.add_argument("--live", action="store_true",
+    pacing.add_argument("--live", action="store_true",
                    help="show the flight while it runs (implies --realtime): a matplotlib window where a "
                         "display is available, else a status line in the terminal")
-    p.add_argument("--isolate", action="store_true",
+    p.group("debugging").add_argument("--isolate", action="store_true",
                    help="fly in a child process, so that an FMU that crashes (segfault) ends in an error "
                         "message instead of taking this process down (the results it recorded are then lost)")
     p.set_defaults(handler=cmd_run)
@@ -197,17 +257,18 @@ def build_parser() -> argparse.ArgumentParser:
                                    "results.parquet, or results.csv with --results-format csv, and metrics.json) "
                                    "plus summary.parquet, summary.csv and summary.json.")
     _add_experiment_options(p)
-    p.add_argument("--grid", action="append", default=[], metavar="INSTANCE.PARAM=V1,V2,...",
+    p.group("experiment").add_argument("--grid", action="append", default=[], metavar="INSTANCE.PARAM=V1,V2,...",
                    help="values of one parameter (repeatable; replaces the scenario's values for that key)")
-    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: number of CPUs)")
-    p.add_argument("--reference", action="store_true",
+    p.group("execution").add_argument("--workers", type=int, metavar="N",
+                                      help="worker processes (default: number of CPUs)")
+    p.group("experiment").add_argument("--reference", action="store_true",
                    help="run the monolithic reference (see 'reference') at each point instead of the "
                         "co-simulation; ideal scenarios only")
     _add_executor_options(p)
-    p.add_argument("--resume", action="store_true",
+    p.group("execution").add_argument("--resume", action="store_true",
                    help="complete an interrupted sweep in --out: points whose folder holds a finished run "
                         "(metrics.json status completed or failed, same parameters) are not run again")
-    p.add_argument("--isolate", action="store_true",
+    p.group("execution").add_argument("--isolate", action="store_true",
                    help="run every point in its own child process even with --workers 1 (with 2 or more "
                         "workers they always are)")
     _add_seed_options(p, required=False)
@@ -222,11 +283,12 @@ def build_parser() -> argparse.ArgumentParser:
                                    "folder (default: runs/<scenario>-robustness/). Each run records a few "
                                    "columns every 0.05 s unless --output-interval says otherwise.")
     _add_experiment_options(p, out_default="runs/<scenario name>-robustness/")
-    p.add_argument("--scales", required=True, metavar="S1,S2,...", type=_float_list,
+    p.group("experiment").add_argument("--scales", required=True, metavar="S1,S2,...", type=_float_list,
                    help="noise scales s, e.g. 0,0.01,0.03,0.1,0.3,1")
-    p.add_argument("--eps1", metavar="E1,E2,...", type=_float_list,
+    p.group("experiment").add_argument("--eps1", metavar="E1,E2,...", type=_float_list,
                    help="values of controller.eps1 (default: the scenario's)")
-    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: number of CPUs)")
+    p.group("execution").add_argument("--workers", type=int, metavar="N",
+                                      help="worker processes (default: number of CPUs)")
     _add_executor_options(p)
     _add_seed_options(p, required=True)
     p.set_defaults(handler=cmd_robustness)
@@ -237,9 +299,11 @@ def build_parser() -> argparse.ArgumentParser:
                                    "same mathematics as the FMUs, and write it in the run format "
                                    "(results.csv, metrics.json, figures/), so that the co-simulation error "
                                    "can be measured. Default output folder: runs/<scenario>-reference/.")
-    _add_experiment_options(p, out_default="runs/<scenario name>-reference/")
-    p.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance (default: 1e-10)")
-    p.add_argument("--atol", type=float, default=1e-12, help="absolute tolerance (default: 1e-12)")
+    _add_experiment_options(p, out_default="runs/<scenario name>-reference/", algorithm=False)
+    p.group("algorithm").add_argument("--rtol", type=float, default=1e-10,
+                                      help="relative tolerance of DOP853 (default: 1e-10)")
+    p.group("algorithm").add_argument("--atol", type=float, default=1e-12,
+                                      help="absolute tolerance of DOP853 (default: 1e-12)")
     p.set_defaults(handler=cmd_reference)
 
     p = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (.ssp)",
@@ -286,15 +350,16 @@ def build_parser() -> argparse.ArgumentParser:
                                    "imageio-ffmpeg package).")
     p.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR",
                    help="folder(s) written by 'run', or the point folders of a 'sweep'")
-    p.add_argument("--out", type=Path, metavar="FILE",
-                   help="flight.gif or flight.mp4, or frame.png for one still at --to (default: "
-                        "RUN_DIR/flight.gif of the first folder)")
-    p.add_argument("--speed", type=float, default=1.0, metavar="X",
+    p.group("output").add_argument(
+        "--out", type=Path, metavar="FILE",
+        help="the FILE to write, not a folder (unlike the other commands' --out): flight.gif or flight.mp4, "
+             "or frame.png for one still at --to (default: RUN_DIR/flight.gif of the first folder)")
+    p.group("pacing").add_argument("--speed", type=float, default=1.0, metavar="X",
                    help="simulated seconds per second of animation (default: 1)")
-    p.add_argument("--fps", type=int, default=10, metavar="N", help="frames per second (default: 10)")
-    p.add_argument("--from", type=float, dest="t_from", metavar="T", help="first simulated time, s (default: start)")
-    p.add_argument("--to", type=float, dest="t_to", metavar="T", help="last simulated time, s (default: end)")
-    p.add_argument("--size", default="640x480", metavar="WxH", help="frame size in pixels (default: 640x480)")
+    p.group("pacing").add_argument("--fps", type=int, default=10, metavar="N", help="frames per second (default: 10)")
+    p.group("pacing").add_argument("--from", type=float, dest="t_from", metavar="T", help="first simulated time, s (default: start)")
+    p.group("pacing").add_argument("--to", type=float, dest="t_to", metavar="T", help="last simulated time, s (default: end)")
+    p.group("output").add_argument("--size", default="640x480", metavar="WxH", help="frame size in pixels (default: 640x480)")
     p.set_defaults(handler=cmd_animate)
 
     p = sub.add_parser("compare", help="the largest difference of every variable between runs",
@@ -306,10 +371,11 @@ def build_parser() -> argparse.ArgumentParser:
                                    "interpolated linearly onto RUN_A's times when they recorded different times. "
                                    "A co-simulation against its 'reference' gives the co-simulation error.")
     p.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR", help="RUN_A RUN_B [RUN_C ...]")
-    p.add_argument("--out", type=Path, metavar="DIR",
-                   help="output folder (default: runs/compare/<A>-vs-<B>/; with three or more runs one "
-                        "<A>-vs-<X>/ subfolder per comparison)")
-    p.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="figure format (default: png)")
+    p.group("output").add_argument("--out", type=Path, metavar="DIR",
+                                   help="output folder (default: runs/compare/<A>-vs-<B>/; with three or more "
+                                        "runs one <A>-vs-<X>/ subfolder per comparison)")
+    p.group("output").add_argument("--format", choices=FIGURE_FORMATS, default="png",
+                                   help="figure format (default: png)")
     p.set_defaults(handler=cmd_compare)
 
     p = sub.add_parser("paper", help="run the paper's Sections 5 and 6 and write one report",
@@ -320,16 +386,19 @@ def build_parser() -> argparse.ArgumentParser:
                                    "seeds, a small robustness map) on the chosen executor, and write every "
                                    "figure and table and report.md (measured numbers and timings) into one "
                                    "folder (default: runs/paper/, runs/paper-quick/ with --quick).")
-    p.add_argument("--quick", action="store_true",
+    p.group("experiment").add_argument("--quick", action="store_true",
                    help="the minutes-long version: 2 s flights and 2 x 2 grids (checks the pipeline; not the "
                         "paper's numbers)")
-    p.add_argument("--out", type=Path, metavar="DIR", help="report folder")
-    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: number of CPUs)")
+    p.group("output").add_argument("--out", type=Path, metavar="DIR",
+                                   help="report folder (default: runs/paper/, runs/paper-quick/ with --quick)")
+    p.group("execution").add_argument("--workers", type=int, metavar="N",
+                                      help="worker processes (default: number of CPUs)")
     _add_executor_options(p)
-    p.add_argument("--fmu-dir", action="append", type=Path, default=[], metavar="DIR",
+    p.group("experiment").add_argument("--fmu-dir", action="append", type=Path, default=[], metavar="DIR",
                    help="also look for FMUs here (before the build folder; repeatable)")
-    p.add_argument("--no-build", action="store_true", help="do not call build_fmus.ensure_built() first")
-    p.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="figure format (default: png)")
+    p.group("experiment").add_argument("--no-build", action="store_true",
+                                       help="do not call build_fmus.ensure_built() first")
+    p.group("output").add_argument("--format", choices=FIGURE_FORMATS, default="png", help="figure format (default: png)")
     p.set_defaults(handler=cmd_paper, results_format=None)
 
     p = sub.add_parser("list", help="list the shipped scenarios",

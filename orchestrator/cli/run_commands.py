@@ -5,12 +5,13 @@ import signal
 from pathlib import Path
 
 from .. import signals
+from ..outputs import clear_run
 from ..preflight import check_output_dir
 from ..status import RunStatus
 from ..system import ConfigurationError, load_system
 from .compare_command import matching_run_line
-from .common import (EXIT_FAILED, EXIT_OK, RUNS_DIR, experiment_options, fmu_folders, plot_figures, print_error,
-                     progress_bar)
+from .common import (EXIT_FAILED, EXIT_OK, RUNS_DIR, cleared, experiment_options, fmu_folders, plot_figures,
+                     print_error, progress_bar)
 
 __all__ = ["cmd_run", "cmd_reference"]
 
@@ -84,6 +85,7 @@ def cmd_run(args) -> int:
     fmu_dirs = fmu_folders(args)
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_dirs, **experiment_options(args))
     out = check_output_dir(args.out or RUNS_DIR / system.name)
+    cleared(clear_run(out), out, args.quiet)
     if args.isolate:
         return _run_isolated(args, system, out)
     exp = system.experiment
@@ -135,7 +137,8 @@ def _summary_line(args, system, results, out) -> None:
     speed = m.get("sim_seconds_per_wall_second")
     line = (f"{system.name}: {m['simulated_time_s']:g} s simulated in {m['wall_time_s']:.3g} s"
             + (f" ({speed:.3g} simulated s per wall s)" if speed else ""))
-    extras = [f"{key} = {m[key]:.4g}" for key in ("rms_position_error", "final_position_error")
+    extras = [f"{label} {m[key]:.4g} m" for key, label in (("rms_position_error", "RMS position error"),
+                                                           ("final_position_error", "final position error"))
               if isinstance(m.get(key), (int, float))]
     if not args.quiet:
         end = m.get("termination")
@@ -143,6 +146,24 @@ def _summary_line(args, system, results, out) -> None:
             print(f"{system.name}: {end['instance']} asked to end the simulation at t = {end['time_s']:.6g} s "
                   f"(stop time {system.experiment.stop_time:g} s); the run ended there normally")
         print(line + (", " + ", ".join(extras) if extras else "") + f"; results in {out}/")
+        if args.verbose:
+            print(_details(m, results, out))
+
+
+def _details(m: dict, results, out: Path) -> str:
+    """What ``-v`` adds to ``run``'s summary: the scheme, the recording and the files written."""
+    step = m.get("step_s")
+    lines = [f"  master: {m.get('algorithm')}, step {step:g} s, {m.get('master_steps')} steps, "
+             f"stepping order {' -> '.join(m.get('step_order') or [])}" if step else f"  master: {m.get('algorithm')}",
+             f"  recorded: {len(results.time)} samples of {len(results.columns)} variables; "
+             f"FMU warnings: {m.get('fmu_warnings', 0)}"]
+    for key, label in (("rms_position_error_window", "RMS position error over the window"),
+                       ("max_force", "largest rotor force"), ("min_thrust", "smallest thrust")):
+        if isinstance(m.get(key), (int, float)):
+            lines.append(f"  {label}: {m[key]:.4g} {'m' if 'position' in key else 'N'}")
+    files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
+    lines.append(f"  files: {', '.join(files)}")
+    return "\n".join(lines)
 
 
 def _run_isolated(args, system, out: Path) -> int:
@@ -208,6 +229,7 @@ def cmd_reference(args) -> int:
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_folders(args),
                          **experiment_options(args))
     out = check_output_dir(args.out or RUNS_DIR / f"{system.name}-reference")
+    cleared(clear_run(out), out, args.quiet)
     exp = system.experiment
     bar = progress_bar(exp.stop_time - exp.start_time, args.quiet, unit="s", desc=f"{system.name} (reference)",
                         bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]")

@@ -4,12 +4,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from .. import signals
+from ..executors import require_dask
+from ..outputs import clear_sweep
 from ..preflight import check_output_dir
 from ..status import RunStatus
 from ..system import ConfigurationError
-from ..executors import require_dask
-from .common import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, RUNS_DIR, fmu_folders, plot_figures, print_error,
-                     progress_bar, sweep_experiment_options)
+from .common import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, RUNS_DIR, cleared, fmu_folders, plot_figures,
+                     print_error, progress_bar, sweep_experiment_options)
 
 __all__ = ["cmd_sweep", "cmd_robustness", "cmd_paper"]
 
@@ -51,6 +52,8 @@ def cmd_sweep(args) -> int:
     name = Path(args.scenario).stem
     executor = _executor(args)
     out = check_output_dir(args.out or RUNS_DIR / name)
+    if not args.resume:
+        cleared(clear_sweep(out), out, args.quiet)
     bar = progress_bar(None, args.quiet, unit="run", desc=name)
     failures = []
 
@@ -125,6 +128,7 @@ def cmd_robustness(args) -> int:
     name = Path(args.scenario).stem
     executor = _executor(args)
     out = check_output_dir(args.out or RUNS_DIR / f"{name}-robustness")
+    cleared(clear_sweep(out), out, args.quiet)
     bar = progress_bar(None, args.quiet, unit="run", desc=f"robustness {name}")
     experiment = dict(stop_time=args.stop_time, step=args.step, algorithm=args.algorithm)
     if args.output_interval is not None:
@@ -169,7 +173,8 @@ def cmd_paper(args) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
-    out = args.out or RUNS_DIR / ("paper-quick" if args.quick else "paper")
+    out = check_output_dir(args.out or RUNS_DIR / ("paper-quick" if args.quick else "paper"))
+    cleared(clear_sweep(out), out, args.quiet)
     bar = progress_bar(None, args.quiet, unit="run", desc="paper")
     options = _executor(args)
     options.pop("results_format")
