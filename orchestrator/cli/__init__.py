@@ -24,7 +24,7 @@ import logging
 from .. import signals
 from ..preflight import OutputError
 from ..system import ConfigurationError
-from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, print_error
+from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, finish_output, print_error
 from .parser import build_parser
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_CONFIG", "EXIT_INTERRUPTED"]
@@ -49,7 +49,10 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=level, format="%(levelname)s: %(message)s")
     with signals.handled():
         try:
-            return args.handler(args)
+            try:
+                return args.handler(args)
+            finally:
+                finish_output(args)
         except (ConfigurationError, OutputError) as exc:
             print_error(str(exc))
             return EXIT_CONFIG

@@ -12,7 +12,7 @@ from pathlib import Path
 from ..system import default_fmu_dirs
 
 __all__ = ["EXIT_OK", "EXIT_FAILED", "EXIT_CONFIG", "EXIT_INTERRUPTED", "RUNS_DIR", "print_error", "fmu_folders",
-           "progress_bar", "cleared", "optional_module", "plot_figures", "experiment_options",
+           "progress_bar", "cleared", "watch_output", "finish_output", "optional_module", "plot_figures", "experiment_options",
            "sweep_experiment_options"]
 
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -106,8 +106,41 @@ def cleared(removed: list, out: Path, quiet: bool) -> None:
         ``-q``: say nothing.
     """
     if removed and not quiet:
-        print(f"note: {out}/ held an earlier run; removed its {len(removed)} files and folders first",
+        print(f"note: {out}/ held an earlier run; removed its {len(removed)} files and folders that this run did not write again",
               file=sys.stderr)
+
+
+def watch_output(args, out: Path, sweep: bool = False) -> None:
+    """Note what an earlier run wrote into ``out``; ``finish_output`` removes what the command did
+    not write again (``orchestrator.outputs``), after the command's handler returned.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line (the snapshot is kept on it as ``output_snapshot``).
+    out : pathlib.Path
+        The output folder.
+    sweep : bool, optional
+        The command writes a sweep folder (point folders, summary).
+    """
+    from ..outputs import snapshot
+
+    args.output_snapshot = snapshot(out, sweep=sweep)
+
+
+def finish_output(args) -> None:
+    """Remove the earlier run's files the command did not write again (see ``watch_output``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line; nothing happens without an ``output_snapshot``.
+    """
+    from ..outputs import remove_stale
+
+    shot = getattr(args, "output_snapshot", None)
+    if shot is not None:
+        cleared(remove_stale(shot), shot.folder, args.quiet)
 
 
 def optional_module(name: str):

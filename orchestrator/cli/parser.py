@@ -65,8 +65,8 @@ def _add_experiment_options(p: argparse.ArgumentParser, out_default: str = "runs
         _add_control_options(p.group("algorithm"))
     g = p.group("output")
     g.add_argument("--out", type=Path, metavar="DIR",
-                   help=f"output folder (default: {out_default}); the files an earlier run wrote there are "
-                        "removed first, other files are left alone")
+                   help=f"output folder (default: {out_default}); the files of an earlier run there that this run "
+                        "does not write again are removed at its end, other files are left alone")
     g.add_argument("--no-plot", action="store_true", help="do not draw figures after the run")
     g.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="figure format (default: png)")
     g.add_argument("--results-format", choices=RESULTS_FORMATS, metavar="{csv,parquet}",

@@ -5,13 +5,12 @@ import signal
 from pathlib import Path
 
 from .. import signals
-from ..outputs import clear_run
 from ..preflight import check_output_dir
 from ..status import RunStatus
 from ..system import ConfigurationError, load_system
 from .compare_command import matching_run_line
-from .common import (EXIT_FAILED, EXIT_OK, RUNS_DIR, cleared, experiment_options, fmu_folders, plot_figures,
-                     print_error, progress_bar)
+from .common import (EXIT_FAILED, EXIT_OK, RUNS_DIR, experiment_options, fmu_folders, plot_figures, print_error,
+                     progress_bar, watch_output)
 
 __all__ = ["cmd_run", "cmd_reference"]
 
@@ -77,17 +76,20 @@ def cmd_run(args) -> int:
     orchestrator.system.ConfigurationError
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
+    fmu_dirs = fmu_folders(args)
+    system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_dirs, **experiment_options(args))
+    out = check_output_dir(args.out or RUNS_DIR / system.name)
+    watch_output(args, out)
+    return _run_isolated(args, system, out) if args.isolate else _fly(args, system, out)
+
+
+def _fly(args, system, out: Path) -> int:
+    """``run`` in this process: the flight, its figures and the summary line."""
     from tqdm.contrib.logging import logging_redirect_tqdm
 
     from ..master import SimulationError, run
     from ..store import use_format
 
-    fmu_dirs = fmu_folders(args)
-    system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_dirs, **experiment_options(args))
-    out = check_output_dir(args.out or RUNS_DIR / system.name)
-    cleared(clear_run(out), out, args.quiet)
-    if args.isolate:
-        return _run_isolated(args, system, out)
     exp = system.experiment
     on_step, pacer, view = _pacing(args, system)
     bar = progress_bar(exp.stop_time - exp.start_time, args.quiet or getattr(view, "terminal", False),
@@ -221,15 +223,20 @@ def cmd_reference(args) -> int:
     orchestrator.system.ConfigurationError
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
-    from ..reference import run_reference
-    from ..store import use_format
-
     _check_tolerance("--rtol", args.rtol)
     _check_tolerance("--atol", args.atol)
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_folders(args),
                          **experiment_options(args))
     out = check_output_dir(args.out or RUNS_DIR / f"{system.name}-reference")
-    cleared(clear_run(out), out, args.quiet)
+    watch_output(args, out)
+    return _integrate(args, system, out)
+
+
+def _integrate(args, system, out: Path) -> int:
+    """``reference`` after its checks: the solve, its figures and the summary lines."""
+    from ..reference import run_reference
+    from ..store import use_format
+
     exp = system.experiment
     bar = progress_bar(exp.stop_time - exp.start_time, args.quiet, unit="s", desc=f"{system.name} (reference)",
                         bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]")

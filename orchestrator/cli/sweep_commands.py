@@ -5,12 +5,11 @@ from pathlib import Path
 
 from .. import signals
 from ..executors import require_dask
-from ..outputs import clear_sweep
 from ..preflight import check_output_dir
 from ..status import RunStatus
 from ..system import ConfigurationError
-from .common import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, RUNS_DIR, cleared, fmu_folders, plot_figures,
-                     print_error, progress_bar, sweep_experiment_options)
+from .common import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, RUNS_DIR, fmu_folders, plot_figures, print_error,
+                     progress_bar, sweep_experiment_options, watch_output)
 
 __all__ = ["cmd_sweep", "cmd_robustness", "cmd_paper"]
 
@@ -53,7 +52,7 @@ def cmd_sweep(args) -> int:
     executor = _executor(args)
     out = check_output_dir(args.out or RUNS_DIR / name)
     if not args.resume:
-        cleared(clear_sweep(out), out, args.quiet)
+        watch_output(args, out, sweep=True)
     bar = progress_bar(None, args.quiet, unit="run", desc=name)
     failures = []
 
@@ -128,7 +127,7 @@ def cmd_robustness(args) -> int:
     name = Path(args.scenario).stem
     executor = _executor(args)
     out = check_output_dir(args.out or RUNS_DIR / f"{name}-robustness")
-    cleared(clear_sweep(out), out, args.quiet)
+    watch_output(args, out, sweep=True)
     bar = progress_bar(None, args.quiet, unit="run", desc=f"robustness {name}")
     experiment = dict(stop_time=args.stop_time, step=args.step, algorithm=args.algorithm)
     if args.output_interval is not None:
@@ -174,7 +173,7 @@ def cmd_paper(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
     out = check_output_dir(args.out or RUNS_DIR / ("paper-quick" if args.quick else "paper"))
-    cleared(clear_sweep(out), out, args.quiet)
+    watch_output(args, out, sweep=True)
     bar = progress_bar(None, args.quiet, unit="run", desc="paper")
     options = _executor(args)
     options.pop("results_format")
