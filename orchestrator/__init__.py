@@ -4,7 +4,7 @@ Public API (imported lazily, so ``import orchestrator.metrics`` stays light)::
 
     from orchestrator import load_system, run, Results
     system = load_system("paper-ideal", parameters={"controller.eps1": 0.4}, stop_time=60)
-    results = run(system, out_dir="runs/paper-ideal")
+    results = run(system, out_dir="runs/paper-ideal-eps1-0.4")   # not the Quick start's runs/paper-ideal/
     results["plant.x"]
 """
 from __future__ import annotations

@@ -18,6 +18,37 @@ MEMORY_FRACTION = 0.5
 LARGE_RECORDING = 1 << 30
 
 
+#: the folders check_output_dir created in this process, parents first (discard_created_folders)
+_CREATED: list[Path] = []
+
+
+def discard_created_folders() -> list[Path]:
+    """Remove the folders ``check_output_dir`` created that are still empty, deepest first.
+
+    For a command that stops on a configuration error after checking its output folder: it
+    leaves no empty ``runs/<name>/`` behind.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The folders removed.
+    """
+    removed = []
+    while _CREATED:
+        folder = _CREATED.pop()
+        try:
+            folder.rmdir()           # only an empty folder
+        except OSError:
+            continue
+        removed.append(folder)
+    return removed
+
+
+def forget_created_folders() -> None:
+    """Keep the folders ``check_output_dir`` created (a command that went on to use them)."""
+    _CREATED.clear()
+
+
 class OutputError(Exception):
     """The output folder cannot be used; the message names it and says why."""
 
@@ -49,8 +80,10 @@ def check_output_dir(path: str | os.PathLike, option: str = "--out") -> Path:
     for parent in out.parents:
         if parent.exists() and not parent.is_dir():
             raise OutputError(f"{option} {out}: {parent} is a file, not a folder")
+    missing = [p for p in (out, *out.parents) if not p.exists()]
     try:
         out.mkdir(parents=True, exist_ok=True)
+        _CREATED.extend(reversed(missing))
         with tempfile.TemporaryFile(dir=out):
             pass
     except OSError as exc:

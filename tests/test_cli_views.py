@@ -105,3 +105,19 @@ def test_help_groups_the_options_and_shows_defaults(capsys):
     text = " ".join(capsys.readouterr().out.split())
     assert "noise seeds (sensor.seed) per cell (required)" in text
     assert "first seed; the seeds are S, S+1, ..., S+N-1 (default: 1)" in text
+
+
+def test_a_refused_command_leaves_no_empty_output_folder(fx_decay, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main("sweep", fx_decay, "--no-build", "--grid", "gain.nope=1,2") == 2       # default runs/decay/
+    assert "gain.nope" in capsys.readouterr().err
+    assert main("sweep", fx_decay, "--no-build") == 2
+    assert "nothing to sweep" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+
+
+def test_the_api_example_does_not_write_into_the_quick_start_folder():
+    import orchestrator
+
+    example = next(line for line in orchestrator.__doc__.splitlines() if "out_dir=" in line)
+    assert 'out_dir="runs/paper-ideal"' not in example

@@ -22,7 +22,7 @@ from __future__ import annotations
 import logging
 
 from .. import signals
-from ..preflight import OutputError
+from ..preflight import OutputError, discard_created_folders, forget_created_folders
 from ..system import ConfigurationError
 from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, finish_output, print_error
 from .parser import build_parser
@@ -47,6 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     level = logging.ERROR if args.quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s: %(message)s")
+    forget_created_folders()
     with signals.handled():
         try:
             try:
@@ -54,6 +55,7 @@ def main(argv: list[str] | None = None) -> int:
             finally:
                 finish_output(args)
         except (ConfigurationError, OutputError) as exc:
+            discard_created_folders()        # no empty runs/<name>/ left by a refused command
             print_error(str(exc))
             return EXIT_CONFIG
         except KeyboardInterrupt as exc:     # SIGINT, SIGTERM, SIGHUP (signals.Interrupted)
