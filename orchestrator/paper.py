@@ -14,12 +14,14 @@ Section 6 (practical conditions)
   ``s6-practical-rf``, ``s6-practical-helix``  both practical trajectories (Figs. 9-11)
   ``s6-grid``             the practical grid ``practical-sweep`` (cases rf and helix): power of
                           the commanded forces above 5 Hz and RMS ||p~|| per point
-  ``s6-breakdown-rf``, ``s6-breakdown-helix``  the literal (printed) noise, ``paper-practical-rf``
+  ``s6-breakdown-rf``, ``s6-breakdown-helix``  the printed noise, ``paper-practical-rf``
                           and ``-helix``, over several seeds: when and how the loop breaks down
   ``s6-robustness``       a small robustness map (``orchestrator.robustness``)
 
-and writes ``report.md`` into ``out_dir``: every table, every figure (linked, relative to
-``out_dir``), the measured numbers and the wall time of every stage. ``quick=True`` (``QUICK``)
+and writes ``report.md`` into ``out_dir``: every table (the measured numbers beside what the
+paper printed, ``paper_printed``), every figure with its caption (linked, relative to
+``out_dir``) and the wall time of every stage; and ``report.html``, the same with the figures
+inline (``report_html``). ``quick=True`` (``QUICK``)
 is a minutes-long version: 2 s flights and 2 x 2 grids; the full version (``FULL``) has the
 paper's stop times and grids.
 """
@@ -36,7 +38,9 @@ from typing import Callable, Iterable
 import numpy as np
 
 from .domain import EPSILONS
+from .paper_printed import BREAKDOWN, IDEAL, PRACTICAL, caption, printed_grid_table
 from .recorder import Results
+from .report_html import write_html
 from .status import RunStatus
 from .sweep import run_sweep, seed_statistics
 
@@ -178,14 +182,14 @@ class _Report:
     def add(self, *lines: str) -> None:
         self.lines.extend(lines)
 
-    def figure(self, path: Path, caption: str) -> None:
+    def figure(self, path: Path, text: str) -> None:
         rel = Path(os.path.relpath(path, self.out)).as_posix()
         self.figures.append(path)
-        self.lines += [f"![{caption}]({rel})", ""]
+        self.lines += [f"![{text}]({rel})", "", f"*{text}.*", ""]
 
     def figures_of(self, paths: Iterable[Path], prefix: str) -> None:
         for path in paths:
-            self.figure(Path(path), f"{prefix}: {Path(path).stem}")
+            self.figure(Path(path), caption(Path(path).stem, prefix))
 
     def text(self) -> str:
         return "\n".join(self.lines).rstrip() + "\n"
@@ -289,7 +293,7 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
                                       points=[{}], stop_time=plan.practical_stop) for case in ("rf", "helix")}
         practical_grid_rows = sweep("s6-grid", "Section 6: practical grid", "practical-sweep",
                                     grid=plan.practical_grid, stop_time=plan.practical_stop)
-        breakdown_rows = {case: sweep(f"s6-breakdown-{case}", f"Section 6: literal noise, {case}",
+        breakdown_rows = {case: sweep(f"s6-breakdown-{case}", f"Section 6: printed noise, {case}",
                                       f"paper-practical-{case}", seeds=plan.breakdown_seeds,
                                       stop_time=plan.breakdown_stop) for case in ("rf", "helix")}
         key = "s6-robustness"
@@ -318,14 +322,18 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
     if on_stage:
         on_stage("figures and report")
     t0 = _time.perf_counter()
+    if plan is QUICK:
+        report.add("> **Not the paper's numbers: the quick version** (2 s flights, 2 x 2 grids) checks the pipeline. "
+                   "Missing against the paper: ‖p~‖ after 2 s (the 5-60 s rows), the RMS windows [100, 300] s and "
+                   "[50, 300] s, the decay rates λ and the 1 % times t1% of ‖z‖ and ‖x‖ (they need 60 s flights), "
+                   "and the breakdown statistics over 10 seeds; `python -m orchestrator paper` flies them.", "")
     report.add(f"# The paper reproduced: Sections 5 and 6{' (quick version)' if plan is QUICK else ''}", "",
                f"Written by `python -m orchestrator paper{' --quick' if plan is QUICK else ''} --executor {executor}`"
                f" on {_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M} UTC. Every number below is measured from "
                "the runs in this folder (one subfolder per stage; each run's `results.parquet` and "
-               "`metrics.json` in its point folder, each stage's `summary.parquet` / `summary.csv`).", "")
-    if plan is QUICK:
-        report.add("**Quick version**: 2 s flights and 2 x 2 grids, to check the pipeline; the numbers are "
-                   "not the paper's (its flights last 60-300 s).", "")
+               "`metrics.json` in its point folder, each stage's `summary.parquet` / `summary.csv`). The column "
+               "*paper printed* sets beside them what the paper shows (its figure) as an independent monolithic "
+               "simulation of the same equations read it into numbers (docs/model.md §13, tables (a)-(c)).", "")
     _section5(report, out, ideal_rows, ref_rows, grid_ref_rows, grid_rows, plan, fmt, plots)
     _section6(report, out, practical_rows, practical_grid_rows, breakdown_rows, robustness, plan, fmt, plots)
     figures_s = _time.perf_counter() - t0
@@ -335,6 +343,7 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
     tmp = out / ".report.md.tmp"
     tmp.write_text(report.text())
     os.replace(tmp, path)
+    write_html(path)                 # report.html: the same, figures inline
     return path
 
 
@@ -353,16 +362,19 @@ def _section5(report, out, ideal_rows, ref_rows, grid_ref_rows, grid_rows, plan,
                f"Co-simulation: {m.get('status')}, {_g(m.get('simulated_time_s'))} s simulated in "
                f"{_g(m.get('wall_time_s'), 3)} s of wall time; reference (scipy DOP853, rtol 1e-10): "
                f"{mr.get('status')}, {_g(mr.get('wall_time_s'), 3)} s.", "",
-               "| quantity | monolithic reference | co-simulation |", "|---|---|---|")
+               "| quantity | paper printed | monolithic reference | co-simulation |", "|---|---|---|---|")
     e, er = _position_error(cosim), _position_error(ref)
     for t in SPEC_TIMES:
         if t <= stop + 1e-9:
-            report.add(f"| ‖p~‖ at {t:g} s [m] | {_g(_at(ref, er, t))} | {_g(_at(cosim, e, t))} |")
-    for key, label in (("rms_position_error_window", "RMS ‖p~‖ over the window [m]"),
+            report.add(f"| ‖p~‖ at {t:g} s [m] | {IDEAL.get(f'p_err@{t:g}', '–')} | {_g(_at(ref, er, t))} | "
+                       f"{_g(_at(cosim, e, t))} |")
+    window = m.get("rms_window")
+    window = f" [{window[0]:g}, {window[1]:g}] s" if isinstance(window, list) and len(window) == 2 else ""
+    for key, label in (("rms_position_error_window", f"RMS ‖p~‖ over the window{window} [m]"),
                        ("max_force", "max f_i [N]"), ("min_force", "min f_i [N]"),
                        ("min_thrust", "min T [N]"), ("max_thrust", "max T [N]"),
                        ("max_abs_phi", "max abs(φ) [rad]"), ("max_abs_theta", "max abs(θ) [rad]")):
-        report.add(f"| {label} | {_g(mr.get(key))} | {_g(m.get(key))} |")
+        report.add(f"| {label} | {IDEAL.get(key, '–')} | {_g(mr.get(key))} | {_g(m.get(key))} |")
     n = min(len(cosim.time), len(ref.time))
     if n and np.allclose(cosim.time[:n], ref.time[:n], atol=1e-9):
         diff = np.sqrt(sum((cosim[f"plant.{a}"][:n] - ref[f"plant.{a}"][:n]) ** 2 for a in "xyz"))
@@ -380,8 +392,15 @@ def _section5(report, out, ideal_rows, ref_rows, grid_ref_rows, grid_rows, plan,
                "Monolithic reference (`sweep paper-ideal-sweep --reference`):", "")
     report.add(_read(out / "s5-grid-reference" / "decay_table.md"), "",
                f"Co-simulation (`sweep paper-ideal-sweep`, {_scheme(grid_rows)}):", "",
-               _read(out / "s5-grid" / "decay_table.md"), "")
+               _read(out / "s5-grid" / "decay_table.md"), "",
+               "Paper printed (Figs. 4-6, read by the independent reference, docs/model.md §13(b), 60 s flights):",
+               "", printed_grid_table(_pairs(plan.ideal_grid)), "")
     report.figures_of(plots.plot_sweep(out / "s5-grid", fmt), "paper-ideal-sweep (co-simulation)")
+
+
+def _pairs(grid: dict) -> list[tuple[float, float]]:
+    """The (eps1, eps2) pairs of a grid, eps1 outer."""
+    return [(e1, e2) for e1 in grid[EPSILONS[0]] for e2 in grid[EPSILONS[1]]]
 
 
 def _scheme(rows: list[dict]) -> str:
@@ -399,17 +418,24 @@ def _read(path: Path) -> str:
 def _section6(report, out, practical_rows, grid_rows, breakdown_rows, robustness, plan, fmt, plots) -> None:
     report.add("## Section 6: practical conditions", "",
                "### Both practical trajectories (`practical-rf`, `practical-helix`; Figs. 9-11)", "",
-               "| quantity | practical-rf | practical-helix |", "|---|---|---|")
+               "| quantity | practical-rf | paper printed (RF) | practical-helix | paper printed (helix) |",
+               "|---|---|---|---|---|")
     res = {case: Results.read(out / f"s6-practical-{case}" / rows[0]["folder"]) for case, rows in practical_rows.items()}
+    window = res["rf"].metrics.get("rms_window")
+    window = f" [{window[0]:g}, {window[1]:g}] s" if isinstance(window, list) and len(window) == 2 else ""
     for key, label in (("status", "status"), ("t_end", "time flown [s]"),
-                       ("rms_position_error_window", "RMS ‖p~‖ over the window [m]"),
+                       ("rms_position_error_window", f"RMS ‖p~‖ over the window{window} [m]"),
                        ("max_force", "max f_cmd [N]"), ("max_force_lag", "max f_act (lag output) [N]"),
                        ("saturated_fraction_any", "time saturated, any rotor"),
                        ("saturated_fraction_per_rotor", "time saturated, per rotor"),
                        ("min_mu1", "min μ1 [N]"), ("force_hf_fraction", "power fraction of f_cmd above 5 Hz")):
-        cells = [res[c].metrics.get(key) for c in ("rf", "helix")]
-        report.add(f"| {label} | " + " | ".join(c if isinstance(c, str) else _g(c) for c in cells) + " |")
+        cells = []
+        for c in ("rf", "helix"):
+            value = res[c].metrics.get(key)
+            cells += [value if isinstance(value, str) else _g(value), PRACTICAL[c].get(key, "–")]
+        report.add(f"| {label} | " + " | ".join(cells) + " |")
     report.add("")
+    report.add(*_same_values_note(res), "")
     for case in ("rf", "helix"):
         report.figures_of(plots.plot_run(out / f"s6-practical-{case}" / practical_rows[case][0]["folder"], fmt),
                           f"practical-{case}")
@@ -443,21 +469,37 @@ def _section6(report, out, practical_rows, grid_rows, breakdown_rows, robustness
     report.figures_of(plots.plot_sweep(out / "s6-grid", fmt), "practical-sweep")
 
     report.add("### The printed noise breaks the loop down (`paper-practical-rf`, `-helix`)", "",
-               "| scenario | seeds | runs broken down | breakdown time: median [min, max] | conditions |",
-               "|---|---|---|---|---|")
+               "The sensor noise as the paper prints it (0.01 m on p, 1.0 m/s on p', 0.05 rad on η, 5.0 rad/s on "
+               "ω), null initial conditions, the actuator starting at 0 N; the paper shows these flights bounded "
+               "(Figs. 9-11).", "",
+               "| scenario | seeds | runs broken down | breakdown time: median [min, max] | conditions | paper printed |",
+               "|---|---|---|---|---|---|")
     for case, rows in breakdown_rows.items():
         (group,) = seed_statistics(rows)
         times = [t for t in group["breakdown_times"] if t is not None]
         span = f"{np.median(times):.3g} s [{min(times):.3g}, {max(times):.3g}]" if times else "–"
         conditions = ", ".join(f"{k}: {v}" for k, v in group["breakdown_conditions"].items()) or "–"
         report.add(f"| paper-practical-{case} | {', '.join(str(s) for s in group['seeds'])} | "
-                   f"{group['runs'] - group['completed']} of {group['runs']} | {span} | {conditions} |")
+                   f"{group['runs'] - group['completed']} of {group['runs']} | {span} | {conditions} | "
+                   f"{BREAKDOWN[case]} |")
     report.add("")
 
     report.add("### Robustness map (`robustness practical-rf`)", "", robustness["table"].rstrip(), "")
     for path in robustness["files"]:
         if Path(path).suffix.lstrip(".") == fmt:
-            report.figure(Path(path), f"robustness: {Path(path).stem}")
+            report.figure(Path(path), caption(Path(path).stem, "robustness"))
+
+
+def _same_values_note(res: dict) -> list[str]:
+    """A word on RF and helix values that agree to the digits shown (they are not copies)."""
+    values = [res[c].metrics.get("rms_position_error_window") for c in ("rf", "helix")]
+    if not all(isinstance(v, float) for v in values) or _g(values[0]) != _g(values[1]):
+        return []
+    return [f"RF and helix give the same RMS ‖p~‖ to the digits shown ({values[0]:.6g} and {values[1]:.6g} m): "
+            "not a copy. Both fly the same sensor noise sequence (seed 12345) from a start on their trajectory, "
+            "and the tracking error is the closed loop's response to that noise; both paths are slow enough "
+            "(below 0.2 m/s) that what differs between them barely enters it. Over 300 s the two differ "
+            "(the reference's 0.0634 and 0.0623 m)."]
 
 
 def _timings(report, stages: dict[str, Stage], figures_s: float, total: float, executor: str,

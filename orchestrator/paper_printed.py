@@ -10,8 +10,8 @@ loop); each entry names the paper's figure it stands for and the §13 table it c
 - ``IDEAL``: metric key (or ``"p_err@<t>"``, ‖p~‖ at t s) -> printed text, of the ideal flight.
 - ``PRACTICAL``: ``{"rf": {...}, "helix": {...}}``, metric key -> printed text, of the
   practical flights that start on the trajectory with noise on p and η only.
-- ``BREAKDOWN``: the printed noise (started on the trajectory): what the paper shows and when
-  the reference broke down.
+- ``BREAKDOWN``: the printed noise from null initial conditions, actuator at 0 N: what the
+  paper shows and when the reference broke down.
 - ``GRID``: ``{(ε1, ε2): (t5, λ_y, λ_z, λ_x, t1%_y, t1%_z, t1%_x)}`` of the ε grid.
 - ``CAPTIONS``: figure file stem -> what the figure shows (``caption`` adds the prefixes).
 """
@@ -48,8 +48,9 @@ PRACTICAL = {
 }
 
 BREAKDOWN = {
-    "rf": "the paper: bounded (Figs. 9-11); the reference: diverged at 0.70 s (μ1 → −2.71 N), §13(c)",
-    "helix": "the paper: bounded (Figs. 9-11); the reference: diverged at 0.70 s (μ1 → −2.58 N), §13(c)",
+    "rf": "the paper: bounded (Figs. 9-11); the reference (seed 12345): diverged at 1.07 s (μ1 → −4.52 N), §13(c)",
+    "helix": "the paper: bounded (Figs. 9-11); the reference (seed 12345): diverged at 4.33 s (μ1 → −11.30 N), "
+             "§13(c)",
 }
 
 GRID_COLUMNS = ("t5 [s]", "λ_y", "λ_z", "λ_x", "t1%_y", "t1%_z", "t1%_x")

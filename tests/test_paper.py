@@ -35,14 +35,17 @@ def test_paper_quick_writes_a_report_naming_every_figure_it_draws(fmu_dirs, tmp_
         assert any(rel.endswith(f"/{stem}.png") for rel in linked), stem
     # every table it claims, with measured numbers: the reference values of the ideal flight
     # (an independent monolithic simulation: ||p~|| = 1.116 m at 0 s, 0.6884 m at 1 s)
-    reference, cosim = _row(report, "‖p~‖ at 0 s [m]")
+    printed, reference, cosim = _row(report, "‖p~‖ at 0 s [m]")
     assert float(reference) == pytest.approx(1.116, abs=5e-4) and float(cosim) == pytest.approx(1.116, abs=5e-4)
-    reference, cosim = _row(report, "‖p~‖ at 1 s [m]")
-    assert float(reference) == pytest.approx(0.6884, abs=5e-4)
-    assert report.count("| ε1, ε2 | t5 [s] |") == 2          # the reference's and the co-simulation's decay tables
+    assert printed.startswith("1.116 (Fig. 4")                # the paper printed column beside them
+    printed, reference, cosim = _row(report, "‖p~‖ at 1 s [m]")
+    assert float(reference) == pytest.approx(0.6884, abs=5e-4) and printed.startswith("0.6884")
+    # the reference's and the co-simulation's decay tables, and the printed one
+    assert report.count("| ε1, ε2 | t5 [s] |") == 3
     # the noise as printed in Section 6 breaks every seed down, by mu1 <= 0
     for case in ("rf", "helix"):
-        seeds, broken, _, conditions = _row(report, f"paper-practical-{case}")
+        seeds, broken, _, conditions, printed = _row(report, f"paper-practical-{case}")
+        assert "bounded (Figs. 9-11)" in printed
         assert broken == f"{QUICK.breakdown_seeds} of {QUICK.breakdown_seeds}"
         assert conditions == f"mu1 <= 0: {QUICK.breakdown_seeds}"
     # timings of every stage and the total, over all the runs planned
@@ -50,3 +53,12 @@ def test_paper_quick_writes_a_report_naming_every_figure_it_draws(fmu_dirs, tmp_
     assert int(total[0]) == sum(planned_runs(QUICK).values())
     for stage in ("s5-ideal", "s5-grid", "s6-grid", "s6-robustness"):
         assert (out / stage / "summary.parquet").is_file()
+    # a quick report says first that its numbers are not the paper's, and what is missing
+    assert report.splitlines()[0].startswith("> **Not the paper's numbers") and "decay rates" in report.splitlines()[0]
+    # every figure has a caption saying what it shows; one name for the printed noise
+    assert "*paper-ideal (co-simulation): Fig. 3: the flown 3-D path p, the desired path p_d drawn on top" in report
+    assert "literal noise" not in report and "Section 6: printed noise, rf" in report
+    # report.html: the same report, every figure inline
+    page = (out / "report.html").read_text()
+    assert page.count('src="data:image/png;base64,') == len(linked) and ".png\"" not in page
+    assert "<table>" in page and "paper printed" in page
