@@ -343,7 +343,13 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
     tmp = out / ".report.md.tmp"
     tmp.write_text(report.text())
     os.replace(tmp, path)
-    write_html(path)                 # report.html: the same, figures inline
+    try:
+        write_html(path)             # report.html: the same, figures inline
+    except ModuleNotFoundError as exc:          # an environment installed before markdown was a dependency
+        import logging
+
+        logging.getLogger(__name__).warning("report.html not written: %s (python3 -m pip install -e . installs it)",
+                                            exc)
     return path
 
 

@@ -98,7 +98,7 @@ def test_help_groups_the_options_and_shows_defaults(capsys):
     with pytest.raises(SystemExit):
         main("reference", "--help")
     text = capsys.readouterr().out
-    for option in ("--predictor", "--corrector-iterations", "--tolerance", "--algorithm", "--realtime"):
+    for option in ("--predictor", "--corrector-iterations", "--tolerance", "--algorithm", "--realtime", "--native"):
         assert option not in text
     with pytest.raises(SystemExit):
         main("robustness", "--help")

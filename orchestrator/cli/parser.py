@@ -29,7 +29,8 @@ def _add_experiment_options(p: argparse.ArgumentParser, out_default: str = "runs
     out_default : str
         The default output folder the command uses, as ``--help`` names it.
     algorithm : bool, optional
-        Offer the master algorithm and its step-size control (not for a monolithic solve).
+        Offer the master algorithm, its step-size control and ``--native`` (not for a monolithic
+        solve, which flies no FMU).
     """
     p.add_argument("scenario", metavar="SCENARIO",
                    help="shipped scenario name (see 'list') or path of a scenario TOML file, an SSP 1.0 "
@@ -51,7 +52,8 @@ def _add_experiment_options(p: argparse.ArgumentParser, out_default: str = "runs
                    help="also look for FMUs here (before the build folder; repeatable)")
     g.add_argument("--no-build", action="store_true",
                    help="do not call build_fmus.ensure_built() before running")
-    _add_native_option(g)
+    if algorithm:                      # a monolithic solve flies no FMU
+        _add_native_option(g)
     g.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                    help="FMI version of the project's FMUs: 2 (default) looks up the scenario's FMUs in "
                         "build/fmus, 3 in build/fmus3 (the FMI 3.0 variants, built by build_fmus.py --fmi 3, "
