@@ -142,8 +142,14 @@ def figure_errors(res, title: str = "") -> Figure:
         ax.grid(alpha=0.3)
         if end is not None:
             ax = axes[row, 1]
-            plot_line(ax, t, norm(*parts), log=True, lw=1.0, color="k", label=norm_name)
+            values = norm(*parts)
+            plot_line(ax, t, values, log=True, lw=1.0, color="k", label=norm_name)
             ax.set_yscale("log")
+            # the view of the run after its first 1 %: a start exactly on the trajectory (||p~(0)|| of
+            # 1e-16) would squeeze the rest into the top of the axis
+            later = values[(t > t[0] + 0.01 * (t[-1] - t[0])) & np.isfinite(values) & (values > 0)]
+            if later.size:
+                ax.set_ylim(bottom=0.5 * float(later.min()))
             ax.set_ylabel(f"{norm_name} [{unit}] (log)")
             ax.set_title(f"{norm_name}, whole run", fontsize=9)
             ax.legend(**OUTSIDE)
