@@ -44,6 +44,9 @@ peers           libcosim (``simulate_until``) and ecos (``step_until``) stepping
 sweep           ``orchestrator.sweep.run_sweep`` of paper-ideal over 8 values of controller.eps1
                 (flights of 8 s, 2 s with --quick) on 1 and on 2 workers: wall times and the
                 parallel efficiency t1 / (2 t2).
+native          the native FMUs (``benchmarks/native_speed.py``): the orchestrator (Gauss-Seidel),
+                libcosim and ecos on the native FMUs and on the pythonfmu FMUs, and the ratio
+                native / pythonfmu of each; skipped, with a note, without a C compiler.
 main_job        with ``--main-job`` (not with --quick): the wall time of the Quick start's
                 ``python -m orchestrator run paper-ideal`` (300 s flight, figures), once.
 
@@ -81,12 +84,12 @@ if not __package__:
     sys.modules["benchmarks"] = importlib.util.module_from_spec(_spec)
     _spec.loader.exec_module(sys.modules["benchmarks"])
 
-from benchmarks import bridging, breakdown, floor, peers  # noqa: E402
+from benchmarks import bridging, breakdown, floor, native_speed, peers  # noqa: E402
 from benchmarks.summary import (ALGORITHMS, SCENARIOS, STEP, aggregate, ratios, report,  # noqa: E402,F401
                                 targets)
 from orchestrator.status import RunStatus  # noqa: E402
 
-SECTIONS = ("speed", "floor", "bridging", "breakdown", "peers", "sweep", "main_job")
+SECTIONS = ("speed", "floor", "bridging", "breakdown", "peers", "sweep", "native", "main_job")
 WARM_UP = 0.05                              # s, one untimed flight of each system before the rounds
 SWEEP_SCENARIO = "paper-ideal"
 SWEEP_GRID = {"controller.eps1": [0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3]}
@@ -355,6 +358,8 @@ def plan(args, work: Path, notes: list[str]) -> list[tuple[tuple, callable]]:
                 tasks.append((("speed", s, "jacobi", "stepping"), lambda system=system: stepping(system)))
     elif "peers" in sections:
         notes.append("peers: skipped (--skip-peers)")
+    if "native" in sections:
+        tasks += native_speed.plan(S, STEP, work, notes, args.skip_peers)
     if "sweep" in sections:
         for workers in (1, 2):
             tasks.append((("sweep", f"workers_{workers}"), lambda w=workers: sweep(w, args.sweep_time, work)))
@@ -547,9 +552,9 @@ def main(argv: list[str] | None = None) -> int:
     for note in dict.fromkeys(b["note"] for b in results.get("breakdown", {}).values() if b.get("note")):
         notes.append(f"breakdown: {note}")
     results["notes"] = notes
-    results["ratios"] = ratios(results)
+    results["ratios"] = ratios(results) + native_speed.ratios(results)
     results["targets"] = targets(results)
-    print(report(results))
+    print("\n".join([report(results), *native_speed.report(results)]))
     try:
         write_json(results, args.out)
     except OSError as exc:
