@@ -27,7 +27,7 @@ KINDS = ("pythonfmu", "native")
 
 
 def _stepping(system) -> dict:
-    from orchestrator.master import run
+    from orchestrator.master.runner import run
 
     m = run(system).metrics
     if m.get("status") != "completed":
