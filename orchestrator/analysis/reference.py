@@ -25,6 +25,11 @@ from quadmodel import trajectory as traj
 
 from ..core.names import CONTROLLER as CONTROLLER_INSTANCE, PLANT as PLANT_INSTANCE, TRAJECTORY as TRAJECTORY_INSTANCE
 from ..results.recorder import Results
+from .reference_c import RHS_C, RHS_PYTHON, CompiledLoop, available as c_unavailable, load as load_c
+
+#: The right-hand sides a reference can run (``simulate``'s ``rhs``).
+RHS_AUTO = "auto"
+RHS_CHOICES = (RHS_PYTHON, RHS_C, RHS_AUTO)
 from ..core.status import RunStatus
 
 
@@ -111,7 +116,31 @@ class IdealLoop:
         quadmodel.ModelError
             The control law is singular at this state.
         """
-        y = y.tolist()
+        return self.derivatives(t, y.tolist())
+
+    def derivatives(self, t, y: list) -> list:
+        """The time derivative of the loop's state, on a list (what ``rhs`` computes).
+
+        The generated C of ``reference_c`` is traced from this method, with CasADi symbols for
+        ``t``, ``y`` and the parameters.
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+        y : list of float
+            ``[plant (12), controller (9), RF trajectory (3)]``.
+
+        Returns
+        -------
+        list of float
+            dy/dt, in the same order.
+
+        Raises
+        ------
+        quadmodel.ModelError
+            The control law is singular at this state.
+        """
         s, c, r = y[:12], y[12:21], y[21:24]
         forces, dc, _ = self.law.evaluate(c, s, self.desired(t, r), True, t)
         dr = traj.rf_rhs(r, *self.rf) if self.kind == 1 else [0.0, 0.0, 0.0]
@@ -153,7 +182,7 @@ class IdealLoop:
 
 
 def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, rtol: float = 1e-10,
-             atol: float = 1e-12, segment: float = 1.0, progress=None) -> Results:
+             atol: float = 1e-12, segment: float = 1.0, progress=None, rhs: str = RHS_PYTHON) -> Results:
     """Integrate the ideal loop from t = 0 to ``stop_time`` and sample it every ``output_interval``.
 
     Parameters
@@ -171,6 +200,10 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
         last completed segment.
     progress : callable, optional
         Called with the time reached after each segment.
+    rhs : str, optional
+        ``"python"`` (default): the loop's own methods; ``"c"``: its generated C
+        (``reference_c.CompiledLoop``, bit-equal to them); ``"auto"``: the C where it can be
+        built (a C compiler and CasADi), else Python.
 
     Returns
     -------
@@ -178,8 +211,28 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
         The samples, with the co-simulation's column names (``plant.x``, ...), and in ``metrics``:
         ``status`` (``RunStatus.COMPLETED``, or ``RunStatus.FAILED`` when a ModelError, a singular
         control law, or the integrator ended the run early), ``error`` (the message, or None),
-        ``failure_time`` (s, or None) and ``rhs_evaluations``.
+        ``failure_time`` (s, or None), ``rhs_evaluations``, ``rhs`` (``"python"`` or ``"c"``: the
+        right-hand side that ran) and ``rhs_note`` (why ``"auto"`` ran Python, or None).
+
+    Raises
+    ------
+    orchestrator.analysis.reference_c.ReferenceCUnavailable
+        ``rhs="c"`` where the C cannot be built.
+    ValueError
+        ``rhs`` is none of the three.
     """
+    rhs_used, note = choose_rhs(loop, rhs)
+    if rhs_used == RHS_C:
+        compiled = CompiledLoop(loop)
+        derivatives = compiled.rhs
+
+        def sample(ts, states):
+            return compiled.outputs_many(ts, states).tolist()
+    else:
+        derivatives = loop.rhs
+
+        def sample(ts, states):
+            return [loop.outputs(t, state) for t, state in zip(ts, states)]
     n_out = int(round(stop_time / output_interval))
     times = np.arange(n_out + 1) * output_interval
     rows, kept_times = [], []
@@ -190,7 +243,7 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
     for k in range(n_segments):
         t1 = min(stop_time, (k + 1) * segment)
         try:
-            sol = solve_ivp(loop.rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=atol, dense_output=True)
+            sol = solve_ivp(derivatives, (t0, t1), y, method="DOP853", rtol=rtol, atol=atol, dense_output=True)
         except ModelError as error:
             status, message, failure_time = RunStatus.FAILED, str(error), error.time
             break
@@ -198,16 +251,54 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
         if not sol.success:
             status, message, failure_time = RunStatus.FAILED, sol.message, float(sol.t[-1])
             break
+        first = index
         while index <= n_out and times[index] <= t1 + 1e-12:
-            rows.append(loop.outputs(times[index], sol.sol(times[index])))
-            kept_times.append(times[index])
             index += 1
+        segment_times = times[first:index]
+        rows += sample(segment_times, [sol.sol(t) for t in segment_times])
+        kept_times += segment_times.tolist()
         y, t0 = sol.y[:, -1], t1
         if progress is not None:
             progress(t1)
     columns = loop.columns()
-    metrics = {"status": status, "error": message, "failure_time": failure_time, "rhs_evaluations": nfev}
+    metrics = {"status": status, "error": message, "failure_time": failure_time, "rhs_evaluations": nfev,
+               "rhs": rhs_used, "rhs_note": note}
     return Results(np.array(kept_times), columns, np.array(rows).reshape(len(rows), len(columns)), metrics)
+
+
+def choose_rhs(loop: IdealLoop, rhs: str) -> tuple[str, str | None]:
+    """The right-hand side a reference of ``loop`` runs for the request ``rhs``.
+
+    Parameters
+    ----------
+    loop : IdealLoop
+        The loop.
+    rhs : str
+        ``"python"``, ``"c"`` or ``"auto"`` (as for ``simulate``).
+
+    Returns
+    -------
+    rhs : str
+        ``"python"`` or ``"c"``.
+    note : str or None
+        For ``"auto"`` running Python: why the C could not be used.
+
+    Raises
+    ------
+    orchestrator.analysis.reference_c.ReferenceCUnavailable
+        ``rhs="c"`` where the C cannot be built (the message says why).
+    ValueError
+        ``rhs`` is none of the three.
+    """
+    if rhs not in RHS_CHOICES:
+        raise ValueError(f"rhs {rhs!r} is not one of {', '.join(RHS_CHOICES)}")
+    if rhs == RHS_PYTHON:
+        return RHS_PYTHON, None
+    if rhs == RHS_C:
+        load_c(loop)
+        return RHS_C, None
+    reason = c_unavailable(loop)
+    return (RHS_C, None) if reason is None else (RHS_PYTHON, f"the generated C right-hand side is unavailable: {reason}")
 
 
 IDEAL_BLOCKS = {"Quadrotor": "plant", "Controller": "controller", "Trajectory": "trajectory"}
@@ -263,7 +354,8 @@ def loop_from_system(system) -> IdealLoop:
                                  file=system.file) from None
 
 
-def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12, progress=None):
+def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12, progress=None,
+                  rhs: str = RHS_PYTHON):
     """Integrate a system's ideal loop monolithically; return (and write) it as a run's Results.
 
     Sampled at the scenario's output interval (or master step), over its stop time, with the
@@ -280,6 +372,9 @@ def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12
         Tolerances of DOP853 (default 1e-10 and 1e-12).
     progress : callable, optional
         Called with the time reached after each integration segment.
+    rhs : str, optional
+        The right-hand side: ``"python"`` (default), ``"c"`` or ``"auto"`` (as for ``simulate``);
+        metrics.json says which ran (``rhs``) and, for ``"auto"`` running Python, why (``rhs_note``).
 
     Returns
     -------
@@ -290,6 +385,8 @@ def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12
     ------
     orchestrator.system.ConfigurationError
         The system is not the ideal loop.
+    orchestrator.analysis.reference_c.ReferenceCUnavailable
+        ``rhs="c"`` where the generated C cannot be built.
     """
     import time as _time
 
@@ -300,7 +397,7 @@ def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12
     loop = loop_from_system(system)
     interval = exp.output_interval or exp.step
     started = _time.perf_counter()
-    ref = simulate(loop, exp.stop_time, interval, rtol=rtol, atol=atol, progress=progress)
+    ref = simulate(loop, exp.stop_time, interval, rtol=rtol, atol=atol, progress=progress, rhs=rhs)
     wall = _time.perf_counter() - started
     wanted = system.recorded
     # the co-simulation's columns, in its order (all the reference has if none match)
@@ -309,7 +406,8 @@ def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12
         "scenario": system.name, "status": ref.metrics["status"],
         "error": ref.metrics["error"] or None, "failure_time": ref.metrics["failure_time"],
         "solver": f"scipy solve_ivp DOP853, rtol={rtol:g}, atol={atol:g}",
-        "rhs_evaluations": ref.metrics["rhs_evaluations"],
+        "rhs_evaluations": ref.metrics["rhs_evaluations"], "rhs": ref.metrics["rhs"],
+        "rhs_note": ref.metrics["rhs_note"],
         "wall_time_s": wall, "simulated_time_s": float(ref.time[-1]) if len(ref.time) else 0.0,
         "stop_time": exp.stop_time, "output_interval": interval,
     }

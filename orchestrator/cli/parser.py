@@ -116,6 +116,14 @@ def _add_system_options(p: argparse.ArgumentParser, algorithm: bool = True) -> N
     _add_native_option(p)
 
 
+def _add_rhs_option(p) -> None:
+    p.add_argument("--rhs", choices=("auto", "c", "python"), default="auto",
+                   help="the monolithic reference's right-hand side: its C generated from the model "
+                        "(the native FMUs' generator, compiled at first use into build/reference/; equal to "
+                        "the Python bit for bit, about 3x faster), the Python one, or auto (default): the C "
+                        "where a C compiler and CasADi exist, else Python (metrics.json 'rhs' says which ran)")
+
+
 def _add_native_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--native", action="store_true", default=None,
                    help="fly the native FMUs (C, no Python inside; build_fmus.py --native, built on demand into "
@@ -275,6 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.group("experiment").add_argument("--reference", action="store_true",
                    help="run the monolithic reference (see 'reference') at each point instead of the "
                         "co-simulation; ideal scenarios only")
+    _add_rhs_option(p.group("experiment"))
     _add_executor_options(p)
     p.group("execution").add_argument("--resume", action="store_true",
                    help="complete an interrupted sweep in --out: points whose folder holds a finished run "
@@ -315,6 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       help="relative tolerance of DOP853 (default: 1e-10)")
     p.group("algorithm").add_argument("--atol", type=float, default=1e-12,
                                       help="absolute tolerance of DOP853 (default: 1e-12)")
+    _add_rhs_option(p.group("algorithm"))
     p.set_defaults(handler=cmd_reference)
 
     p = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (.ssp)",

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import signal
+import sys
 from pathlib import Path
 
 from ..core import signals
@@ -235,6 +236,7 @@ def cmd_reference(args) -> int:
 def _integrate(args, system, out: Path) -> int:
     """``reference`` after its checks: the solve, its figures and the summary lines."""
     from ..analysis.reference import run_reference
+    from ..analysis.reference_c import ReferenceCUnavailable
     from ..results.store import use_format
 
     exp = system.experiment
@@ -242,18 +244,23 @@ def _integrate(args, system, out: Path) -> int:
                         bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]")
     try:
         with use_format(args.results_format or "csv"):
-            results = run_reference(system, out, rtol=args.rtol, atol=args.atol,
+            results = run_reference(system, out, rtol=args.rtol, atol=args.atol, rhs=args.rhs,
                                     progress=lambda t: bar.update(t - exp.start_time - bar.n))
     except KeyboardInterrupt as exc:
         bar.close()
         print_error(f"interrupted by {signals.signal_name(exc)}")
         return signals.exit_code(exc)
+    except ReferenceCUnavailable as exc:
+        bar.close()
+        raise ConfigurationError(f"--rhs c: {exc}") from None
     except OSError as exc:
         bar.close()
         print_error(f"cannot write the results to {out}: {exc.strerror or exc}")
         return EXIT_FAILED
     bar.close()
     m = results.metrics
+    if m.get("rhs_note") and not args.quiet:
+        print(f"note: {m['rhs_note']}; the Python right-hand side ran", file=sys.stderr)
     if m["status"] != RunStatus.COMPLETED:
         print_error(f"reference stopped at t = {m['failure_time']} s: {m['error']}; results so far written to {out}/")
         return EXIT_FAILED
@@ -261,7 +268,7 @@ def _integrate(args, system, out: Path) -> int:
         plot_figures(out, args.format)
     if not args.quiet:
         print(f"{system.name} (reference): {m['simulated_time_s']:g} s in {m['wall_time_s']:.3g} s, "
-              f"{m['rhs_evaluations']} right-hand-side evaluations; results in {out}/")
+              f"{m['rhs_evaluations']} right-hand-side evaluations ({m['rhs']}); results in {out}/")
         line = matching_run_line(out, system)
         if line:
             print(line)

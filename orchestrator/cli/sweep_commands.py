@@ -75,7 +75,7 @@ def cmd_sweep(args) -> int:
     try:
         rows = run_sweep(args.scenario, grid, out_dir=out, workers=args.workers, parameters=args.overrides,
                          fmu_dirs=fmu_dirs, seeds=args.seeds, seed_start=args.seed_start,
-                         reference=args.reference, on_start=start, progress=progress, resume=args.resume,
+                         reference=args.reference, reference_rhs=args.rhs, on_start=start, progress=progress, resume=args.resume,
                          isolate=args.isolate, **executor, **sweep_experiment_options(args))
     except KeyboardInterrupt as exc:
         bar.close()
@@ -168,6 +168,7 @@ def cmd_paper(args) -> int:
     orchestrator.system.ConfigurationError
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
+    from ..fmubuild import default_folder
     from ..studies.paper import run_paper
 
     if args.workers is not None and args.workers < 1:
@@ -178,7 +179,11 @@ def cmd_paper(args) -> int:
     options = _executor(args)
     options.pop("results_format")
     try:
-        report = run_paper(out, quick=args.quick, workers=args.workers, fmu_dirs=fmu_folders(args), fmt=args.format,
+        fmu_dirs = fmu_folders(args)
+        # the references evaluate the generated C of the model where the native FMUs fly
+        native = default_folder(getattr(args, "fmi", 2), native=True) in fmu_dirs
+        report = run_paper(out, quick=args.quick, workers=args.workers, fmu_dirs=fmu_dirs, fmt=args.format,
+                           reference_rhs="auto" if native else "python",
                            on_start=lambda n: bar.reset(total=n), on_stage=bar.set_description,
                            progress=lambda row: bar.update(1), **options)
     except KeyboardInterrupt:

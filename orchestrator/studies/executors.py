@@ -277,7 +277,7 @@ def run_point(task: dict) -> dict:
     task : dict
         A task of ``sweep.run_sweep``: ``index``, ``folder``, ``point``, ``case``, ``scenario``,
         ``overrides``, ``experiment``, ``fmu_dirs``, ``out_dir``, ``log_level``, ``reference``,
-        ``results_format``.
+        ``reference_rhs`` (optional), ``results_format``.
 
     Returns
     -------
@@ -299,7 +299,7 @@ def run_point(task: dict) -> dict:
             if task.get("reference"):
                 from ..analysis.reference import run_reference
 
-                results = run_reference(system, task["out_dir"])
+                results = run_reference(system, task["out_dir"], rhs=task.get("reference_rhs", "python"))
                 if results.metrics["status"] != RunStatus.COMPLETED:
                     raise RuntimeError(f"reference stopped at t = {results.metrics['failure_time']} s: "
                                        f"{results.metrics['error']}")

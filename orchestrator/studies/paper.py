@@ -200,6 +200,7 @@ class _Report:
 def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str = "process",
               scheduler: str | None = None, workers: int | None = None,
               fmu_dirs: Iterable[os.PathLike] | None = None, fmt: str = "png", plan: Plan | None = None,
+              reference_rhs: str = "python",
               on_start: Callable[[int], None] | None = None,
               on_stage: Callable[[str], None] | None = None,
               progress: Callable[[dict], None] | None = None) -> Path:
@@ -227,6 +228,9 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
         Figure format (default ``"png"``).
     plan : Plan, optional
         Replaces both ``FULL`` and ``QUICK`` (``quick`` is then ignored).
+    reference_rhs : str, optional
+        The monolithic references' right-hand side (``sweep.run_sweep``'s ``reference_rhs``):
+        ``"python"`` (default), ``"c"`` or ``"auto"``; ``paper --native`` passes ``"auto"``.
     on_start : callable, optional
         Called once with the total number of runs.
     on_stage : callable, optional
@@ -283,9 +287,10 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
         ideal_rows = sweep("s5-ideal", "Section 5: ideal flight", "paper-ideal", points=[{}],
                            stop_time=plan.ideal_stop)
         ref_rows = sweep("s5-ideal-reference", "Section 5: ideal flight, monolithic reference", "paper-ideal",
-                         points=[{}], stop_time=plan.ideal_stop, reference=True)
+                         points=[{}], stop_time=plan.ideal_stop, reference=True, reference_rhs=reference_rhs)
         grid_ref_rows = sweep("s5-grid-reference", "Section 5: eps grid, reference", "paper-ideal-sweep",
-                              grid=plan.ideal_grid, stop_time=plan.grid_stop, reference=True)
+                              grid=plan.ideal_grid, stop_time=plan.grid_stop, reference=True,
+                              reference_rhs=reference_rhs)
         grid_rows = sweep("s5-grid", "Section 5: eps grid, co-simulation", "paper-ideal-sweep",
                           grid=plan.ideal_grid, stop_time=plan.grid_stop)
         # ---------------------------------------------------------------- Section 6
@@ -358,6 +363,9 @@ def _account(stage: Stage, rows: list[dict]) -> None:
     stage.failed = sum(r["status"] != RunStatus.COMPLETED for r in rows)
 
 
+_RHS_TEXT = {"c": "generated C", "python": "Python"}
+
+
 def _section5(report, out, ideal_rows, ref_rows, grid_ref_rows, grid_rows, plan, fmt, plots) -> None:
     report.add("## Section 5: the ideal case", "")
     cosim_dir, ref_dir = out / "s5-ideal" / ideal_rows[0]["folder"], out / "s5-ideal-reference" / ref_rows[0]["folder"]
@@ -366,7 +374,8 @@ def _section5(report, out, ideal_rows, ref_rows, grid_ref_rows, grid_rows, plan,
     stop = m.get("stop_time_s", m.get("stop_time"))
     report.add(f"### The ideal flight (`paper-ideal`, eps1 = 1, eps2 = 0.5, {stop:g} s)", "",
                f"Co-simulation: {m.get('status')}, {_g(m.get('simulated_time_s'))} s simulated in "
-               f"{_g(m.get('wall_time_s'), 3)} s of wall time; reference (scipy DOP853, rtol 1e-10): "
+               f"{_g(m.get('wall_time_s'), 3)} s of wall time; reference (scipy DOP853, rtol 1e-10, "
+               f"{_RHS_TEXT.get(mr.get('rhs'), 'Python')} right-hand side): "
                f"{mr.get('status')}, {_g(mr.get('wall_time_s'), 3)} s.", "",
                "| quantity | paper printed | monolithic reference | co-simulation |", "|---|---|---|---|")
     e, er = _position_error(cosim), _position_error(ref)

@@ -148,7 +148,7 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
               fmu_dirs: Iterable[os.PathLike] | None = None,
               seeds: int | Iterable[int] | None = None, seed_start: int = 1,
               points: list[Mapping[str, Any]] | None = None, reference: bool = False,
-              results_format: str = "parquet", executor: str = "process", scheduler: str | None = None,
+              reference_rhs: str = "python", results_format: str = "parquet", executor: str = "process", scheduler: str | None = None,
               on_start: Callable[[int], None] | None = None,
               progress: Callable[[dict], None] | None = None,
               control: Mapping[str, Any] | None = None,
@@ -192,6 +192,9 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
     reference : bool, optional
         Run the monolithic reference (``orchestrator.analysis.reference``) at each point instead of the
         co-simulation (ideal scenarios only).
+    reference_rhs : str, optional
+        The reference's right-hand side: ``"python"`` (default), ``"c"`` (its generated C,
+        ``orchestrator.analysis.reference_c``) or ``"auto"`` (the C where it can be built).
     results_format : str, optional
         Each point's time series: ``"parquet"`` (results.parquet, the default) or ``"csv"``.
     executor : str, optional
@@ -289,7 +292,8 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
             tasks.append(dict(index=len(tasks), folder=folder, point=point, case=case, scenario=str(base.file),
                               overrides={**case_parameters, **parameters, **point}, experiment=experiment,
                               fmu_dirs=fmu_dirs, out_dir=str(out / folder), log_level=level,
-                              reference=reference, results_format=check_format(results_format)))
+                              reference=reference, reference_rhs=reference_rhs,
+                              results_format=check_format(results_format)))
 
     if on_start:
         on_start(len(tasks))
