@@ -62,7 +62,8 @@ from . import fmi_logging
 from .accuracy import record_times, run_adaptive
 from .algorithms import ALGORITHMS, Coupling, PredictorCorrector
 from .buffers import build_buffer
-from .errors import SimulationError
+from .errors import ConfigurationError, SimulationError
+from .kernel import KernelLoop
 from .fmi_status import StatusCheck
 from .profiling import ProfiledCoupling, profile_summary
 from .metrics import domain_metrics
@@ -78,6 +79,9 @@ log = logging.getLogger(__name__)
 __all__ = ["Master", "Schedule", "SimulationError", "Termination", "plan_schedule", "run"]
 
 register_metrics_hook(domain_metrics)      # the quadrotor metrics in every run's metrics.json
+
+#: The choices of ``Master(loop=...)`` and ``run --loop``.
+LOOPS = ("auto", "kernel", "python")
 
 
 class Master:
@@ -101,6 +105,10 @@ class Master:
         lean path changes nothing).
     on_step : callable, optional
         Called with ``(t, master)`` at every communication point, after recording.
+    loop : {"auto", "kernel", "python"}, default "auto"
+        Which fixed-step loop steps the run: ``"auto"`` the compiled kernel
+        (``orchestrator.kernel``) where it covers the run, else the Python loop; ``"kernel"``
+        the kernel or a ConfigurationError saying why it cannot; ``"python"`` the Python loop.
 
     Attributes
     ----------
@@ -124,12 +132,21 @@ class Master:
         The communication point under step-size control (None for a fixed step).
     termination : Termination or None
         Set when an FMU asked to end the simulation.
+    loop_used, loop_reason : str or None
+        After ``run``: ``"kernel"`` or ``"python"``, and why the Python loop ran (None if the
+        kernel did, or if it was asked for).
     """
 
     def __init__(self, system: System, *, progress: Callable[[float], None] | None = None,
                  schedule: Schedule | None = None, profile: bool = False, read_all_outputs: bool = False,
-                 on_step: Callable[[float, "Master"], None] | None = None):
+                 on_step: Callable[[float, "Master"], None] | None = None, loop: str = "auto"):
+        if loop not in LOOPS:
+            raise ConfigurationError(f"loop must be one of {', '.join(LOOPS)}, got {loop!r}")
         self.system = system
+        self.loop = loop
+        self.loop_used: str | None = None
+        self.loop_reason: str | None = None
+        self._kernel: KernelLoop | None = None
         self.experiment = system.experiment
         self.schedule = schedule or plan_schedule(system)
         self.progress = progress
@@ -176,7 +193,8 @@ class Master:
         """Simulation time of the current communication point, s."""
         if self.adaptive_time is not None:
             return self.adaptive_time
-        return self.experiment.start_time + self.k * self.experiment.step
+        k = self.k if self._kernel is None else self._kernel.run_state.k     # read while the kernel steps
+        return self.experiment.start_time + k * self.experiment.step
 
     @property
     def warning_count(self) -> int:
@@ -352,7 +370,10 @@ class Master:
         wall0 = _time.perf_counter()
         try:
             if getattr(exp, "tolerance", None) is not None:
+                self._choose_loop(None)
                 run_adaptive(self, algorithm)
+            elif self._choose_loop(algorithm):
+                self._kernel.run(self)
             else:
                 self._run_fixed(algorithm)
         except Termination as end:
@@ -370,6 +391,22 @@ class Master:
             slave.state = "terminated"
         self.status_check.report_logged_errors()
         return self.results(RunStatus.COMPLETED if end is None else RunStatus.TERMINATED)
+
+    def _choose_loop(self, algorithm) -> bool:
+        """Whether the compiled kernel steps the run (``loop``); sets ``loop_used`` and ``loop_reason``."""
+        if self.loop == "python":
+            self.loop_used, self.loop_reason = "python", "asked for (loop = python)"
+            return False
+        kernel = KernelLoop()
+        if algorithm is not None and kernel.prepare(self, algorithm):
+            self._kernel = kernel
+            self.loop_used, self.loop_reason = "kernel", None
+            return True
+        reason = kernel.reason if algorithm is not None else "step-size control (tolerance) runs in the Python loop"
+        if self.loop == "kernel":
+            raise ConfigurationError(f"loop = kernel: the stepping kernel cannot run {self.system.name}: {reason}")
+        self.loop_used, self.loop_reason = "python", reason
+        return False
 
     def _end_requested(self, end: Termination) -> None:
         """An FMU asked to end the simulation (see the module docstring): read every output, record
@@ -443,7 +480,7 @@ class Master:
 
 def run(system: System, *, out_dir: str | Path | None = None,
         progress: Callable[[float], None] | None = None, profile: bool = False,
-        on_step: Callable[[float, Master], None] | None = None) -> Results:
+        on_step: Callable[[float, Master], None] | None = None, loop: str = "auto") -> Results:
     """Run ``system`` and return its Results; write them into ``out_dir`` if given.
 
     Parameters
@@ -460,6 +497,8 @@ def run(system: System, *, out_dir: str | Path | None = None,
         Called with ``(t, master)`` at every communication point (every accepted step, t_0
         included), right after the recording (``master.recorder`` holds the rows so far); used
         by the real-time pacing and the live view (``orchestrator.realtime``, ``live``).
+    loop : {"auto", "kernel", "python"}, default "auto"
+        The fixed-step loop (``Master``); ``metrics["loop"]`` says which ran and why.
 
     Returns
     -------
@@ -477,7 +516,7 @@ def run(system: System, *, out_dir: str | Path | None = None,
         On Ctrl-C (or SIGTERM / SIGHUP), after writing the results so far.
     """
     wall0 = _time.perf_counter()
-    master = Master(system, progress=progress, profile=profile, on_step=on_step)
+    master = Master(system, progress=progress, profile=profile, on_step=on_step, loop=loop)
     error: BaseException | None = None
     try:
         with master:

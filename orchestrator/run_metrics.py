@@ -54,6 +54,7 @@ def run_metrics(master, status: RunStatus, error: str | None = None) -> dict:
         "step_order": master.schedule.step_order,
         "fmi_versions": {name: f"{slave.api.fmi}.0" for name, slave in master.slaves.items()},
         "parameters": master.system.parameter_values,
+        "loop": {"kind": master.loop_used, "reason": master.loop_reason},
     }
     multipliers = {name: s.multiplier for name, s in master.slaves.items() if s.multiplier != 1}
     if multipliers:
