@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time as _time
@@ -84,7 +85,7 @@ def export(scenario: str, out: Path, step: float = 1e-3) -> Path:
     return out
 
 
-def measure(tool: str, archive: Path, sim_time: float, step: float = 1e-3) -> dict:
+def measure(tool: str, archive: Path, sim_time: float, step: float = 1e-3, pin: bool = False) -> dict:
     """Run ``tool`` on ``archive`` in a child process and time its stepping.
 
     Parameters
@@ -97,6 +98,8 @@ def measure(tool: str, archive: Path, sim_time: float, step: float = 1e-3) -> di
         Simulated time [s].
     step : float, optional
         The master step [s] (default 1 ms).
+    pin : bool, optional
+        Pin the child process to core 0 (``taskset -c 0``, where it exists).
 
     Returns
     -------
@@ -108,7 +111,9 @@ def measure(tool: str, archive: Path, sim_time: float, step: float = 1e-3) -> di
     RuntimeError
         If the tool gives no result or reports an error.
     """
-    done = subprocess.run([sys.executable, "-m", "benchmarks.peers", tool, str(archive), repr(sim_time), repr(step)],
+    command = [sys.executable, "-m", "benchmarks.peers", tool, str(archive), repr(sim_time), repr(step)]
+    taskset = shutil.which("taskset") if pin else None
+    done = subprocess.run([taskset, "-c", "0", *command] if taskset else command,
                           capture_output=True, text=True, cwd=REPO_ROOT)
     lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
     if not lines:

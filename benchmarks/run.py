@@ -24,6 +24,8 @@ speed           simulated seconds per wall second at a 1 ms master step, for
                 writing); "whole command" is the wall clock of ``python -m orchestrator run
                 SCENARIO --stop-time S --step 0.001 --algorithm A --no-plot --out TMP`` in a child
                 process (interpreter start, imports, FMU check, loading, stepping, metrics, CSV).
+                "stepping_python" is the stepping with the Python loop (``loop="python"``),
+                beside the compiled kernel's ("stepping", ``orchestrator.kernel``).
 floor           the physics floor (``benchmarks/floor.py``): the FMU scripts' own block classes
                 instantiated in this process and stepped through their ``step`` /
                 ``compute_outputs`` hooks in a plain Python loop, in the master's Gauss-Seidel
@@ -41,6 +43,9 @@ peers           libcosim (``simulate_until``) and ecos (``step_until``) stepping
                 of ``python -m orchestrator export-ssp`` alone, recording off
                 (``benchmarks/peers.py``); compared with the orchestrator's Jacobi stepping.
                 Skipped, with a note, for a tool that is not installed.
+native          three C Van der Pol FMUs, no connections (``benchmarks/native.py``): the
+                orchestrator's kernel and Python loop, recording off and on, ecos and libcosim
+                on the exported SSP, each pinned to one core (``taskset -c 0``).
 sweep           ``orchestrator.sweep.run_sweep`` of paper-ideal over 8 values of controller.eps1
                 (flights of 8 s, 2 s with --quick) on 1 and on 2 workers: wall times and the
                 parallel efficiency t1 / (2 t2).
@@ -81,12 +86,12 @@ if not __package__:
     sys.modules["benchmarks"] = importlib.util.module_from_spec(_spec)
     _spec.loader.exec_module(sys.modules["benchmarks"])
 
-from benchmarks import bridging, breakdown, floor, peers  # noqa: E402
+from benchmarks import bridging, breakdown, floor, native, peers  # noqa: E402
 from benchmarks.summary import (ALGORITHMS, SCENARIOS, STEP, aggregate, ratios, report,  # noqa: E402,F401
                                 targets)
 from orchestrator.status import RunStatus  # noqa: E402
 
-SECTIONS = ("speed", "floor", "bridging", "breakdown", "peers", "sweep", "main_job")
+SECTIONS = ("speed", "floor", "bridging", "breakdown", "peers", "native", "sweep", "main_job")
 WARM_UP = 0.05                              # s, one untimed flight of each system before the rounds
 SWEEP_SCENARIO = "paper-ideal"
 SWEEP_GRID = {"controller.eps1": [0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3]}
@@ -147,13 +152,15 @@ def _completed(results, what: str):
     return results
 
 
-def stepping(system) -> dict:
+def stepping(system, loop: str = "auto") -> dict:
     """One ``orchestrator.master.run``: simulated time and stepping wall time.
 
     Parameters
     ----------
     system : orchestrator.system.System
         The system to fly.
+    loop : str, optional
+        The master's fixed-step loop (``"auto"``: the kernel where it covers the run).
 
     Returns
     -------
@@ -168,7 +175,7 @@ def stepping(system) -> dict:
     """
     from orchestrator.master import run
 
-    m = _completed(run(system), f"{system.name} ({system.experiment.algorithm})").metrics
+    m = _completed(run(system, loop=loop), f"{system.name} ({system.experiment.algorithm})").metrics
     return {"simulated_s": m["simulated_time_s"], "wall_s": m["stepping_wall_time_s"]}
 
 
@@ -322,6 +329,7 @@ def plan(args, work: Path, notes: list[str]) -> list[tuple[tuple, callable]]:
     if "speed" in sections:
         for (s, a), system in systems.items():
             tasks.append((("speed", s, a, "stepping"), lambda system=system: stepping(system)))
+            tasks.append((("speed", s, a, "stepping_python"), lambda system=system: stepping(system, "python")))
         for s in SCENARIOS:
             for a in ALGORITHMS:
                 tasks.append((("speed", s, a, "whole_command"),
@@ -355,6 +363,8 @@ def plan(args, work: Path, notes: list[str]) -> list[tuple[tuple, callable]]:
                 tasks.append((("speed", s, "jacobi", "stepping"), lambda system=system: stepping(system)))
     elif "peers" in sections:
         notes.append("peers: skipped (--skip-peers)")
+    if "native" in sections:
+        tasks += native.tasks(work, S, notes)
     if "sweep" in sections:
         for workers in (1, 2):
             tasks.append((("sweep", f"workers_{workers}"), lambda w=workers: sweep(w, args.sweep_time, work)))

@@ -34,7 +34,19 @@ TARGETS = (
     ("ideal loop: predictor-corrector / Gauss-Seidel wall per step (issue 9)",
      ("ratios", "paper-ideal wall per step: predictor-corrector / gauss-seidel"), "max", 2.5),
     ("main job (300 s flight, figures) [wall s]", ("main_job", "wall_s"), "max", 40.0),
+    # issue 20's
+    ("native FMUs, pinned: orchestrator (kernel) / ecos", ("ratios", "native: orchestrator kernel / ecos"),
+     "min", 0.8),
+    ("native FMUs: orchestrator (kernel, recording on) us per instance per step",
+     ("native", "orchestrator_kernel", "recording_on", "us_per_instance_step"), "max", 1.0),
+    ("ideal loop, Gauss-Seidel: kernel / Python loop",
+     ("ratios", "paper-ideal gauss-seidel: kernel / python loop"), "min", 1.0),
+    ("practical chain, Gauss-Seidel: kernel / Python loop",
+     ("ratios", "practical-nonoise-rf gauss-seidel: kernel / python loop"), "min", 1.0),
 )
+
+#: instances of the native-FMU section (benchmarks/native.py)
+NATIVE_INSTANCES = 3
 
 
 
@@ -84,8 +96,10 @@ def aggregate(samples: dict[tuple, list[dict]]) -> dict:
     out: dict = {}
     for key, figures in samples.items():
         section = key[0]
-        if section in ("speed", "peers"):
+        if section in ("speed", "peers", "native"):
             value = _speed(figures)
+            if section == "native":
+                value["us_per_instance_step"] = value["us_per_master_step"] / NATIVE_INSTANCES
         elif section == "physics_floor":
             value = _speed(figures)
             steps = round(figures[0]["simulated_s"] / STEP)
@@ -179,10 +193,50 @@ def ratios(results: dict) -> list[dict]:
             add(f"{s}: orchestrator / {tool}", ("speed", s, "jacobi", "stepping", "sim_s_per_wall_s"),
                 ("peers", s, tool, "sim_s_per_wall_s"))
         add(f"{s}: master's share of the stepping", ("breakdown", s, "master_s"), ("breakdown", s, "total_s"))
+        for a in ALGORITHMS:
+            add(f"{s} {a}: kernel / python loop", ("speed", s, a, "stepping", "sim_s_per_wall_s"),
+                ("speed", s, a, "stepping_python", "sim_s_per_wall_s"))
+    found += native_ratios(results)
     add("bridging: doStep, quadfmu / pythonfmu", ("bridging_floor", "quadfmu", "do_step_us"),
         ("bridging_floor", "pythonfmu", "do_step_us"))
     add("sweep: parallel efficiency t1 / (2 t2)", ("sweep", "workers_1", "wall_s"),
         ("sweep", "workers_2", "wall_s"), 0.5)
+    return found
+
+
+def native_ratios(results: dict) -> list[dict]:
+    """The ratios of the native-FMU section (``benchmarks/native.py``), as ``ratios`` gives them.
+
+    Parameters
+    ----------
+    results : dict
+        The aggregated results.
+
+    Returns
+    -------
+    list of dict
+        ``{"name", "value", "numerator", "denominator", "scale"}`` each, for the figures present.
+    """
+    found = []
+    speed = ("sim_s_per_wall_s",)
+    pairs = [("native: orchestrator kernel / python loop, recording off", ("orchestrator_kernel", "recording_off"),
+              ("orchestrator_python", "recording_off")),
+             ("native: orchestrator kernel / python loop, recording on", ("orchestrator_kernel", "recording_on"),
+              ("orchestrator_python", "recording_on")),
+             ("native: orchestrator kernel, recording on / off", ("orchestrator_kernel", "recording_on"),
+              ("orchestrator_kernel", "recording_off"))]
+    pairs += [(f"native: orchestrator kernel / {tool}", ("orchestrator_kernel", "recording_off"),
+               (tool, "recording_off")) for tool in peers.TOOLS]
+    pairs += [(f"native: orchestrator python loop / {tool}", ("orchestrator_python", "recording_off"),
+               (tool, "recording_off")) for tool in peers.TOOLS]
+    for name, numerator, denominator in pairs:
+        try:
+            a = lookup(results, ("native",) + numerator + speed)
+            b = lookup(results, ("native",) + denominator + speed)
+        except (KeyError, StopIteration, TypeError):
+            continue
+        found.append({"name": name, "value": a / b, "numerator": ["native", *numerator, *speed],
+                      "denominator": ["native", *denominator, *speed], "scale": 1.0})
     return found
 
 
@@ -282,6 +336,13 @@ def report(results: dict) -> str:
         for s, tools in results["peers"].items():
             for tool, f in tools.items():
                 lines.append(f"  {s:<22}{tool:<14}{_fmt(f['sim_s_per_wall_s']):>10}")
+    if "native" in results:
+        lines += ["", f"native FMUs ({NATIVE_INSTANCES} C Van der Pol, no connections, pinned to one core), "
+                      "simulated s per wall s (us per master step, per instance)"]
+        for who, rows in results["native"].items():
+            for recording, f in rows.items():
+                lines.append(f"  {who:<22}{recording:<15}{_fmt(f['sim_s_per_wall_s']):>10} "
+                             f"({f['us_per_master_step']:.2f} us, {f['us_per_instance_step']:.2f} us)")
     if "sweep" in results:
         sw = results["sweep"]
         lines += ["", f"sweep of {sw['workers_1']['runs']} runs of {sw['flight_s']:g} s, wall s"]
@@ -298,7 +359,7 @@ def report(results: dict) -> str:
         for r in results["ratios"]:
             lines.append(f"  {r['name']:<{width}}{_fmt(r['value']):>10}")
     if results["targets"]:
-        lines += ["", "issue 8 targets"]
+        lines += ["", "targets (issues 8 and 20)"]
         width = max(len(t["figure"]) for t in results["targets"]) + 2
         for t in results["targets"]:
             lines.append(f"  {t['figure']:<{width}}{t['target']:>9}{_fmt(t['measured']):>10}  "

@@ -367,12 +367,13 @@ class Master:
                                   for s in self.slaves.values() if s.n_recorded]
         self._owner = {id(p): s for s in self.slaves.values() for p in s.typed_outputs}
         self._propagation = coupling.ops(self.schedule.propagation_order) * self.schedule.propagation_passes
+        adaptive = getattr(exp, "tolerance", None) is not None
+        kernel = self._choose_loop(None if adaptive else algorithm)     # compiles the kernel at first use
         wall0 = _time.perf_counter()
         try:
-            if getattr(exp, "tolerance", None) is not None:
-                self._choose_loop(None)
+            if adaptive:
                 run_adaptive(self, algorithm)
-            elif self._choose_loop(algorithm):
+            elif kernel:
                 self._kernel.run(self)
             else:
                 self._run_fixed(algorithm)

@@ -21,7 +21,9 @@
  *                  ends the run with today's message);
  *   QK_FULL        when the recorder's arrays are full (Python makes room, then resumes);
  *   QK_NONFINITE   when an output just read is NaN or infinite and check_finite is set
- *                  (Python names the output and the time).
+ *                  (Python names the output and the time);
+ *   QK_READ        at a recording instant, before the row is recorded, when python_reads is set
+ *                  (Python reads the recorded outputs of the other FMI types into y).
  * The floating-point code is compiled with -ffp-contract=off (no fused multiply-add), as
  * numpy computes it.
  */
@@ -33,7 +35,7 @@
 
 #define QK_VERSION 1
 
-enum { QK_HOOK = 1, QK_STATUS = 2, QK_FULL = 3, QK_NONFINITE = 4 };
+enum { QK_HOOK = 1, QK_STATUS = 2, QK_FULL = 3, QK_NONFINITE = 4, QK_READ = 5 };
 enum { ALG_GAUSS_SEIDEL = 0, ALG_JACOBI = 1, ALG_PREDICTOR_CORRECTOR = 2 };
 /* the FMI calls a QK_STATUS names (the Python side maps them to the FMI function names) */
 enum { CALL_SET = 0, CALL_DO_STEP = 1, CALL_GET = 2, CALL_GET_RECORDED = 3, CALL_GET_STATE = 4,
@@ -87,6 +89,7 @@ typedef struct {
     int32_t algorithm;
     int32_t propagate_each;
     int32_t check_finite;
+    int32_t python_reads;
     double t0, h;
     int64_t n_steps, every, hook_every;
     double *y;
@@ -380,6 +383,7 @@ int qk_run_steps(qk_run *r) {
                 r->i = 0;
                 r->sub = 0;
                 r->phase = PH_RECORD;
+                if (r->python_reads) return QK_READ;
             } else {
                 r->phase = PH_HOOK;
             }

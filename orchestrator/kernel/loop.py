@@ -4,15 +4,16 @@
 and lays the run out as the kernel's C structures, over the master's own buffers and the FMI
 functions fmpy loaded; ``KernelLoop.run`` then drives it: the kernel steps whole stretches and
 returns to Python at the communication points where Python has work (``on_step``, progress,
-the last point), on any FMI status that is not OK, when the recorder is full, and at a
+the last point; the recording instants when outputs of the other FMI types are recorded, which
+Python reads), on any FMI status that is not OK, when the recorder is full, and at a
 non-finite output (when asked), and Python does there what its own loop does (the same
 ``StatusCheck`` calls, so the same messages, exit codes and partial results).
 
 The kernel covers fixed-step runs of Gauss-Seidel, Jacobi and the predictor-corrector (both
 predictors, any number of corrector sweeps, from saved FMU states), multi-rate instances
 included, with Real connections. Not covered, so run by the Python loop: step-size control
-(``experiment.tolerance``), profiling, connections or recordings of the other FMI types, and
-algorithms it does not know.
+(``experiment.tolerance``), profiling, connections of the other FMI types, and algorithms it
+does not know.
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ import numpy as np
 
 from .build import KernelUnavailable, load
 from .structs import (ALGORITHM_CODES, CALL_DO_STEP, CALL_GET_STATE, CALL_SET, CALL_SET_STATE, KIND_CODES,
-                      QK_FULL, QK_HOOK, QK_NONFINITE, QK_STATUS, QkEntry, QkOp, QkRun, check_layout)
+                      QK_FULL, QK_HOOK, QK_NONFINITE, QK_READ, QK_STATUS, QkEntry, QkOp, QkRun, check_layout)
 
 __all__ = ["KernelLoop", "HOOK_EVERY"]
 
@@ -106,8 +107,6 @@ class KernelLoop:
         for name, s in master.slaves.items():
             if s.typed_inputs or s.typed_connected:
                 return f"{name} has connections of a type other than Real"
-        if master._typed_records:
-            return "outputs of a type other than Real are recorded"
         return None
 
     def _op(self, s, get_args) -> QkOp:
@@ -150,6 +149,7 @@ class KernelLoop:
         r.version = 1
         r.algorithm = ALGORITHM_CODES[algorithm.name]
         r.propagate_each = int(master.schedule.propagate_each_step)
+        r.python_reads = int(bool(master._typed_records))     # recorded outputs of the other FMI types
         r.t0, r.h, r.n_steps, r.every = exp.start_time, exp.step, exp.n_steps, exp.steps_per_output
         self.progress_every = max(1, exp.n_steps // 500)
         r.hook_every = 1 if master.on_step is not None else (self.progress_every if master.progress is not None
@@ -275,6 +275,8 @@ class KernelLoop:
                     coupling.check(status, s, f"fmi2{which}FMUstate" if s.api.fmi == 2 else f"fmi3{which}FMUState")
                 else:
                     coupling.check(status, s, s.api.set_real if call == CALL_SET else s.api.get_real)
+            elif code == QK_READ:
+                master._read_typed_recorded()
             elif code == QK_FULL:
                 (on_full or _grow)(master)
                 self._point_recorder(r)

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 from ctypes import Structure, c_double, c_int32, c_int64, c_void_p, sizeof
 
-__all__ = ["QkOp", "QkEntry", "QkRun", "check_layout", "QK_HOOK", "QK_STATUS", "QK_FULL", "QK_NONFINITE",
+__all__ = ["QkOp", "QkEntry", "QkRun", "check_layout", "QK_HOOK", "QK_STATUS", "QK_FULL", "QK_NONFINITE", "QK_READ",
            "ALGORITHM_CODES", "CALL_SET", "CALL_DO_STEP", "CALL_GET", "CALL_GET_RECORDED", "CALL_GET_STATE",
            "CALL_SET_STATE", "KIND_CODES"]
 
-QK_HOOK, QK_STATUS, QK_FULL, QK_NONFINITE = 1, 2, 3, 4
+QK_HOOK, QK_STATUS, QK_FULL, QK_NONFINITE, QK_READ = 1, 2, 3, 4, 5
 ALGORITHM_CODES = {"gauss-seidel": 0, "jacobi": 1, "predictor-corrector": 2}
 CALL_SET, CALL_DO_STEP, CALL_GET, CALL_GET_RECORDED, CALL_GET_STATE, CALL_SET_STATE = range(6)
 #: The predictor-corrector's sweep entry kinds (``PredictorCorrector`` plans) -> the C codes.
@@ -45,7 +45,7 @@ class QkRun(Structure):
     """A run as the kernel drives it (``qk_run``): the plan, the buffers and where it stands."""
 
     _fields_ = [("version", c_int32), ("algorithm", c_int32), ("propagate_each", c_int32),
-                ("check_finite", c_int32), ("t0", c_double), ("h", c_double),
+                ("check_finite", c_int32), ("python_reads", c_int32), ("t0", c_double), ("h", c_double),
                 ("n_steps", c_int64), ("every", c_int64), ("hook_every", c_int64),
                 ("y", _P), ("n_y", c_int64), ("ops", _P),
                 ("propagation", _P), ("n_propagation", c_int64), ("step", _P), ("n_step", c_int64),
