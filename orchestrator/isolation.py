@@ -31,15 +31,16 @@ def _flight(task: tuple) -> tuple:
     from . import signals
     from .master import SimulationError, run
 
-    system, out_dir = task
+    system, out_dir, loop = task
     try:
-        return RunStatus.COMPLETED, run(system, out_dir=out_dir, progress=lambda t: signals.raise_pending())
+        return RunStatus.COMPLETED, run(system, out_dir=out_dir, progress=lambda t: signals.raise_pending(),
+                                        loop=loop)
     except SimulationError as exc:
         return RunStatus.FAILED, (exc.instance, exc.call, exc.time, exc.status, exc.fmu_message, exc.results)
 
 
-def run_in_child(system, out_dir: str | Path) -> Results:
-    """``master.run(system, out_dir=out_dir)`` in a child process (see the module docstring).
+def run_in_child(system, out_dir: str | Path, loop: str = "auto") -> Results:
+    """``master.run(system, out_dir=out_dir, loop=loop)`` in a child process (see the module docstring).
 
     Parameters
     ----------
@@ -47,6 +48,8 @@ def run_in_child(system, out_dir: str | Path) -> Results:
         The system to fly.
     out_dir : str or pathlib.Path
         The run folder (the child writes the results there).
+    loop : {"auto", "kernel", "python"}, optional
+        The master's fixed-step loop (``master.run``).
 
     Returns
     -------
@@ -63,7 +66,7 @@ def run_in_child(system, out_dir: str | Path) -> Results:
     """
     from .master import SimulationError
 
-    answer = run_tasks(_flight, [(system, str(out_dir))], workers=1, retries=0)[0]
+    answer = run_tasks(_flight, [(system, str(out_dir), loop)], workers=1, retries=0)[0]
     if isinstance(answer, Crash):
         raise ChildDied(f"{answer.description} during the flight (an FMU crashed?); the results it had "
                         f"recorded are lost")

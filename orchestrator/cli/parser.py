@@ -187,6 +187,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--isolate", action="store_true",
                    help="fly in a child process, so that an FMU that crashes (segfault) ends in an error "
                         "message instead of taking this process down (the results it recorded are then lost)")
+    p.add_argument("--loop", choices=("auto", "kernel", "python"), default="auto",
+                   help="the fixed-step loop: the compiled stepping kernel where it covers the run, else the "
+                        "Python loop (auto, the default), the kernel or an error (kernel), or the Python loop "
+                        "(python); metrics.json's 'loop' says which ran and why")
     p.set_defaults(handler=cmd_run)
 
     p = sub.add_parser("sweep", help="run a scenario over a parameter grid",

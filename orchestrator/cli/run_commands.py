@@ -98,7 +98,8 @@ def cmd_run(args) -> int:
 
     try:
         with logging_redirect_tqdm(), use_format(args.results_format or "csv"):
-            results = run(system, out_dir=out, progress=progress, **({"on_step": on_step} if on_step else {}))
+            results = run(system, out_dir=out, progress=progress, loop=args.loop,
+                          **({"on_step": on_step} if on_step else {}))
     except SimulationError as exc:
         bar.close()
         _finish_pacing(out, pacer, view, args.quiet)
@@ -150,7 +151,7 @@ def _run_isolated(args, system, out: Path) -> int:
     from ..master import SimulationError
 
     try:
-        results = run_in_child(system, out)
+        results = run_in_child(system, out, loop=args.loop)
     except KeyboardInterrupt as exc:      # passed on to the child, which wrote its results so far
         print_error(f"interrupted by {signals.signal_name(exc)}; results so far written to {out}/")
         return signals.exit_code(exc)

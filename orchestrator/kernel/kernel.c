@@ -20,8 +20,9 @@
  *                  (a warning is logged and the kernel resumes after the call; anything else
  *                  ends the run with today's message);
  *   QK_FULL        when the recorder's arrays are full (Python makes room, then resumes);
- *   QK_NONFINITE   when an output just read is NaN or infinite and check_finite is set
- *                  (Python names the output and the time);
+ *   QK_NONFINITE   when check_finite is set and a slot of y is NaN or infinite at a
+ *                  communication point, after the propagation and the reading of the recorded
+ *                  outputs, before the row is recorded (Python names the output and the time);
  *   QK_READ        at a recording instant, before the row is recorded, when python_reads is set
  *                  (Python reads the recorded outputs of the other FMI types into y).
  * The floating-point code is compiled with -ffp-contract=off (no fused multiply-add), as
@@ -43,9 +44,9 @@ enum { CALL_SET = 0, CALL_DO_STEP = 1, CALL_GET = 2, CALL_GET_RECORDED = 3, CALL
 /* the kinds of a predictor-corrector sweep entry (orchestrator's PredictorCorrector plans) */
 enum { KIND_PLAIN = 0, KIND_HELD = 1, KIND_RESTORED = 2, KIND_REFRESH = 3 };
 /* phases of one master step */
-enum { PH_PROPAGATE = 0, PH_READ = 1, PH_RECORD = 2, PH_HOOK = 3, PH_GS = 4, PH_JAC_SET = 5, PH_JAC_STEP = 6,
-       PH_JAC_READ = 7, PH_PC_BEGIN = 8, PH_PC_SAVE = 9, PH_PC_PREDICT = 10, PH_PC_MIDDLE = 11,
-       PH_PC_CORRECT_BEGIN = 12, PH_PC_CORRECT = 13, PH_PC_ESTIMATE = 14, PH_END = 15 };
+enum { PH_PROPAGATE = 0, PH_READ = 1, PH_CHECK = 2, PH_RECORD = 3, PH_HOOK = 4, PH_GS = 5, PH_JAC_SET = 6,
+       PH_JAC_STEP = 7, PH_JAC_READ = 8, PH_PC_BEGIN = 9, PH_PC_SAVE = 10, PH_PC_PREDICT = 11,
+       PH_PC_MIDDLE = 12, PH_PC_CORRECT_BEGIN = 13, PH_PC_CORRECT = 14, PH_PC_ESTIMATE = 15, PH_END = 16 };
 
 typedef int (*fmi2_values_t)(void *, const uint32_t *, size_t, double *);
 typedef int (*fmi3_values_t)(void *, const uint32_t *, size_t, double *, size_t);
@@ -159,21 +160,6 @@ static int do_step(const qk_op *o, double t, double h) {
     return ((fmi2_do_step_t) o->do_step)(o->component, t, h, 1);
 }
 
-/* after a get: QK_NONFINITE at the first NaN or infinite value, if asked */
-static int finite_check(qk_run *r, int64_t op, int call, const double *values, int64_t n) {
-    if (!r->check_finite) return 0;
-    for (int64_t j = 0; j < n; j++) {
-        if (!isfinite(values[j])) {
-            r->stop_op = op;
-            r->stop_call = call;
-            r->stop_status = 0;
-            r->stop_slot = (int64_t) (values + j - r->y);
-            return QK_NONFINITE;
-        }
-    }
-    return 0;
-}
-
 /* The start time and length of op's step from t_k, or false if it does not step at k (multi-rate) */
 static bool step_span(const qk_run *r, const qk_op *o, double t, double *ts, double *hs) {
     int64_t m = o->multiplier;
@@ -189,13 +175,13 @@ static bool step_span(const qk_run *r, const qk_op *o, double t, double *ts, dou
 }
 
 /* One op of a Gauss-Seidel sweep: set inputs from y, doStep, read the connected outputs.
- * r->sub: where the op's sequence stands (0 set, 1 doStep, 2 get, 3 check, 4 done). */
+ * r->sub: where the op's sequence stands (0 set, 1 doStep, 2 get, 3 done). */
 static int gauss_seidel_op(qk_run *r, int64_t index, double t) {
     const qk_op *o = &r->ops[index];
     double ts, hs;
     int status;
     if (!step_span(r, o, t, &ts, &hs)) {
-        r->sub = 4;
+        r->sub = 3;
         return 0;
     }
     switch (r->sub) {
@@ -212,17 +198,12 @@ static int gauss_seidel_op(qk_run *r, int64_t index, double t) {
         r->sub = 3;
         if (o->n_out && (status = get_values(o, o->out_vr, o->n_out, o->out_values)))
             return stop(r, index, CALL_GET, status);
-        /* fall through */
-    case 3:
-        r->sub = 4;
-        if (o->n_out) return finite_check(r, index, CALL_GET, o->out_values, o->n_out);
     }
     return 0;
 }
 
 /* One entry of a predictor-corrector sweep (PredictorCorrector._sweep).
- * r->sub: 0 set the saved state, 1 set inputs, 2 doStep, 3 set end inputs, 4 get, 5 check and
- * means, 6 done. */
+ * r->sub: 0 set the saved state, 1 set inputs, 2 doStep, 3 set end inputs, 4 get, 5 means, 6 done. */
 static int sweep_entry(qk_run *r, const qk_entry *e, double t) {
     const qk_op *o = &r->ops[e->op];
     double ts, hs;
@@ -275,7 +256,6 @@ static int sweep_entry(qk_run *r, const qk_entry *e, double t) {
                     r->mean[j] *= 0.5;
                 }
             }
-            return finite_check(r, e->op, CALL_GET, o->out_values, o->n_out);
         }
     }
     return 0;
@@ -316,7 +296,7 @@ static int propagate_op(qk_run *r, int64_t index) {
     const qk_op *o = &r->ops[index];
     int status;
     if (o->multiplier != 1 && r->k % o->multiplier) {
-        r->sub = 3;
+        r->sub = 2;
         return 0;
     }
     switch (r->sub) {
@@ -328,10 +308,6 @@ static int propagate_op(qk_run *r, int64_t index) {
         r->sub = 2;
         if (o->n_out && (status = get_values(o, o->out_vr, o->n_out, o->out_values)))
             return stop(r, index, CALL_GET, status);
-        /* fall through */
-    case 2:
-        r->sub = 3;
-        if (o->n_out) return finite_check(r, index, CALL_GET, o->out_values, o->n_out);
     }
     return 0;
 }
@@ -346,6 +322,9 @@ static int propagate_op(qk_run *r, int64_t index) {
     r->i = 0;                                                      \
     r->sub = 0;                                                    \
     r->phase = (done);
+
+/* a recording instant: every `every` steps, and the last point */
+static bool recording(const qk_run *r) { return r->k % r->every == 0 || r->k == r->n_steps; }
 
 static int next_step_phase(const qk_run *r) {
     return r->algorithm == ALG_JACOBI ? PH_JAC_SET : r->algorithm == ALG_PREDICTOR_CORRECTOR ? PH_PC_BEGIN : PH_GS;
@@ -365,27 +344,32 @@ int qk_run_steps(qk_run *r) {
             }
             break;
         case PH_READ:
-            if (r->k % r->every == 0 || r->k == r->n_steps) {
+            r->phase = PH_CHECK;
+            if (recording(r)) {
                 for (; r->i < r->n_readers; r->i++, r->sub = 0) {
                     const qk_op *o = &r->ops[r->readers[r->i]];
                     if (r->sub == 0) {
                         r->sub = 1;
-                        if ((status = get_values(o, o->rec_vr, o->n_recorded, o->rec_values)))
+                        if ((status = get_values(o, o->rec_vr, o->n_recorded, o->rec_values))) {
+                            r->phase = PH_READ;
                             return stop(r, r->readers[r->i], CALL_GET_RECORDED, status);
-                    }
-                    if (r->sub == 1) {
-                        r->sub = 2;
-                        if ((status = finite_check(r, r->readers[r->i], CALL_GET_RECORDED, o->rec_values,
-                                                   o->n_recorded)))
-                            return status;
+                        }
                     }
                 }
                 r->i = 0;
                 r->sub = 0;
-                r->phase = PH_RECORD;
                 if (r->python_reads) return QK_READ;
-            } else {
-                r->phase = PH_HOOK;
+            }
+            break;
+        case PH_CHECK:
+            r->phase = recording(r) ? PH_RECORD : PH_HOOK;
+            if (r->check_finite) {
+                for (int64_t j = 0; j < r->n_y; j++) {
+                    if (!isfinite(r->y[j])) {
+                        r->stop_slot = j;
+                        return QK_NONFINITE;
+                    }
+                }
             }
             break;
         case PH_RECORD:
@@ -438,10 +422,6 @@ int qk_run_steps(qk_run *r) {
                     r->sub = 1;
                     if ((status = get_values(o, o->out_vr, o->n_out, o->out_values)))
                         return stop(r, index, CALL_GET, status);
-                }
-                if (r->sub == 1) {
-                    r->sub = 2;
-                    if ((status = finite_check(r, index, CALL_GET, o->out_values, o->n_out))) return status;
                 }
             }
             r->i = 0;

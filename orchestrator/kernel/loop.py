@@ -5,8 +5,8 @@ and lays the run out as the kernel's C structures, over the master's own buffers
 functions fmpy loaded; ``KernelLoop.run`` then drives it: the kernel steps whole stretches and
 returns to Python at the communication points where Python has work (``on_step``, progress,
 the last point; the recording instants when outputs of the other FMI types are recorded, which
-Python reads), on any FMI status that is not OK, when the recorder is full, and at a
-non-finite output (when asked), and Python does there what its own loop does (the same
+Python reads), on any FMI status that is not OK, when the recorder is full, and when the output
+buffer holds a NaN or an infinity at a communication point (if asked), and Python does there what its own loop does (the same
 ``StatusCheck`` calls, so the same messages, exit codes and partial results).
 
 The kernel covers fixed-step runs of Gauss-Seidel, Jacobi and the predictor-corrector (both
@@ -239,8 +239,10 @@ class KernelLoop:
             Called with the master when the recorder is full; it must make room (the recorder's
             arrays may be replaced). Default: the recorder grows.
         on_nonfinite : callable, optional
-            Called as ``on_nonfinite(slave, slot, call)`` at a NaN or infinite output (asked for
-            with ``check_finite``); it raises, or returns to go on.
+            Checks the output buffer at every communication point, in C, and is called with the
+            time t when a slot of it is NaN or infinite (after the propagation and the reading of
+            the recorded outputs, before the row is recorded); it raises, or returns to go on.
+            None: no check.
 
         Raises
         ------
@@ -253,6 +255,7 @@ class KernelLoop:
         h, t0, n_steps = r.h, r.t0, r.n_steps
         progress, on_step, progress_every = master.progress, master.on_step, self.progress_every
         coupling = self.algorithm.coupling
+        r.check_finite = int(on_nonfinite is not None)
         while True:
             code = step_fn(state)
             self._sync(master)
@@ -280,8 +283,8 @@ class KernelLoop:
             elif code == QK_FULL:
                 (on_full or _grow)(master)
                 self._point_recorder(r)
-            elif code == QK_NONFINITE and on_nonfinite is not None:
-                on_nonfinite(self.slaves[r.stop_op], r.stop_slot, r.stop_call)
+            elif code == QK_NONFINITE:
+                on_nonfinite(t0 + r.k * h)
             else:
                 raise RuntimeError(f"the stepping kernel stopped with code {code}")
 
