@@ -9,8 +9,10 @@ orchestrator  ``orchestrator.master.run`` with the compiled kernel (``loop="kern
               column) and on (every output at 10 ms); the figure is the stepping wall time
               (``metrics["stepping_wall_time_s"]``);
 ecos          ``EcosSimulation.step_until`` on the SSP archive the orchestrator exports of the
-              same system (``benchmarks/peers.py``), recording off;
-libcosim      ``CosimExecution.simulate_until`` on that archive, recording off;
+              same system (``benchmarks/peers.py``), recording off, and on (a CSV writer of
+              every output every 10 steps);
+libcosim      ``CosimExecution.simulate_until`` on that archive, recording off, and on (a
+              time-series observer of every output, which samples every step);
 
 each in a child process pinned to one core (``taskset -c 0``, where taskset exists): ecos
 hands work between threads, which on a shared machine makes it slower and noisy unpinned.
@@ -252,8 +254,9 @@ def tasks(work: Path, sim_time: float, notes: list[str]) -> list[tuple[tuple, ca
             continue
         if archive is None:
             archive = peers.export(str(plans[False]), work / "native" / "vanderpol.ssp", STEP)
-        out.append((("native", tool, "recording_off"),
-                    lambda tool=tool: peers.measure(tool, archive, sim_time, STEP, pin=True)))
+        for rec in (False, True):
+            out.append((("native", tool, "recording_on" if rec else "recording_off"),
+                        lambda tool=tool, rec=rec: peers.measure(tool, archive, sim_time, STEP, pin=True, record=rec)))
     return out
 
 

@@ -1,4 +1,4 @@
-"""Peers: libcosim and ecos stepping the exported SSP archive alone, recording off.
+"""Peers: libcosim and ecos stepping the exported SSP archive alone, recording off (or on).
 
 The archive is written by ``python -m orchestrator export-ssp SCENARIO OUT.ssp --step 0.001``
 (once per system). Each tool then runs in a child process of its own (``python -m
@@ -16,6 +16,11 @@ ecos      ``EcosSimulation(ssp_path=..., step_size=h)``; every parameter and inp
 
 Both tools are Jacobi masters, so the orchestrator's figure they are compared with is its
 Jacobi stepping at the same step and flight time.
+
+Recording on (``record=True``, the native-FMU section of ``benchmarks/native.py``): ecos gets a
+CSV writer of every output with a decimation of ``RECORD_EVERY`` steps (written while it steps);
+libcosim a time-series observer of every Real output (in memory; it samples every step, it has
+no decimation).
 """
 from __future__ import annotations
 
@@ -28,6 +33,7 @@ import time as _time
 from pathlib import Path
 
 TOOLS = ("libcosim", "ecos")
+RECORD_EVERY = 10           # steps between two recorded rows (10 ms at 1 ms)
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -85,7 +91,8 @@ def export(scenario: str, out: Path, step: float = 1e-3) -> Path:
     return out
 
 
-def measure(tool: str, archive: Path, sim_time: float, step: float = 1e-3, pin: bool = False) -> dict:
+def measure(tool: str, archive: Path, sim_time: float, step: float = 1e-3, pin: bool = False,
+            record: bool = False) -> dict:
     """Run ``tool`` on ``archive`` in a child process and time its stepping.
 
     Parameters
@@ -100,6 +107,8 @@ def measure(tool: str, archive: Path, sim_time: float, step: float = 1e-3, pin: 
         The master step [s] (default 1 ms).
     pin : bool, optional
         Pin the child process to core 0 (``taskset -c 0``, where it exists).
+    record : bool, optional
+        Record every output while stepping (see the module docstring).
 
     Returns
     -------
@@ -111,7 +120,8 @@ def measure(tool: str, archive: Path, sim_time: float, step: float = 1e-3, pin: 
     RuntimeError
         If the tool gives no result or reports an error.
     """
-    command = [sys.executable, "-m", "benchmarks.peers", tool, str(archive), repr(sim_time), repr(step)]
+    command = [sys.executable, "-m", "benchmarks.peers", tool, str(archive), repr(sim_time), repr(step),
+               str(int(record))]
     taskset = shutil.which("taskset") if pin else None
     done = subprocess.run([taskset, "-c", "0", *command] if taskset else command,
                           capture_output=True, text=True, cwd=REPO_ROOT)
@@ -125,13 +135,23 @@ def measure(tool: str, archive: Path, sim_time: float, step: float = 1e-3, pin: 
     return result
 
 
-def _run_libcosim(archive: str, sim_time: float, step: float) -> dict:
+def _run_libcosim(archive: str, sim_time: float, step: float, record: bool = False) -> dict:
+    from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
 
     log_output_level(CosimLogLevel.WARNING)
     step_ns = round(step * 1e9)
     execution = CosimExecution.from_ssp_file(archive, step_size=step_ns)
+    if record:
+        observer = CosimObserver.create_time_series()
+        execution.add_observer(observer)
+        for slave in execution.slave_infos():
+            for variable in execution.slave_variables(slave.index):
+                if (variable.causality == CosimVariableCausality.OUTPUT.value
+                        and variable.type == CosimVariableType.REAL.value):
+                    observer.start_time_series(slave.index, variable.reference, CosimVariableType.REAL)
     if not execution.step(1):
         raise RuntimeError("the first step failed")
     stop_ns = round(sim_time * 1e9)
@@ -143,7 +163,7 @@ def _run_libcosim(archive: str, sim_time: float, step: float) -> dict:
     return {"simulated_s": (stop_ns - step_ns) * 1e-9, "wall_s": wall}
 
 
-def _run_ecos(archive: str, sim_time: float, step: float) -> dict:
+def _run_ecos(archive: str, sim_time: float, step: float, record: bool = False) -> dict:
     from ecospy.EcosSimulation import EcosSimulation
 
     from orchestrator.system import load_system
@@ -163,6 +183,10 @@ def _run_ecos(archive: str, sim_time: float, step: float) -> dict:
                     sim.set_bool(identifier, bool(value))
                 else:
                     sim.set_string(identifier, str(value))
+        if record:
+            outputs = [f"{inst.name}::{name}" for inst in system.instances.values() for name in inst.outputs]
+            sim.add_csv_writer(os.path.join(os.path.dirname(archive), "ecos-results.csv"), identifiers=outputs,
+                               decimation_factor=RECORD_EVERY)
         if not sim.init(start_time=0.0):
             raise RuntimeError("init failed")
         sim.step()
@@ -178,9 +202,10 @@ def _run_ecos(archive: str, sim_time: float, step: float) -> dict:
 
 def _worker(argv: list[str]) -> None:
     tool, archive, sim_time, step = argv[0], argv[1], float(argv[2]), float(argv[3])
+    record = len(argv) > 4 and argv[4] == "1"
     try:
         runner = {"libcosim": _run_libcosim, "ecos": _run_ecos}[tool]
-        result = runner(archive, sim_time, step)
+        result = runner(archive, sim_time, step, record)
     except Exception as exc:      # reported by the parent, with the tool's name
         result = {"error": f"{type(exc).__name__}: {exc}"}
     sys.stdout.write(json.dumps(result) + "\n")

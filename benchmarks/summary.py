@@ -227,6 +227,8 @@ def native_ratios(results: dict) -> list[dict]:
               ("orchestrator_kernel", "recording_off"))]
     pairs += [(f"native: orchestrator kernel / {tool}", ("orchestrator_kernel", "recording_off"),
                (tool, "recording_off")) for tool in peers.TOOLS]
+    pairs += [(f"native: orchestrator kernel / {tool}, recording on", ("orchestrator_kernel", "recording_on"),
+               (tool, "recording_on")) for tool in peers.TOOLS]
     pairs += [(f"native: orchestrator python loop / {tool}", ("orchestrator_python", "recording_off"),
                (tool, "recording_off")) for tool in peers.TOOLS]
     for name, numerator, denominator in pairs:
