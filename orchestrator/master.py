@@ -247,14 +247,8 @@ class Master:
         """
         exp = self.experiment
         for slave in self.slaves.values():
-            fmu, api = slave.fmu, slave.api
-            if api.fmi == 2:
-                self.status_check.call(slave, "fmi2SetupExperiment", fmu.fmi2SetupExperiment,
-                           fmu.component, 0, 0.0, exp.start_time, 1, exp.stop_time)
-                self.status_check.call(slave, api.enter_initialization, fmu.fmi2EnterInitializationMode, fmu.component)
-            else:   # (toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime)
-                self.status_check.call(slave, api.enter_initialization, fmu.fmi3EnterInitializationMode,
-                           fmu.component, False, 0.0, exp.start_time, True, exp.stop_time)
+            for name, function, args in slave.initialization_calls(exp.start_time, exp.stop_time):
+                self.status_check.call(slave, name, function, *args)
             values = dict(slave.instance.start_values)
             values.update(slave.instance.parameters)
             self._set_values(slave, values)

@@ -26,6 +26,7 @@ from collections import deque
 from ctypes import (byref, c_bool, c_char_p, c_double, c_float, c_int, c_int8, c_int16, c_int32, c_int64, c_uint,
                     c_uint8, c_uint16, c_uint32, c_uint64, c_void_p)
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import fmpy
 import numpy as np
@@ -114,9 +115,26 @@ class Termination(Exception):
         super().__init__(f"{instance} asked to end the simulation at t = {time:.6g} s")
 
 
+class StateCalls(NamedTuple):
+    """An instance's FMU-state functions (the dll's own), by what they do (``Slave.state_functions``).
+
+    Called as ``get(component, byref(slave.fmu_state))``, ``set(component, slave.fmu_state)`` and
+    ``free(component, byref(slave.fmu_state))``.
+    """
+
+    get: object
+    set: object
+    free: object
+
+
 @dataclass(frozen=True)
 class _Api:
-    """The FMI functions one instance is driven with, by FMI version (chosen at load time)."""
+    """The FMI functions one instance is driven with, by FMI version (chosen at load time).
+
+    ``setup_experiment``: FMI 2.0's fmi2SetupExperiment (None for FMI 3.0, whose start and stop
+    time go to fmi3EnterInitializationMode); ``state_names``: the FMU-state functions' names, as
+    get / set / free.
+    """
 
     fmi: int
     slave_class: type
@@ -132,6 +150,8 @@ class _Api:
     with_counts: bool                # FMI 3.0: getters and setters take nValues after the values
     status_names: tuple
     typed: dict                      # Variable.type (not Real) -> (getter, setter, ctypes element type)
+    setup_experiment: str | None
+    state_names: StateCalls          # of the names
 
     def status_name(self, status: int) -> str:
         return self.status_names[status] if 0 <= status < len(self.status_names) else f"status {status}"
@@ -146,7 +166,8 @@ _FMI2 = _Api(2, FMU2Slave, "fmi2Instantiate", "fmi2EnterInitializationMode", "fm
              {"Integer": ("fmi2GetInteger", "fmi2SetInteger", c_int),
               "Enumeration": ("fmi2GetInteger", "fmi2SetInteger", c_int),
               "Boolean": ("fmi2GetBoolean", "fmi2SetBoolean", c_int),
-              "String": ("fmi2GetString", "fmi2SetString", c_char_p)})
+              "String": ("fmi2GetString", "fmi2SetString", c_char_p)},
+             "fmi2SetupExperiment", StateCalls("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate"))
 _TYPED_3 = {"Integer": ("Int32", c_int32), "Enumeration": ("Int64", c_int64), "Float32": ("Float32", c_float),
             "Int8": ("Int8", c_int8), "UInt8": ("UInt8", c_uint8), "Int16": ("Int16", c_int16),
             "UInt16": ("UInt16", c_uint16), "UInt32": ("UInt32", c_uint32), "Int64": ("Int64", c_int64),
@@ -157,7 +178,8 @@ _FMI3 = _Api(3, FMU3Slave, "fmi3InstantiateCoSimulation", "fmi3EnterInitializati
              {"Real": ("fmi3SetFloat64", c_double),
               **{kind: (f"fmi3Set{name}", ctype) for kind, (name, ctype) in _TYPED_3.items()}},
              True, STATUS_NAMES_3,
-             {kind: (f"fmi3Get{name}", f"fmi3Set{name}", ctype) for kind, (name, ctype) in _TYPED_3.items()})
+             {kind: (f"fmi3Get{name}", f"fmi3Set{name}", ctype) for kind, (name, ctype) in _TYPED_3.items()},
+             None, StateCalls("fmi3GetFMUState", "fmi3SetFMUState", "fmi3FreeFMUState"))
 _NO_INTERMEDIATE_UPDATE = fmi3IntermediateUpdateCallback()   # NULL: not used (earlyReturnAllowed false)
 
 
@@ -409,20 +431,44 @@ class Slave:
             self.messages.clear()
             self.messages.extend(messages)
 
-    def state_functions(self) -> tuple:
-        """``(get, set, free)``: the dll's fmi2GetFMUstate / fmi2SetFMUstate / fmi2FreeFMUstate (or the
-        FMI 3.0 fmi3*FMUState), called as ``get(component, byref(slave.fmu_state))``,
-        ``set(component, slave.fmu_state)``, ``free(component, byref(slave.fmu_state))``."""
+    def state_functions(self) -> StateCalls:
+        """The dll's fmi2GetFMUstate / fmi2SetFMUstate / fmi2FreeFMUstate (FMI 3.0: fmi3*FMUState).
+
+        Returns
+        -------
+        StateCalls
+            ``get``, ``set`` and ``free`` (names in ``api.state_names``).
+        """
         dll = self.fmu.dll
-        names = (("fmi3GetFMUState", "fmi3SetFMUState", "fmi3FreeFMUState") if self.api.fmi == 3 else
-                 ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate"))
-        return tuple(getattr(dll, n) for n in names)
+        return StateCalls(*(getattr(dll, n) for n in self.api.state_names))
+
+    def initialization_calls(self, start_time: float, stop_time: float) -> list[tuple]:
+        """The calls that start initialization mode: FMI 2.0 fmi2SetupExperiment and
+        fmi2EnterInitializationMode, FMI 3.0 fmi3EnterInitializationMode with the times.
+
+        Parameters
+        ----------
+        start_time, stop_time : float
+            The experiment's, s (no tolerance is given).
+
+        Returns
+        -------
+        list of tuple
+            ``(name, fmpy function, arguments)`` per call, in order.
+        """
+        fmu, api = self.fmu, self.api
+        if api.setup_experiment is not None:      # (toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime)
+            return [(api.setup_experiment, getattr(fmu, api.setup_experiment),
+                     (fmu.component, 0, 0.0, start_time, 1, stop_time)),
+                    (api.enter_initialization, getattr(fmu, api.enter_initialization), (fmu.component,))]
+        return [(api.enter_initialization, getattr(fmu, api.enter_initialization),
+                 (fmu.component, False, 0.0, start_time, True, stop_time))]
 
     def free_fmu_state(self) -> None:
         """Free the saved FMU state, if any (never raises)."""
         if self.fmu_state and self.fmu is not None and self.fmu.component is not None:
             try:
-                self.state_functions()[2](self.fmu.component, byref(self.fmu_state))
+                self.state_functions().free(self.fmu.component, byref(self.fmu_state))
             except Exception as exc:       # noqa: BLE001 - cleanup goes on
                 log.warning("%s: freeing the FMU state failed: %s", self.name, exc)
         self.fmu_state = c_void_p()
