@@ -219,3 +219,31 @@ def test_a_full_recorder_grows_and_keeps_its_rows(tmp_path, vdp):
         results = master.run()
     assert len(results.time) == len(whole.time) == 11
     assert np.array_equal(results.data, whole.data) and np.array_equal(results.time, whole.time)
+
+
+@pytest.fixture(scope="module")
+def native_fmus(tmp_path_factory):
+    """The project's native FMUs (C, fmus/native), FMI 2.0 and 3.0, built once: {fmi: folder}."""
+    pytest.importorskip("casadi")
+    import build_fmus
+
+    out = tmp_path_factory.mktemp("native")
+    names = [name for name, present in build_fmus.available().items() if present]
+    for fmi in (2, 3):
+        build_fmus.build(names, out / f"fmi{fmi}", fmi, native=True)
+    return {fmi: out / f"fmi{fmi}" for fmi in (2, 3)}
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+@pytest.mark.parametrize("scenario, algorithm", [("paper-ideal", None), ("practical-rf", "gauss-seidel"),
+                                                 ("practical-rf", "jacobi"), ("practical-rf", "predictor-corrector")])
+def test_the_native_fmus_give_the_python_loops_results(tmp_path, native_fmus, fmi, scenario, algorithm):
+    """The native FMUs of the shipped scenarios (noise, multi-rate sensor, corrector from saved states)."""
+    extra = {"algorithm": algorithm} if algorithm else {}
+
+    def system():
+        return load_system(scenario, stop_time=0.3, fmu_dirs=[native_fmus[fmi]], **extra)
+    assert all("native C" in inst.model_description.generationTool for inst in system().instances.values())
+    out = both(tmp_path, system)
+    assert_identical(out)
+    assert out["kernel"][0].metrics["fmi_versions"]["plant"] == f"{fmi}.0"
