@@ -38,7 +38,7 @@ INSTANCES = 3
 STEP = 1e-3
 OUTPUT_INTERVAL = 0.01
 
-__all__ = ["build", "scenario", "pinned", "measure_orchestrator", "tasks", "main"]
+__all__ = ["build", "scenario", "pinned", "measure_orchestrator", "tasks", "speed_tasks", "main"]
 
 _MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="VanDerPol" guid="{{8c4e810f-3df3-4a00-8276-176fa3c9f020}}"
@@ -257,6 +257,42 @@ def tasks(work: Path, sim_time: float, notes: list[str]) -> list[tuple[tuple, ca
         for rec in (False, True):
             out.append((("native", tool, "recording_on" if rec else "recording_off"),
                         lambda tool=tool, rec=rec: peers.measure(tool, archive, sim_time, STEP, pin=True, record=rec)))
+    return out
+
+
+def speed_tasks(sim_time: float, stepping, notes: list[str]) -> list[tuple[tuple, callable]]:
+    """The project's own scenarios flown on its native FMUs (``build_fmus.py --native``), beside the
+    pythonfmu figures of the section ``speed`` (``benchmarks/run.py``).
+
+    Parameters
+    ----------
+    sim_time : float
+        Simulated time per measurement, s.
+    stepping : callable
+        ``stepping(system, loop)`` of ``benchmarks/run.py`` (one run, its stepping figures).
+    notes : list of str
+        Appended to: why the native FMUs are not measured (no compiler, no CasADi).
+
+    Returns
+    -------
+    list of tuple
+        ``[(("native_speed", scenario, algorithm, "stepping" or "stepping_python"), function)]``.
+    """
+    import build_fmus
+    from benchmarks.summary import ALGORITHMS, SCENARIOS
+    from orchestrator.system import load_system
+
+    try:
+        folder = Path(next(iter(build_fmus.ensure_built(native=True).values()))).parent
+    except Exception as exc:        # noqa: BLE001 - the section is skipped with the reason
+        notes.append(f"native_speed: the native FMUs could not be built ({type(exc).__name__}: {exc})")
+        return []
+    out = []
+    for s in SCENARIOS:
+        for a in ALGORITHMS:
+            system = load_system(s, stop_time=sim_time, step=STEP, algorithm=a, fmu_dirs=[folder])
+            for kind, loop in (("stepping", "auto"), ("stepping_python", "python")):
+                out.append((("native_speed", s, a, kind), lambda system=system, loop=loop: stepping(system, loop)))
     return out
 
 

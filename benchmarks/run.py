@@ -45,7 +45,9 @@ peers           libcosim (``simulate_until``) and ecos (``step_until``) stepping
                 Skipped, with a note, for a tool that is not installed.
 native          three C Van der Pol FMUs, no connections (``benchmarks/native.py``): the
                 orchestrator's kernel and Python loop, recording off and on, ecos and libcosim
-                on the exported SSP, each pinned to one core (``taskset -c 0``).
+                on the exported SSP, each pinned to one core (``taskset -c 0``); and
+                "native_speed": the scenarios of "speed" on the project's native FMUs
+                (``build_fmus.py --native``), kernel and Python loop.
 sweep           ``orchestrator.sweep.run_sweep`` of paper-ideal over 8 values of controller.eps1
                 (flights of 8 s, 2 s with --quick) on 1 and on 2 workers: wall times and the
                 parallel efficiency t1 / (2 t2).
@@ -364,7 +366,7 @@ def plan(args, work: Path, notes: list[str]) -> list[tuple[tuple, callable]]:
     elif "peers" in sections:
         notes.append("peers: skipped (--skip-peers)")
     if "native" in sections:
-        tasks += native.tasks(work, S, notes)
+        tasks += native.tasks(work, S, notes) + native.speed_tasks(S, stepping, notes)
     if "sweep" in sections:
         for workers in (1, 2):
             tasks.append((("sweep", f"workers_{workers}"), lambda w=workers: sweep(w, args.sweep_time, work)))

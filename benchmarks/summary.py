@@ -43,6 +43,10 @@ TARGETS = (
      ("ratios", "paper-ideal gauss-seidel: kernel / python loop"), "min", 1.0),
     ("practical chain, Gauss-Seidel: kernel / Python loop",
      ("ratios", "practical-nonoise-rf gauss-seidel: kernel / python loop"), "min", 1.0),
+    ("ideal loop (shipped algorithm): native FMUs / pythonfmu FMUs",
+     ("ratios", "paper-ideal predictor-corrector: native FMUs / pythonfmu FMUs, kernel"), "min", 20.0),
+    ("practical chain, Gauss-Seidel: native FMUs / pythonfmu FMUs",
+     ("ratios", "practical-nonoise-rf gauss-seidel: native FMUs / pythonfmu FMUs, kernel"), "min", 10.0),
 )
 
 #: instances of the native-FMU section (benchmarks/native.py)
@@ -96,7 +100,7 @@ def aggregate(samples: dict[tuple, list[dict]]) -> dict:
     out: dict = {}
     for key, figures in samples.items():
         section = key[0]
-        if section in ("speed", "peers", "native"):
+        if section in ("speed", "peers", "native", "native_speed"):
             value = _speed(figures)
             if section == "native":
                 value["us_per_instance_step"] = value["us_per_master_step"] / NATIVE_INSTANCES
@@ -196,6 +200,14 @@ def ratios(results: dict) -> list[dict]:
         for a in ALGORITHMS:
             add(f"{s} {a}: kernel / python loop", ("speed", s, a, "stepping", "sim_s_per_wall_s"),
                 ("speed", s, a, "stepping_python", "sim_s_per_wall_s"))
+        for a in ALGORITHMS:
+            add(f"{s} {a}: native FMUs / pythonfmu FMUs, kernel", ("native_speed", s, a, "stepping", "sim_s_per_wall_s"),
+                ("speed", s, a, "stepping", "sim_s_per_wall_s"))
+            add(f"{s} {a}: native FMUs, kernel / pythonfmu FMUs, python loop",
+                ("native_speed", s, a, "stepping", "sim_s_per_wall_s"),
+                ("speed", s, a, "stepping_python", "sim_s_per_wall_s"))
+            add(f"{s} {a}: native FMUs, kernel / python loop", ("native_speed", s, a, "stepping", "sim_s_per_wall_s"),
+                ("native_speed", s, a, "stepping_python", "sim_s_per_wall_s"))
     found += native_ratios(results)
     add("bridging: doStep, quadfmu / pythonfmu", ("bridging_floor", "quadfmu", "do_step_us"),
         ("bridging_floor", "pythonfmu", "do_step_us"))
@@ -293,19 +305,21 @@ def report(results: dict) -> str:
                  f"pythonfmu {m['pythonfmu']}, {m['date']}, load {m['load_average_1min']}, commit {m['commit']}")
     lines.append(f"settings: {st['sim_time_s']:g} s flights at a {st['step_s']:g} s step, sweep flights "
                  f"{st['sweep_flight_s']:g} s, median of {st['repeats']} interleaved round(s)")
-    if "speed" in results or "physics_floor" in results:
-        lines += ["", "simulated s per wall s (us per master step)",
-                  f"  {'system':<22}{'algorithm':<21}{'stepping':>20}{'whole command':>22}"]
+    if "speed" in results or "physics_floor" in results or "native_speed" in results:
+        lines += ["", "simulated s per wall s (us per master step); stepping: the kernel where it covers the run",
+                  f"  {'system':<22}{'algorithm':<21}{'stepping':>20}{'Python loop':>20}{'whole command':>22}"]
+        for section, label in (("speed", ""), ("native_speed", " (native)")):
+            for s in SCENARIOS:
+                for a in ALGORITHMS:
+                    row = results.get(section, {}).get(s, {}).get(a)
+                    if not row:
+                        continue
+                    cells = []
+                    for kind in ("stepping", "stepping_python", "whole_command"):
+                        f = row.get(kind)
+                        cells.append(f"{_fmt(f['sim_s_per_wall_s'])} ({f['us_per_master_step']:.0f} us)" if f else "-")
+                    lines.append(f"  {s + label:<22}{a:<21}{cells[0]:>20}{cells[1]:>20}{cells[2]:>22}")
         for s in SCENARIOS:
-            for a in ALGORITHMS:
-                row = results.get("speed", {}).get(s, {}).get(a)
-                if not row:
-                    continue
-                cells = []
-                for kind in ("stepping", "whole_command"):
-                    f = row.get(kind)
-                    cells.append(f"{_fmt(f['sim_s_per_wall_s'])} ({f['us_per_master_step']:.0f} us)" if f else "-")
-                lines.append(f"  {s:<22}{a:<21}{cells[0]:>20}{cells[1]:>22}")
             f = results.get("physics_floor", {}).get(s)
             if f:
                 cell = f"{_fmt(f['sim_s_per_wall_s'])} ({f['us_per_master_step']:.0f} us)"
