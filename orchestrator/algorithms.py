@@ -53,7 +53,7 @@ master step.
 from __future__ import annotations
 
 import logging
-from ctypes import byref
+from typing import Protocol
 
 import numpy as np
 
@@ -62,6 +62,66 @@ log = logging.getLogger(__name__)
 from .coupling import (COMPONENT, DO_STEP, GET_ARGS, GET_REAL, IN_NP, IN_SRC, MULTIPLIER, N_IN,  # noqa: F401
                        N_OUT, SET_ARGS, SET_REAL, SLAVE, STOP, TAIL, Coupling, with_typed_inputs,
                        with_typed_outputs)
+
+
+class MasterAlgorithm(Protocol):
+    """The contract of a master algorithm: how the stepping loop drives it (the model: scipy's ``OdeSolver``).
+
+    Construction: ``Algorithm(coupling, **options)``, once per run, after the instances are
+    initialized. Then, per communication step from t (``orchestrator.accuracy``'s step
+    controllers make the calls)::
+
+        step(t, h, k, states_saved)    advance every instance from t to t + h
+        accept()  or  reject()         exactly one of them, after every step
+
+    ``accept`` keeps the step: only now may the algorithm make what the step computed its past
+    (the predictor-corrector's extrapolation point y(t_k-1) and t_k - t_k-1). ``reject`` drops it:
+    the caller has set every instance, the output buffer and the typed values back to their state
+    at t and will call ``step`` again from t with a smaller h; the algorithm forgets what ``step``
+    computed. A fixed step always accepts. What an algorithm may keep between steps: its own
+    buffers and what ``accept`` made the past; never the instances' state (the caller owns the FMU
+    states of a rollback, ``Coupling.save_states``).
+
+    ``step`` raises ``SimulationError`` (an FMU failed) or ``Termination`` (an FMU asked to end)
+    from the status checks; the loop then stops. ``k`` is the master step index (instances with a
+    step multiplier step on their own grid), None under step-size control. ``states_saved``: the
+    caller has just saved every instance's FMU state at t (step-size control does, for a
+    rollback), so the algorithm need not save its own.
+
+    Attributes
+    ----------
+    name : str
+        Its scenario name (``[experiment] algorithm``).
+    coupling : Coupling
+        The instances it steps.
+    step_ops : list of tuple
+        Its ops in stepping order.
+    estimates_error : bool
+        Whether ``last_error`` estimates each step's local error (step-size control needs it).
+    order : int
+        The local error order p of that estimate, O(h^(p+1)).
+    last_error : float
+        The error estimate of the step just taken (0 without an estimate).
+    """
+
+    name: str
+    coupling: Coupling
+    step_ops: list
+    estimates_error: bool
+    order: int
+    last_error: float
+
+    def step(self, t: float, h: float, k: int | None, states_saved: bool = False) -> None:
+        """Advance every instance from t to t + h (see the class docstring)."""
+
+    def accept(self) -> None:
+        """Keep the step just taken."""
+
+    def reject(self) -> None:
+        """Drop the step just taken (the caller has restored the instances)."""
+
+    def metrics(self) -> dict:
+        """What the algorithm adds to metrics.json (``{}`` for none)."""
 
 
 class GaussSeidel:
@@ -74,12 +134,15 @@ class GaussSeidel:
     """
 
     name = "gauss-seidel"
+    estimates_error = False
+    order = 1
+    last_error = 0.0
 
     def __init__(self, coupling: Coupling):
         self.coupling = coupling
         self.step_ops = coupling.ops(coupling.schedule.step_order)
 
-    def step(self, t: float, h: float, k: int | None) -> None:
+    def step(self, t: float, h: float, k: int | None, states_saved: bool = False) -> None:
         """Advance every instance from t to t + h.
 
         Parameters
@@ -91,11 +154,25 @@ class GaussSeidel:
         k : int or None
             The master step index (instances with a step multiplier step on their own grid);
             None under step-size control (every instance steps every step).
+        states_saved : bool, default False
+            The caller saved every instance's FMU state at t (not needed here).
         """
         self.sweep(t, h, k)
 
     def accept(self) -> None:
-        """Step-size control kept the step just taken (nothing to remember here)."""
+        """The step just taken is kept (nothing to remember here)."""
+
+    def reject(self) -> None:
+        """The step just taken is dropped (nothing to forget here)."""
+
+    def metrics(self) -> dict:
+        """What this algorithm adds to metrics.json (nothing).
+
+        Returns
+        -------
+        dict
+        """
+        return {}
 
     def sweep(self, t: float, h: float, k: int | None) -> None:
         """One Gauss-Seidel sweep: each instance in turn sets its inputs, steps, reads its outputs.
@@ -144,6 +221,9 @@ class Jacobi:
     """
 
     name = "jacobi"
+    estimates_error = False
+    order = 1
+    last_error = 0.0
 
     def __init__(self, coupling: Coupling):
         self.coupling = coupling
@@ -154,7 +234,7 @@ class Jacobi:
         self.set_before = [op for op in step_ops if op[SLAVE].name not in sched.propagation_order and op[N_IN]]
         self.read_after = [op for op in step_ops if op[SLAVE].name in sched.read_after_step and op[N_OUT]]
 
-    def step(self, t: float, h: float, k: int | None) -> None:
+    def step(self, t: float, h: float, k: int | None, states_saved: bool = False) -> None:
         """Advance every instance from t to t + h with the inputs at t.
 
         Parameters
@@ -166,6 +246,8 @@ class Jacobi:
         k : int or None
             The master step index (instances with a step multiplier step on their own grid);
             None under step-size control (every instance steps every step).
+        states_saved : bool, default False
+            The caller saved every instance's FMU state at t (not needed here).
         """
         c = self.coupling
         y, take, check, check_step, t0 = c.y, np.take, c.check, c.check_step, c.t0
@@ -193,6 +275,21 @@ class Jacobi:
                 status = get_real(*get_args)
                 if status:
                     check(status, s, s.api.get_real)
+
+    def accept(self) -> None:
+        """The step just taken is kept (nothing to remember here)."""
+
+    def reject(self) -> None:
+        """The step just taken is dropped (nothing to forget here)."""
+
+    def metrics(self) -> dict:
+        """What this algorithm adds to metrics.json (nothing).
+
+        Returns
+        -------
+        dict
+        """
+        return {}
 
 
 def error_norm(corrected: np.ndarray, predicted: np.ndarray) -> float:
@@ -299,47 +396,6 @@ class PredictorCorrector(GaussSeidel):
         self.last_error = 0.0
         self.last_errors = np.zeros(len(self.names))
 
-    # ------------------------------------------------------------------ FMU states
-    def _state_call(self, s, which: int):
-        calls = self.state_calls.get(s.name)
-        return (calls or s.state_functions())[which]
-
-    def save_states(self, ops) -> None:
-        """fmi2GetFMUstate (fmi3GetFMUState) of every instance of ``ops`` into its ``fmu_state``.
-
-        The state saved before is freed first: pythonfmu allocates a new state at every get, also
-        when given one to update (20 000 gets grew the process by 30 MB), so reusing the pointer
-        would leak every state but the last.
-
-        Parameters
-        ----------
-        ops : list of tuple
-            The ops of the instances (``Coupling.ops``).
-        """
-        check = self.coupling.check
-        for op in ops:
-            s = op[SLAVE]
-            if s.fmu_state:
-                self._state_call(s, 2)(op[COMPONENT], byref(s.fmu_state))
-            status = self._state_call(s, 0)(op[COMPONENT], byref(s.fmu_state))
-            if status:
-                check(status, s, "fmi2GetFMUstate" if s.api.fmi == 2 else "fmi3GetFMUState")
-
-    def restore_states(self, ops) -> None:
-        """fmi2SetFMUstate (fmi3SetFMUState) of every instance of ``ops`` from its ``fmu_state``.
-
-        Parameters
-        ----------
-        ops : list of tuple
-            The ops of the instances (``Coupling.ops``).
-        """
-        check = self.coupling.check
-        for op in ops:
-            s = op[SLAVE]
-            status = self._state_call(s, 1)(op[COMPONENT], s.fmu_state)
-            if status:
-                check(status, s, "fmi2SetFMUstate" if s.api.fmi == 2 else "fmi3SetFMUState")
-
     # ------------------------------------------------------------------ stepping
     def step(self, t: float, h: float, k: int | None, states_saved: bool = False) -> None:
         """One step: predictor, then the corrector sweeps and the error estimate (``last_error``).
@@ -360,7 +416,7 @@ class PredictorCorrector(GaussSeidel):
         y, y0, mean = self.coupling.y, self.y0, self.mean
         y0[:] = y
         if self.corrected and not states_saved:
-            self.save_states(self.corrected)
+            self.coupling.save_states(self.corrected)
         if self.predictor == "extrapolated":
             if self.h_previous:
                 # mean over [t_k, t_k + h] of the line through (t_k-1, y_k-1) and (t_k, y_k)
@@ -375,8 +431,6 @@ class PredictorCorrector(GaussSeidel):
         self._h_pending = h
         if not self.iterations:
             self.last_error = 0.0
-            if k is not None:
-                self.accept()
             return
         self.yp[:] = y
         for _ in range(self.iterations):
@@ -384,13 +438,36 @@ class PredictorCorrector(GaussSeidel):
             mean *= 0.5
             self._sweep(t, h, k, self.corrector_plan)
         self._estimate()
-        if k is not None:
-            self.accept()
+
+    @property
+    def estimates_error(self) -> bool:
+        """Whether ``last_error`` estimates the step's error (at least one corrector sweep)."""
+        return self.iterations >= 1
 
     def accept(self) -> None:
         """The step just taken is kept: its start values become the extrapolation's previous point."""
         self.y_previous[:] = self.y0
         self.h_previous = self._h_pending
+
+    def reject(self) -> None:
+        """The step just taken is dropped: the extrapolation keeps its previous point."""
+        self._h_pending = None
+
+    def metrics(self) -> dict:
+        """``metrics["predictor_corrector"]``: the corrector sweeps, the instances corrected or not, the
+        error estimate over the run.
+
+        Returns
+        -------
+        dict
+        """
+        return {"predictor_corrector": {
+            "corrector_iterations": self.iterations,
+            "corrected": [op[SLAVE].name for op in self.corrected],
+            "not_corrected": self.uncorrected,
+            "error_estimate": self.error_metrics(),
+            "error_norm": "max over connected outputs of |y_corrected - y_predicted| / (1 + |y_corrected|)",
+        }}
 
     def _sweep(self, t: float, h: float, k: int | None, plan) -> None:
         """One sweep of ``plan`` (see ``__init__``); ``mean`` holds the inputs of "held" and "restored"
@@ -416,9 +493,9 @@ class PredictorCorrector(GaussSeidel):
                     check_step(status, s)
             elif kind != "refresh":
                 if kind == "restored":
-                    status = self.state_calls[s.name][1](comp, s.fmu_state)
+                    status = self.state_calls[s.name].set(comp, s.fmu_state)
                     if status:
-                        check(status, s, "fmi2SetFMUstate" if s.api.fmi == 2 else "fmi3SetFMUState")
+                        check(status, s, s.api.state_names.set)
                 take(mean, in_src, out=in_np, mode="clip")
                 status = set_real(*set_args)
                 if status:

@@ -9,6 +9,8 @@ of the other FMI types get wrapped setters and getters (``with_typed_inputs``,
 """
 from __future__ import annotations
 
+from ctypes import byref
+
 import numpy as np
 
 # op tuple fields (resolved once per instance by Coupling)
@@ -56,6 +58,7 @@ class Coupling:
         self.check_step = check_step
         self.schedule = schedule
         self.t0 = t0
+        self._state_calls: dict = {}     # per instance, its StateCalls, resolved at first use
 
     def ops(self, names) -> list[tuple]:
         """The ops of the instances ``names`` (see the class docstring).
@@ -113,6 +116,45 @@ class Coupling:
                 status = get_real(*get_args)
                 if status:
                     check(status, s, s.api.get_real)
+
+
+    def save_states(self, ops) -> None:
+        """fmi2GetFMUstate (fmi3GetFMUState) of every instance of ``ops`` into its ``fmu_state``.
+
+        The state saved before is freed first: pythonfmu allocates a new state at every get, also
+        when given one to update (20 000 gets grew the process by 30 MB), so reusing the pointer
+        would leak every state but the last.
+
+        Parameters
+        ----------
+        ops : list of tuple
+            The ops of the instances (``ops``).
+        """
+        check, known = self.check, self._state_calls
+        for op in ops:
+            s = op[SLAVE]
+            calls = known.get(s.name) or known.setdefault(s.name, s.state_functions())
+            if s.fmu_state:
+                calls.free(op[COMPONENT], byref(s.fmu_state))
+            status = calls.get(op[COMPONENT], byref(s.fmu_state))
+            if status:
+                check(status, s, s.api.state_names.get)
+
+    def restore_states(self, ops) -> None:
+        """fmi2SetFMUstate (fmi3SetFMUState) of every instance of ``ops`` from its ``fmu_state``.
+
+        Parameters
+        ----------
+        ops : list of tuple
+            The ops of the instances (``ops``).
+        """
+        check, known = self.check, self._state_calls
+        for op in ops:
+            s = op[SLAVE]
+            calls = known.get(s.name) or known.setdefault(s.name, s.state_functions())
+            status = calls.set(op[COMPONENT], s.fmu_state)
+            if status:
+                check(status, s, s.api.state_names.set)
 
 
 def with_typed_inputs(s, set_real, n_real: int, check):

@@ -59,7 +59,7 @@ from typing import Callable
 import numpy as np
 
 from . import fmi_logging
-from .accuracy import record_times, run_adaptive
+from .accuracy import AdaptiveStep, FixedStep, record_times
 from .algorithms import ALGORITHMS, Coupling, PredictorCorrector
 from .buffers import build_buffer
 from .errors import ConfigurationError, SimulationError
@@ -125,11 +125,11 @@ class Master:
         The status handling of every FMI call and log message.
     steps_done, simulated_time, stepping_wall_time : int, float, float
         Progress of the run (master steps, s simulated, s of wall time in the loop).
+    controller : FixedStep or AdaptiveStep or None
+        The step controller of the run (``orchestrator.accuracy``), once it runs.
     step_log, rejected_steps : list, int
         Under step-size control: (t_start, h, error estimate) of the accepted steps, and the
-        number of rejected ones.
-    adaptive_time : float or None
-        The communication point under step-size control (None for a fixed step).
+        number of rejected ones (the controller's).
     termination : Termination or None
         Set when an FMU asked to end the simulation.
     loop_used, loop_reason : str or None
@@ -154,13 +154,11 @@ class Master:
         self.profile = profile
         self.read_all_outputs = read_all_outputs
         self.k = 0                      # current master step (the communication point t_k)
-        self.adaptive_time: float | None = None     # the communication point, under step-size control
+        self.controller: FixedStep | AdaptiveStep | None = None
         self.steps_done = 0
         self.simulated_time = 0.0
         self.stepping_wall_time = 0.0
         self.algorithm = None
-        self.step_log: list[tuple[float, float, float]] = []   # (t_start, h, error estimate) of accepted steps
-        self.rejected_steps = 0
         self.profile_data: dict | None = None
         self.termination: Termination | None = None     # set when an FMU asked to end the simulation
         self._propagation: list = []
@@ -191,10 +189,21 @@ class Master:
     @property
     def time(self) -> float:
         """Simulation time of the current communication point, s."""
-        if self.adaptive_time is not None:
-            return self.adaptive_time
-        k = self.k if self._kernel is None else self._kernel.run_state.k     # read while the kernel steps
-        return self.experiment.start_time + k * self.experiment.step
+        if self._kernel is not None:        # read while the kernel steps
+            return self.experiment.start_time + self._kernel.run_state.k * self.experiment.step
+        if self.controller is not None:
+            return self.controller.time
+        return self.experiment.start_time + self.k * self.experiment.step
+
+    @property
+    def step_log(self) -> list:
+        """(t_start, h, error estimate) of the accepted steps under step-size control (else empty)."""
+        return self.controller.step_log if self.controller is not None else []
+
+    @property
+    def rejected_steps(self) -> int:
+        """Steps rejected by the step-size control so far."""
+        return self.controller.rejected_steps if self.controller is not None else 0
 
     @property
     def warning_count(self) -> int:
@@ -363,14 +372,13 @@ class Master:
         self._propagation = coupling.ops(self.schedule.propagation_order) * self.schedule.propagation_passes
         adaptive = getattr(exp, "tolerance", None) is not None
         kernel = self._choose_loop(None if adaptive else algorithm)     # compiles the kernel at first use
+        self.controller = AdaptiveStep(exp, self.slaves, self.y_np, algorithm) if adaptive else FixedStep(exp)
         wall0 = _time.perf_counter()
         try:
-            if adaptive:
-                run_adaptive(self, algorithm)
-            elif kernel:
+            if kernel:
                 self._kernel.run(self)
             else:
-                self._run_fixed(algorithm)
+                self._run_loop(self.controller, algorithm)
         except Termination as end:
             self._end_requested(end)
         finally:
@@ -420,36 +428,38 @@ class Master:
             recorder.record(end.time)
         self.simulated_time = end.time - self.experiment.start_time
 
-    def _run_fixed(self, algorithm) -> None:
-        """The fixed-step loop (see the module docstring)."""
-        exp = self.experiment
-        t0, h, n_steps, every = exp.start_time, exp.step, exp.n_steps, exp.steps_per_output
+    def _run_loop(self, controller, algorithm) -> None:
+        """The stepping loop over a step controller (``orchestrator.accuracy``: ``FixedStep``, or
+        ``AdaptiveStep`` under step-size control): at every communication point propagate (at the
+        first, or at each if the schedule asks), record, ``on_step``, progress; then one step."""
         record, read_recorded = self.recorder.record, self.read_recorded
         propagate, propagation = algorithm.coupling.propagate, self._propagation
         propagate_each = self.schedule.propagate_each_step
-        step = algorithm.step
-        progress = self.progress
-        on_step = self.on_step
-        progress_every = max(1, n_steps // 500)
-        k = 0
+        progress, on_step = self.progress, self.on_step
+        record_time, done, step = controller.record_time, controller.done, controller.step
+        fixed = controller.index is not None
+        first = True
         while True:
-            self.k = k
-            t = t0 + k * h
-            if k == 0 or propagate_each:
-                propagate(propagation, k)
-            if k % every == 0 or k == n_steps:
+            index = controller.index
+            if fixed:
+                self.k = index
+            t = controller.time
+            if first or propagate_each:
+                propagate(propagation, index)
+                first = False
+            instant = record_time()
+            if instant is not None:
                 read_recorded()
-                record(t)
+                record(instant)
             if on_step is not None:
                 on_step(t, self)
-            if progress is not None and k % progress_every == 0:
+            if progress is not None and controller.progress_due():
                 progress(t)
-            if k == n_steps:
+            if done():
                 break
-            step(t, h, k)
-            k += 1
-            self.steps_done = k
-            self.simulated_time = k * h
+            step(algorithm)
+            self.steps_done = controller.steps_done
+            self.simulated_time = controller.simulated_time
 
     def results(self, status: RunStatus, error: str | None = None) -> Results:
         """The recorded results so far, with the generic run metrics (``run_metrics``).

@@ -13,7 +13,6 @@ the profile. The domain metrics are added afterwards by the registered hooks
 from __future__ import annotations
 
 from .accuracy import step_size_metrics
-from .algorithms import PredictorCorrector
 from .status import RunStatus
 
 __all__ = ["run_metrics"]
@@ -69,15 +68,8 @@ def run_metrics(master, status: RunStatus, error: str | None = None) -> dict:
     multipliers = {name: s.multiplier for name, s in master.slaves.items() if s.multiplier != 1}
     if multipliers:
         metrics["step_multipliers"] = multipliers
-    algorithm = master.algorithm
-    if isinstance(algorithm, PredictorCorrector):
-        metrics["predictor_corrector"] = {
-            "corrector_iterations": algorithm.iterations,
-            "corrected": [op[0].name for op in algorithm.corrected],
-            "not_corrected": algorithm.uncorrected,
-            "error_estimate": algorithm.error_metrics(),
-            "error_norm": "max over connected outputs of |y_corrected - y_predicted| / (1 + |y_corrected|)",
-        }
+    if master.algorithm is not None:
+        metrics.update(master.algorithm.metrics())
     if getattr(exp, "tolerance", None) is not None:
         metrics["step_size_control"] = step_size_metrics(exp.tolerance, master.step_log, master.rejected_steps)
     if master.termination is not None:
