@@ -35,22 +35,18 @@ TARGETS = (
      ("ratios", "paper-ideal wall per step: predictor-corrector / gauss-seidel"), "max", 2.5),
     ("main job (300 s flight, figures) [wall s]", ("main_job", "wall_s"), "max", 40.0),
     # issue 20's
-    ("native FMUs, pinned: orchestrator (kernel) / ecos", ("ratios", "native: orchestrator kernel / ecos"),
+    ("trivial C FMUs, pinned: orchestrator (kernel) / ecos", ("ratios", "trivial: orchestrator kernel / ecos"),
      "min", 0.8),
-    ("native FMUs: orchestrator (kernel, recording on) us per instance per step",
-     ("native", "orchestrator_kernel", "recording_on", "us_per_instance_step"), "max", 1.0),
+    ("trivial C FMUs: orchestrator (kernel, recording on) us per instance per step",
+     ("trivial", "orchestrator_kernel", "recording_on", "us_per_instance_step"), "max", 1.0),
     ("ideal loop, Gauss-Seidel: kernel / Python loop",
      ("ratios", "paper-ideal gauss-seidel: kernel / python loop"), "min", 1.0),
     ("practical chain, Gauss-Seidel: kernel / Python loop",
      ("ratios", "practical-nonoise-rf gauss-seidel: kernel / python loop"), "min", 1.0),
-    ("ideal loop (shipped algorithm): native FMUs / pythonfmu FMUs",
-     ("ratios", "paper-ideal predictor-corrector: native FMUs / pythonfmu FMUs, kernel"), "min", 20.0),
-    ("practical chain, Gauss-Seidel: native FMUs / pythonfmu FMUs",
-     ("ratios", "practical-nonoise-rf gauss-seidel: native FMUs / pythonfmu FMUs, kernel"), "min", 10.0),
 )
 
-#: instances of the native-FMU section (benchmarks/native.py)
-NATIVE_INSTANCES = 3
+#: instances of the trivial-FMU section (benchmarks/trivial.py)
+TRIVIAL_INSTANCES = 3
 
 
 
@@ -100,10 +96,10 @@ def aggregate(samples: dict[tuple, list[dict]]) -> dict:
     out: dict = {}
     for key, figures in samples.items():
         section = key[0]
-        if section in ("speed", "peers", "native", "native_speed"):
+        if section in ("speed", "peers", "trivial"):
             value = _speed(figures)
-            if section == "native":
-                value["us_per_instance_step"] = value["us_per_master_step"] / NATIVE_INSTANCES
+            if section == "trivial":
+                value["us_per_instance_step"] = value["us_per_master_step"] / TRIVIAL_INSTANCES
         elif section == "physics_floor":
             value = _speed(figures)
             steps = round(figures[0]["simulated_s"] / STEP)
@@ -200,15 +196,7 @@ def ratios(results: dict) -> list[dict]:
         for a in ALGORITHMS:
             add(f"{s} {a}: kernel / python loop", ("speed", s, a, "stepping", "sim_s_per_wall_s"),
                 ("speed", s, a, "stepping_python", "sim_s_per_wall_s"))
-        for a in ALGORITHMS:
-            add(f"{s} {a}: native FMUs / pythonfmu FMUs, kernel", ("native_speed", s, a, "stepping", "sim_s_per_wall_s"),
-                ("speed", s, a, "stepping", "sim_s_per_wall_s"))
-            add(f"{s} {a}: native FMUs, kernel / pythonfmu FMUs, python loop",
-                ("native_speed", s, a, "stepping", "sim_s_per_wall_s"),
-                ("speed", s, a, "stepping_python", "sim_s_per_wall_s"))
-            add(f"{s} {a}: native FMUs, kernel / python loop", ("native_speed", s, a, "stepping", "sim_s_per_wall_s"),
-                ("native_speed", s, a, "stepping_python", "sim_s_per_wall_s"))
-    found += native_ratios(results)
+    found += trivial_ratios(results)
     add("bridging: doStep, quadfmu / pythonfmu", ("bridging_floor", "quadfmu", "do_step_us"),
         ("bridging_floor", "pythonfmu", "do_step_us"))
     add("sweep: parallel efficiency t1 / (2 t2)", ("sweep", "workers_1", "wall_s"),
@@ -216,8 +204,8 @@ def ratios(results: dict) -> list[dict]:
     return found
 
 
-def native_ratios(results: dict) -> list[dict]:
-    """The ratios of the native-FMU section (``benchmarks/native.py``), as ``ratios`` gives them.
+def trivial_ratios(results: dict) -> list[dict]:
+    """The ratios of the trivial-FMU section (``benchmarks/trivial.py``), as ``ratios`` gives them.
 
     Parameters
     ----------
@@ -231,26 +219,26 @@ def native_ratios(results: dict) -> list[dict]:
     """
     found = []
     speed = ("sim_s_per_wall_s",)
-    pairs = [("native: orchestrator kernel / python loop, recording off", ("orchestrator_kernel", "recording_off"),
+    pairs = [("trivial: orchestrator kernel / python loop, recording off", ("orchestrator_kernel", "recording_off"),
               ("orchestrator_python", "recording_off")),
-             ("native: orchestrator kernel / python loop, recording on", ("orchestrator_kernel", "recording_on"),
+             ("trivial: orchestrator kernel / python loop, recording on", ("orchestrator_kernel", "recording_on"),
               ("orchestrator_python", "recording_on")),
-             ("native: orchestrator kernel, recording on / off", ("orchestrator_kernel", "recording_on"),
+             ("trivial: orchestrator kernel, recording on / off", ("orchestrator_kernel", "recording_on"),
               ("orchestrator_kernel", "recording_off"))]
-    pairs += [(f"native: orchestrator kernel / {tool}", ("orchestrator_kernel", "recording_off"),
+    pairs += [(f"trivial: orchestrator kernel / {tool}", ("orchestrator_kernel", "recording_off"),
                (tool, "recording_off")) for tool in peers.TOOLS]
-    pairs += [(f"native: orchestrator kernel / {tool}, recording on", ("orchestrator_kernel", "recording_on"),
+    pairs += [(f"trivial: orchestrator kernel / {tool}, recording on", ("orchestrator_kernel", "recording_on"),
                (tool, "recording_on")) for tool in peers.TOOLS]
-    pairs += [(f"native: orchestrator python loop / {tool}", ("orchestrator_python", "recording_off"),
+    pairs += [(f"trivial: orchestrator python loop / {tool}", ("orchestrator_python", "recording_off"),
                (tool, "recording_off")) for tool in peers.TOOLS]
     for name, numerator, denominator in pairs:
         try:
-            a = lookup(results, ("native",) + numerator + speed)
-            b = lookup(results, ("native",) + denominator + speed)
+            a = lookup(results, ("trivial",) + numerator + speed)
+            b = lookup(results, ("trivial",) + denominator + speed)
         except (KeyError, StopIteration, TypeError):
             continue
-        found.append({"name": name, "value": a / b, "numerator": ["native", *numerator, *speed],
-                      "denominator": ["native", *denominator, *speed], "scale": 1.0})
+        found.append({"name": name, "value": a / b, "numerator": ["trivial", *numerator, *speed],
+                      "denominator": ["trivial", *denominator, *speed], "scale": 1.0})
     return found
 
 
@@ -305,10 +293,10 @@ def report(results: dict) -> str:
                  f"pythonfmu {m['pythonfmu']}, {m['date']}, load {m['load_average_1min']}, commit {m['commit']}")
     lines.append(f"settings: {st['sim_time_s']:g} s flights at a {st['step_s']:g} s step, sweep flights "
                  f"{st['sweep_flight_s']:g} s, median of {st['repeats']} interleaved round(s)")
-    if "speed" in results or "physics_floor" in results or "native_speed" in results:
+    if "speed" in results or "physics_floor" in results:
         lines += ["", "simulated s per wall s (us per master step); stepping: the kernel where it covers the run",
                   f"  {'system':<22}{'algorithm':<21}{'stepping':>20}{'Python loop':>20}{'whole command':>22}"]
-        for section, label in (("speed", ""), ("native_speed", " (native)")):
+        for section, label in (("speed", ""),):
             for s in SCENARIOS:
                 for a in ALGORITHMS:
                     row = results.get(section, {}).get(s, {}).get(a)
@@ -352,10 +340,10 @@ def report(results: dict) -> str:
         for s, tools in results["peers"].items():
             for tool, f in tools.items():
                 lines.append(f"  {s:<22}{tool:<14}{_fmt(f['sim_s_per_wall_s']):>10}")
-    if "native" in results:
-        lines += ["", f"native FMUs ({NATIVE_INSTANCES} C Van der Pol, no connections, pinned to one core), "
+    if "trivial" in results:
+        lines += ["", f"trivial C FMUs ({TRIVIAL_INSTANCES} Van der Pol, no connections, pinned to one core), "
                       "simulated s per wall s (us per master step, per instance)"]
-        for who, rows in results["native"].items():
+        for who, rows in results["trivial"].items():
             for recording, f in rows.items():
                 lines.append(f"  {who:<22}{recording:<15}{_fmt(f['sim_s_per_wall_s']):>10} "
                              f"({f['us_per_master_step']:.2f} us, {f['us_per_instance_step']:.2f} us)")

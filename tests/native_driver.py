@@ -15,7 +15,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
-from orchestrator import fmi_logging
+from orchestrator.fmi import fmu_log as fmi_logging
 
 class Driver:
     """One instance of an FMU; ``call(name, *args)`` runs one FMI call by a neutral name.

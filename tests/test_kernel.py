@@ -1,4 +1,4 @@
-"""The compiled stepping kernel (orchestrator.kernel, issue 20): the same results as the Python loop,
+"""The compiled stepping kernel (orchestrator.master.kernel, issue 20): the same results as the Python loop,
 bit for bit (results.csv compared byte by byte), on C FMUs (the benchmark's Van der Pol ring,
 tests/c_fmus) and the project's pythonfmu FMUs; the same statuses, messages and partial results;
 an independent oracle for a coupled ring; metrics["loop"] saying which loop ran and why.
@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 
 import c_test_fmus
-from benchmarks import native
-from orchestrator import kernel
-from orchestrator.kernel import build as kernel_build
-from orchestrator.master import SimulationError, run
+from benchmarks import trivial as native
+from orchestrator.core.errors import SimulationError
+from orchestrator.master import kernel
+from orchestrator.master.kernel import build as kernel_build
+from orchestrator.master.runner import run
 from orchestrator.system import ConfigurationError, load_system
 
 pytestmark = pytest.mark.skipif(kernel_build.compiler() is None, reason="no C compiler for the kernel")
@@ -52,7 +53,7 @@ def assert_identical(out):
 
 def test_the_kernel_compiles_and_its_structures_match_the_python_side():
     lib = kernel.load()
-    from orchestrator.kernel.structs import check_layout
+    from orchestrator.master.kernel.structs import check_layout
 
     check_layout(lib)
     assert kernel_build.library_path(kernel_build.compiler()).is_file()
@@ -209,7 +210,7 @@ def test_typed_connections_run_in_the_python_loop_and_say_so(tmp_path):
 
 def test_a_full_recorder_grows_and_keeps_its_rows(tmp_path, vdp):
     """The kernel returns when the recorder's arrays are full; Python makes room and it goes on."""
-    from orchestrator.master import Master
+    from orchestrator.master.runner import Master
 
     path = native.scenario(tmp_path, vdp, coupled=True, stop_time=0.1, name="full")
     whole = run(load_system(path), loop="python")

@@ -12,7 +12,7 @@ from pathlib import Path
 from ..system import default_fmu_dirs
 
 __all__ = ["EXIT_OK", "EXIT_FAILED", "EXIT_CONFIG", "EXIT_INTERRUPTED", "RUNS_DIR", "print_error", "fmu_folders",
-           "progress_bar", "optional_module", "plot_figures", "experiment_options",
+           "progress_bar", "cleared", "watch_output", "finish_output", "optional_module", "plot_figures", "experiment_options",
            "sweep_experiment_options"]
 
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -131,6 +131,56 @@ def progress_bar(total: float, quiet: bool, **kwargs):
     return tqdm(total=total, disable=True if quiet else None, dynamic_ncols=True, **kwargs)
 
 
+def cleared(removed: list, out: Path, quiet: bool) -> None:
+    """Say, in one line, that the files of an earlier run in ``out`` were removed (``outputs.clear_*``).
+
+    Parameters
+    ----------
+    removed : list of pathlib.Path
+        What was removed.
+    out : pathlib.Path
+        The output folder.
+    quiet : bool
+        ``-q``: say nothing.
+    """
+    if removed and not quiet:
+        print(f"note: {out}/ held an earlier run; removed its {len(removed)} files and folders that this run did not write again",
+              file=sys.stderr)
+
+
+def watch_output(args, out: Path, sweep: bool = False) -> None:
+    """Note what an earlier run wrote into ``out``; ``finish_output`` removes what the command did
+    not write again (``orchestrator.results.outputs``), after the command's handler returned.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line (the snapshot is kept on it as ``output_snapshot``).
+    out : pathlib.Path
+        The output folder.
+    sweep : bool, optional
+        The command writes a sweep folder (point folders, summary).
+    """
+    from ..results.outputs import snapshot
+
+    args.output_snapshot = snapshot(out, sweep=sweep)
+
+
+def finish_output(args) -> None:
+    """Remove the earlier run's files the command did not write again (see ``watch_output``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line; nothing happens without an ``output_snapshot``.
+    """
+    from ..results.outputs import remove_stale
+
+    shot = getattr(args, "output_snapshot", None)
+    if shot is not None:
+        cleared(remove_stale(shot), shot.folder, args.quiet)
+
+
 def optional_module(name: str):
     """Import a module that may be missing.
 
@@ -153,7 +203,7 @@ def optional_module(name: str):
 
 
 def plot_figures(out: Path, fmt: str, sweep: bool = False) -> None:
-    """Draw the figures of a run or sweep folder with ``orchestrator.plots``, if it exists.
+    """Draw the figures of a run or sweep folder with ``orchestrator.views.plots``, if it exists.
 
     Parameters
     ----------
@@ -172,7 +222,7 @@ def plot_figures(out: Path, fmt: str, sweep: bool = False) -> None:
     """
     name = "plot_sweep" if sweep else "plot_run"
     try:
-        plots = optional_module("orchestrator.plots")
+        plots = optional_module("orchestrator.views.plots")
         function = getattr(plots, name, None) if plots is not None else None
         if function is not None:
             return function(out, fmt)

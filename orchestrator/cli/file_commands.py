@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..preflight import check_output_dir
+from ..system.preflight import check_output_dir
 from ..system import load_system, shipped_scenarios
 from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_OK, RUNS_DIR, fmu_folders, optional_module, print_error
 
@@ -24,7 +24,7 @@ def cmd_plot(args) -> int:
         The exit status (``orchestrator.cli.common.EXIT_*``).
     """
     folder = args.results_dir
-    from ..store import results_file
+    from ..results.store import results_file
 
     is_sweep = (folder / "summary.json").is_file()
     if not is_sweep and results_file(folder) is None:
@@ -33,16 +33,16 @@ def cmd_plot(args) -> int:
         return EXIT_FAILED
     name = "plot_sweep" if is_sweep else "plot_run"
     try:
-        plots = optional_module("orchestrator.plots")
+        plots = optional_module("orchestrator.views.plots")
     except Exception as exc:
-        print_error(f"cannot load orchestrator.plots: {exc}")
+        print_error(f"cannot load orchestrator.views.plots: {exc}")
         return EXIT_FAILED
     if plots is None:
-        print_error("plotting is not available (module orchestrator.plots is missing)")
+        print_error("plotting is not available (module orchestrator.views.plots is missing)")
         return EXIT_FAILED
     function = getattr(plots, name, None)
     if function is None:
-        print_error(f"orchestrator.plots has no {name}()")
+        print_error(f"orchestrator.views.plots has no {name}()")
         return EXIT_FAILED
     try:
         written = function(folder, args.format)
@@ -52,6 +52,27 @@ def cmd_plot(args) -> int:
     if written:
         print(f"figures written: {', '.join(str(p) for p in written)}")
     return EXIT_OK
+
+
+#: ``animate`` without --from/--to draws at most the first this many simulated seconds
+DEFAULT_SPAN = 15.0
+
+
+def _default_end(run_dir: Path, quiet: bool) -> float | None:
+    """The end of ``animate``'s default span: the first ``DEFAULT_SPAN`` s of a longer run (said
+    in one line), else None (the whole run)."""
+    from ..results.store import read_results
+
+    try:
+        time = read_results(run_dir, columns=[])[0]
+    except (OSError, ValueError):
+        return None                  # animate reports the folder itself
+    if not len(time) or time[-1] - time[0] <= DEFAULT_SPAN:
+        return None
+    if not quiet:
+        print(f"note: animating the first {DEFAULT_SPAN:g} s of the {time[-1] - time[0]:g} s run "
+              f"(--from/--to choose another span)")
+    return float(time[0] + DEFAULT_SPAN)
 
 
 def cmd_animate(args) -> int:
@@ -67,11 +88,14 @@ def cmd_animate(args) -> int:
     int
         The exit status (``orchestrator.cli.common.EXIT_*``).
     """
-    from ..animate import AnimationError, animate, parse_size
+    from ..views.animate import AnimationError, animate, parse_size
 
     out = args.out or args.run_dirs[0] / "flight.gif"
+    t_to = args.t_to
+    if args.t_from is None and t_to is None and Path(out).suffix.lower() != ".png":
+        t_to = _default_end(args.run_dirs[0], args.quiet)
     try:
-        done = animate(args.run_dirs, out, speed=args.speed, fps=args.fps, t_from=args.t_from, t_to=args.t_to,
+        done = animate(args.run_dirs, out, speed=args.speed, fps=args.fps, t_from=args.t_from, t_to=t_to,
                        size=parse_size(args.size), progress=not args.quiet)
     except AnimationError as exc:
         print_error(str(exc))
@@ -170,8 +194,8 @@ def cmd_cross_check(args) -> int:
     orchestrator.system.ConfigurationError
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
-    from ..interop import TOOLS, ToolError, ToolUnavailable, cross_check
-    from ..master import SimulationError
+    from ..studies.interop import TOOLS, ToolError, ToolUnavailable, cross_check
+    from ..master.runner import SimulationError
 
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_folders(args),
                          stop_time=args.stop_time, step=args.step, algorithm="jacobi",

@@ -4,13 +4,13 @@ from __future__ import annotations
 import signal
 from pathlib import Path
 
-from .. import signals
-from ..preflight import check_output_dir
-from ..status import RunStatus
+from ..core import signals
+from ..system.preflight import check_output_dir
+from ..core.status import RunStatus
 from ..system import ConfigurationError, load_system
 from .compare_command import matching_run_line
 from .common import (EXIT_FAILED, EXIT_OK, RUNS_DIR, experiment_options, fmu_folders, plot_figures, print_error,
-                     progress_bar)
+                     progress_bar, watch_output)
 
 __all__ = ["cmd_run", "cmd_reference"]
 
@@ -22,7 +22,7 @@ def _pacing(args, system):
         raise ConfigurationError("--speed needs --realtime (or --live)")
     if not realtime:
         return None, None, None
-    from ..realtime import Pacer
+    from ..views.realtime import Pacer
 
     try:
         pacer = Pacer(1.0 if args.speed is None else args.speed)
@@ -30,7 +30,7 @@ def _pacing(args, system):
         raise ConfigurationError(f"--speed: {exc}") from None
     view = None
     if args.live:
-        from ..live import open_live_view
+        from ..views.live import open_live_view
 
         view = open_live_view(system, pacer)
 
@@ -48,7 +48,7 @@ def _finish_pacing(out: Path, pacer, view, quiet: bool) -> None:
         view.close()
     if pacer is None:
         return
-    from ..realtime import add_to_metrics
+    from ..views.realtime import add_to_metrics
 
     try:
         add_to_metrics(out, "realtime", pacer.report())
@@ -76,16 +76,20 @@ def cmd_run(args) -> int:
     orchestrator.system.ConfigurationError
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
-    from tqdm.contrib.logging import logging_redirect_tqdm
-
-    from ..master import SimulationError, run
-    from ..store import use_format
-
     fmu_dirs = fmu_folders(args)
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_dirs, **experiment_options(args))
     out = check_output_dir(args.out or RUNS_DIR / system.name)
-    if args.isolate:
-        return _run_isolated(args, system, out)
+    watch_output(args, out)
+    return _run_isolated(args, system, out) if args.isolate else _fly(args, system, out)
+
+
+def _fly(args, system, out: Path) -> int:
+    """``run`` in this process: the flight, its figures and the summary line."""
+    from tqdm.contrib.logging import logging_redirect_tqdm
+
+    from ..master.runner import SimulationError, run
+    from ..results.store import use_format
+
     exp = system.experiment
     on_step, pacer, view = _pacing(args, system)
     bar = progress_bar(exp.stop_time - exp.start_time, args.quiet or getattr(view, "terminal", False),
@@ -107,7 +111,7 @@ def cmd_run(args) -> int:
         if exc.results is None:
             print_error(f"simulation stopped: {exc}")
             return EXIT_FAILED
-        from ..failure import describe_failure
+        from ..master.failure import describe_failure
 
         figures = plot_figures(out, args.format) if not args.no_plot and len(exc.results.time) > 1 else None
         print_error(describe_failure(exc.results, scenario=system.name, out_dir=out, figures=figures))
@@ -136,7 +140,8 @@ def _summary_line(args, system, results, out) -> None:
     speed = m.get("sim_seconds_per_wall_second")
     line = (f"{system.name}: {m['simulated_time_s']:g} s simulated in {m['wall_time_s']:.3g} s"
             + (f" ({speed:.3g} simulated s per wall s)" if speed else ""))
-    extras = [f"{key} = {m[key]:.4g}" for key in ("rms_position_error", "final_position_error")
+    extras = [f"{label} {m[key]:.4g} m" for key, label in (("rms_position_error", "RMS position error"),
+                                                           ("final_position_error", "final position error"))
               if isinstance(m.get(key), (int, float))]
     if not args.quiet:
         end = m.get("termination")
@@ -144,12 +149,30 @@ def _summary_line(args, system, results, out) -> None:
             print(f"{system.name}: {end['instance']} asked to end the simulation at t = {end['time_s']:.6g} s "
                   f"(stop time {system.experiment.stop_time:g} s); the run ended there normally")
         print(line + (", " + ", ".join(extras) if extras else "") + f"; results in {out}/")
+        if args.verbose:
+            print(_details(m, results, out))
+
+
+def _details(m: dict, results, out: Path) -> str:
+    """What ``-v`` adds to ``run``'s summary: the scheme, the recording and the files written."""
+    step = m.get("step_s")
+    lines = [f"  master: {m.get('algorithm')}, step {step:g} s, {m.get('master_steps')} steps, "
+             f"stepping order {' -> '.join(m.get('step_order') or [])}" if step else f"  master: {m.get('algorithm')}",
+             f"  recorded: {len(results.time)} samples of {len(results.columns)} variables; "
+             f"FMU warnings: {m.get('fmu_warnings', 0)}"]
+    for key, label in (("rms_position_error_window", "RMS position error over the window"),
+                       ("max_force", "largest rotor force"), ("min_thrust", "smallest thrust")):
+        if isinstance(m.get(key), (int, float)):
+            lines.append(f"  {label}: {m[key]:.4g} {'m' if 'position' in key else 'N'}")
+    files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
+    lines.append(f"  files: {', '.join(files)}")
+    return "\n".join(lines)
 
 
 def _run_isolated(args, system, out: Path) -> int:
     """``run --isolate``: the flight in a child process (``isolation.run_in_child``)."""
-    from ..isolation import ChildDied, run_in_child
-    from ..master import SimulationError
+    from ..studies.isolation import ChildDied, run_in_child
+    from ..master.runner import SimulationError
 
     try:
         results = run_in_child(system, out, loop=args.loop)
@@ -160,7 +183,7 @@ def _run_isolated(args, system, out: Path) -> int:
         print_error(f"{system.name}: {exc}")
         return EXIT_FAILED
     except SimulationError as exc:
-        from ..failure import describe_failure
+        from ..master.failure import describe_failure
 
         if exc.results is None:
             print_error(f"simulation stopped: {exc}")
@@ -201,14 +224,20 @@ def cmd_reference(args) -> int:
     orchestrator.system.ConfigurationError
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
-    from ..reference import run_reference
-    from ..store import use_format
-
     _check_tolerance("--rtol", args.rtol)
     _check_tolerance("--atol", args.atol)
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_folders(args),
                          **experiment_options(args))
     out = check_output_dir(args.out or RUNS_DIR / f"{system.name}-reference")
+    watch_output(args, out)
+    return _integrate(args, system, out)
+
+
+def _integrate(args, system, out: Path) -> int:
+    """``reference`` after its checks: the solve, its figures and the summary lines."""
+    from ..analysis.reference import run_reference
+    from ..results.store import use_format
+
     exp = system.experiment
     bar = progress_bar(exp.stop_time - exp.start_time, args.quiet, unit="s", desc=f"{system.name} (reference)",
                         bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]")

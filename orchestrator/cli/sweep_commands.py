@@ -3,13 +3,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .. import signals
-from ..preflight import check_output_dir
-from ..status import RunStatus
+from ..core import signals
+from ..studies.executors import require_dask
+from ..system.preflight import check_output_dir
+from ..core.status import RunStatus
 from ..system import ConfigurationError
-from ..executors import require_dask
 from .common import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, RUNS_DIR, fmu_folders, plot_figures, print_error,
-                     progress_bar, sweep_experiment_options)
+                     progress_bar, sweep_experiment_options, watch_output)
 
 __all__ = ["cmd_sweep", "cmd_robustness", "cmd_paper"]
 
@@ -42,7 +42,7 @@ def cmd_sweep(args) -> int:
     orchestrator.system.ConfigurationError
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
-    from ..sweep import parse_grid, run_sweep
+    from ..studies.sweep import parse_grid, run_sweep
 
     fmu_dirs = fmu_folders(args)
     grid = parse_grid(args.grid)
@@ -51,6 +51,8 @@ def cmd_sweep(args) -> int:
     name = Path(args.scenario).stem
     executor = _executor(args)
     out = check_output_dir(args.out or RUNS_DIR / name)
+    if not args.resume:
+        watch_output(args, out, sweep=True)
     bar = progress_bar(None, args.quiet, unit="run", desc=name)
     failures = []
 
@@ -88,7 +90,7 @@ def cmd_sweep(args) -> int:
         print_error(f"{name}: {len(failures)} of {len(rows)} runs did not complete; see {out}/summary.csv")
     if not args.quiet:
         if args.seeds is not None:
-            from ..sweep import seed_statistics, statistics_table
+            from ..studies.sweep import seed_statistics, statistics_table
 
             print(f"Monte Carlo over {args.seeds} seeds ({args.seed_start}..{args.seed_start + args.seeds - 1});"
                   " std = sample standard deviation:")
@@ -117,7 +119,7 @@ def cmd_robustness(args) -> int:
     orchestrator.system.ConfigurationError
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
-    from ..robustness import run_robustness
+    from ..studies.robustness import run_robustness
 
     fmu_dirs = fmu_folders(args)
     if args.workers is not None and args.workers < 1:
@@ -125,6 +127,7 @@ def cmd_robustness(args) -> int:
     name = Path(args.scenario).stem
     executor = _executor(args)
     out = check_output_dir(args.out or RUNS_DIR / f"{name}-robustness")
+    watch_output(args, out, sweep=True)
     bar = progress_bar(None, args.quiet, unit="run", desc=f"robustness {name}")
     experiment = dict(stop_time=args.stop_time, step=args.step, algorithm=args.algorithm)
     if args.output_interval is not None:
@@ -165,11 +168,12 @@ def cmd_paper(args) -> int:
     orchestrator.system.ConfigurationError
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
-    from ..paper import run_paper
+    from ..studies.paper import run_paper
 
     if args.workers is not None and args.workers < 1:
         raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
-    out = args.out or RUNS_DIR / ("paper-quick" if args.quick else "paper")
+    out = check_output_dir(args.out or RUNS_DIR / ("paper-quick" if args.quick else "paper"))
+    watch_output(args, out, sweep=True)
     bar = progress_bar(None, args.quiet, unit="run", desc="paper")
     options = _executor(args)
     options.pop("results_format")

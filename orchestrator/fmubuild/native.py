@@ -27,7 +27,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from pathlib import Path
 
-from ..errors import BuildError
+from ..core.errors import BuildError
 from .archive import content_guid, write_atomically, zip_bytes
 from .description import xml_bytes
 from .locations import FMUS_DIR, QUADMODEL_DIR, project_version, show
