@@ -148,7 +148,7 @@ def needed_libraries(elf: bytes) -> list[str]:
     return names
 
 
-def test_the_native_binaries_need_no_libpython(native_fmus):
+def test_the_native_binaries_need_no_libpython(native_fmus, real_fmus):
     if platform.system() != "Linux":
         pytest.skip("the ELF check is for Linux binaries")
     for (name, fmi), fmu in native_fmus.items():
@@ -159,8 +159,7 @@ def test_the_native_binaries_need_no_libpython(native_fmus):
             needed = needed_libraries(archive.read(binaries[0]))
         assert needed and all(re.fullmatch(r"lib(c|m)\.so\.\d+", lib) for lib in needed), (name, fmi, needed)
     # the parser reads what readelf reads: the pythonfmu binary names libstdc++
-    with zipfile.ZipFile(build_fmus.DEFAULT_OUT / "Quadrotor.fmu") if (build_fmus.DEFAULT_OUT / "Quadrotor.fmu").is_file() \
-            else pytest.skip("no pythonfmu FMU built in build/fmus") as archive:
+    with zipfile.ZipFile(real_fmus["Quadrotor"]) as archive:
         assert any("libstdc++" in lib for lib in needed_libraries(archive.read("binaries/linux64/Quadrotor.so")))
 
 
