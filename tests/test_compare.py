@@ -10,8 +10,8 @@ import pytest
 
 from orchestrator.cli import main
 from orchestrator.cli.compare_command import matching_run_line
-from orchestrator.compare import compare_runs, position_figure
-from orchestrator.recorder import Results
+from orchestrator.views.compare import compare_runs, position_figure
+from orchestrator.results.recorder import Results
 
 T = [0.0, 0.5, 1.0, 1.5, 2.0]
 COLUMNS = ["plant.x", "plant.y", "plant.z", "controller.u"]

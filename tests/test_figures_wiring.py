@@ -9,9 +9,9 @@ import re
 import pytest
 
 from orchestrator import cli
-from orchestrator.plots import figure_rotor_forces, figure_thrust_torques, plot_run
-from orchestrator.plots.common import read_results
-from orchestrator.plots.wiring import force_chain, force_options, read_metrics, saturation_limits
+from orchestrator.views.plots import figure_rotor_forces, figure_thrust_torques, plot_run
+from orchestrator.views.plots.common import read_results
+from orchestrator.views.plots.wiring import force_chain, force_options, read_metrics, saturation_limits
 from orchestrator.system import resolve_scenario
 
 

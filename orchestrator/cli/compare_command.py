@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..preflight import check_output_dir
+from ..system.preflight import check_output_dir
 from ..system import ConfigurationError
 from .common import EXIT_OK, RUNS_DIR
 
@@ -30,7 +30,7 @@ def cmd_compare(args) -> int:
     orchestrator.system.ConfigurationError
         Fewer than two folders, a folder without results, or runs with nothing in common.
     """
-    from ..compare import compare_runs, format_comparison, write_comparison
+    from ..views.compare import compare_runs, format_comparison, write_comparison
 
     if len(args.run_dirs) < 2:
         raise ConfigurationError("compare needs at least two run folders (RUN_A RUN_B)")
@@ -70,8 +70,8 @@ def matching_run_line(reference_dir: Path, system) -> str | None:
         ``"co-simulation error against runs/<name>/: largest ||p_run - p_ref|| = ... m at t = ... s"``,
         or None when there is no matching run (or it cannot be compared).
     """
-    from ..compare import compare_runs
-    from ..recorder import jsonable
+    from ..views.compare import compare_runs
+    from ..results.recorder import jsonable
 
     run_dir = RUNS_DIR / system.name
     if run_dir.resolve() == reference_dir.resolve():
