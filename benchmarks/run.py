@@ -24,6 +24,8 @@ speed           simulated seconds per wall second at a 1 ms master step, for
                 writing); "whole command" is the wall clock of ``python -m orchestrator run
                 SCENARIO --stop-time S --step 0.001 --algorithm A --no-plot --out TMP`` in a child
                 process (interpreter start, imports, FMU check, loading, stepping, metrics, CSV).
+                "stepping_python" is the stepping with the Python loop (``loop="python"``),
+                beside the compiled kernel's ("stepping", ``orchestrator.master.kernel``).
 floor           the physics floor (``benchmarks/floor.py``): the FMU scripts' own block classes
                 instantiated in this process and stepped through their ``step`` /
                 ``compute_outputs`` hooks in a plain Python loop, in the master's Gauss-Seidel
@@ -44,6 +46,9 @@ peers           libcosim (``simulate_until``) and ecos (``step_until``) stepping
 sweep           ``orchestrator.studies.sweep.run_sweep`` of paper-ideal over 8 values of controller.eps1
                 (flights of 8 s, 2 s with --quick) on 1 and on 2 workers: wall times and the
                 parallel efficiency t1 / (2 t2).
+trivial         three trivial C FMUs, no connections (``benchmarks/trivial.py``): the
+                orchestrator's kernel and Python loop, recording off and on, ecos and libcosim
+                on the exported SSP, each pinned to one core (``taskset -c 0``).
 native          the native FMUs (``benchmarks/native_speed.py``): the orchestrator (Gauss-Seidel),
                 libcosim and ecos on the native FMUs and on the pythonfmu FMUs, and the ratio
                 native / pythonfmu of each; skipped, with a note, without a C compiler.
@@ -84,12 +89,12 @@ if not __package__:
     sys.modules["benchmarks"] = importlib.util.module_from_spec(_spec)
     _spec.loader.exec_module(sys.modules["benchmarks"])
 
-from benchmarks import bridging, breakdown, floor, native_speed, peers  # noqa: E402
+from benchmarks import bridging, breakdown, floor, native_speed, peers, trivial  # noqa: E402
 from benchmarks.summary import (ALGORITHMS, SCENARIOS, STEP, aggregate, ratios, report,  # noqa: E402,F401
                                 targets)
 from orchestrator.core.status import RunStatus  # noqa: E402
 
-SECTIONS = ("speed", "floor", "bridging", "breakdown", "peers", "sweep", "native", "main_job")
+SECTIONS = ("speed", "floor", "bridging", "breakdown", "peers", "sweep", "native", "trivial", "main_job")
 WARM_UP = 0.05                              # s, one untimed flight of each system before the rounds
 SWEEP_SCENARIO = "paper-ideal"
 SWEEP_GRID = {"controller.eps1": [0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3]}
@@ -150,13 +155,15 @@ def _completed(results, what: str):
     return results
 
 
-def stepping(system) -> dict:
+def stepping(system, loop: str = "auto") -> dict:
     """One ``orchestrator.master.runner.run``: simulated time and stepping wall time.
 
     Parameters
     ----------
     system : orchestrator.system.System
         The system to fly.
+    loop : str, optional
+        The master's fixed-step loop (``"auto"``: the kernel where it covers the run).
 
     Returns
     -------
@@ -171,7 +178,7 @@ def stepping(system) -> dict:
     """
     from orchestrator.master.runner import run
 
-    m = _completed(run(system), f"{system.name} ({system.experiment.algorithm})").metrics
+    m = _completed(run(system, loop=loop), f"{system.name} ({system.experiment.algorithm})").metrics
     return {"simulated_s": m["simulated_time_s"], "wall_s": m["stepping_wall_time_s"]}
 
 
@@ -325,6 +332,7 @@ def plan(args, work: Path, notes: list[str]) -> list[tuple[tuple, callable]]:
     if "speed" in sections:
         for (s, a), system in systems.items():
             tasks.append((("speed", s, a, "stepping"), lambda system=system: stepping(system)))
+            tasks.append((("speed", s, a, "stepping_python"), lambda system=system: stepping(system, "python")))
         for s in SCENARIOS:
             for a in ALGORITHMS:
                 tasks.append((("speed", s, a, "whole_command"),
@@ -360,6 +368,8 @@ def plan(args, work: Path, notes: list[str]) -> list[tuple[tuple, callable]]:
         notes.append("peers: skipped (--skip-peers)")
     if "native" in sections:
         tasks += native_speed.plan(S, STEP, work, notes, args.skip_peers)
+    if "trivial" in sections:
+        tasks += trivial.tasks(work, S, notes)
     if "sweep" in sections:
         for workers in (1, 2):
             tasks.append((("sweep", f"workers_{workers}"), lambda w=workers: sweep(w, args.sweep_time, work)))

@@ -16,6 +16,9 @@ class Jacobi:
     """
 
     name = "jacobi"
+    estimates_error = False
+    order = 1
+    last_error = 0.0
 
     def __init__(self, coupling: Coupling):
         self.coupling = coupling
@@ -26,7 +29,7 @@ class Jacobi:
         self.set_before = [op for op in step_ops if op[SLAVE].name not in sched.propagation_order and op[N_IN]]
         self.read_after = [op for op in step_ops if op[SLAVE].name in sched.read_after_step and op[N_OUT]]
 
-    def step(self, t: float, h: float, k: int | None) -> None:
+    def step(self, t: float, h: float, k: int | None, states_saved: bool = False) -> None:
         """Advance every instance from t to t + h with the inputs at t.
 
         Parameters
@@ -38,6 +41,8 @@ class Jacobi:
         k : int or None
             The master step index (instances with a step multiplier step on their own grid);
             None under step-size control (every instance steps every step).
+        states_saved : bool, default False
+            The caller saved every instance's FMU state at t (not needed here).
         """
         c = self.coupling
         y, take, check, check_step, t0 = c.y, np.take, c.check, c.check_step, c.t0
@@ -65,3 +70,18 @@ class Jacobi:
                 status = get_real(*get_args)
                 if status:
                     check(status, s, s.api.get_real)
+
+    def accept(self) -> None:
+        """The step just taken is kept (nothing to remember here)."""
+
+    def reject(self) -> None:
+        """The step just taken is dropped (nothing to forget here)."""
+
+    def metrics(self) -> dict:
+        """What this algorithm adds to metrics.json (nothing).
+
+        Returns
+        -------
+        dict
+        """
+        return {}
