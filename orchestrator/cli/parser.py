@@ -424,6 +424,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.group("experiment").add_argument("--no-build", action="store_true",
                                        help="do not call build_fmus.ensure_built() first")
     _add_native_option(p.group("experiment"))
+    p.group("experiment").add_argument("--grid-step", type=float, metavar="S",
+                   help="master step of the co-simulated eps grid (default: the scenario's 0.5 ms; with the "
+                        "native FMUs 0.1 ms, at which the eps1 = 0.1 row is within 5 %% of the reference, "
+                        "docs/section5.md)")
     p.group("output").add_argument("--format", choices=FIGURE_FORMATS, default="png",
                                    help="figure format (default: png)")
     p.set_defaults(handler=cmd_paper, results_format=None)

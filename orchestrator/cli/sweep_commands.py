@@ -169,10 +169,12 @@ def cmd_paper(args) -> int:
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
     from ..fmubuild import default_folder
-    from ..studies.paper import run_paper
+    from ..studies.paper import NATIVE_GRID_STEP, run_paper
 
     if args.workers is not None and args.workers < 1:
         raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
+    if args.grid_step is not None and not args.grid_step > 0:
+        raise ConfigurationError(f"--grid-step must be > 0 s, got {args.grid_step}")
     out = check_output_dir(args.out or RUNS_DIR / ("paper-quick" if args.quick else "paper"))
     watch_output(args, out, sweep=True)
     bar = progress_bar(None, args.quiet, unit="run", desc="paper")
@@ -182,7 +184,9 @@ def cmd_paper(args) -> int:
         fmu_dirs = fmu_folders(args)
         # the references evaluate the generated C of the model where the native FMUs fly
         native = default_folder(getattr(args, "fmi", 2), native=True) in fmu_dirs
+        grid_step = args.grid_step if args.grid_step is not None else (NATIVE_GRID_STEP if native else None)
         report = run_paper(out, quick=args.quick, workers=args.workers, fmu_dirs=fmu_dirs, fmt=args.format,
+                           grid_step=grid_step,
                            reference_rhs="auto" if native else "python",
                            on_start=lambda n: bar.reset(total=n), on_stage=bar.set_description,
                            progress=lambda row: bar.update(1), **options)

@@ -27,6 +27,7 @@ paper's stop times and grids.
 """
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import math
 import os
@@ -75,6 +76,9 @@ class Plan:
         Seeds per cell of the robustness map.
     robustness_stop : float or None, optional
         Stop time of the robustness runs (default None, the scenario's).
+    grid_step : float or None, optional
+        Master step of the co-simulated eps grid (default None, the scenario's 0.5 ms;
+        ``paper --native`` uses ``NATIVE_GRID_STEP``).
     """
 
     ideal_stop: float | None                 # paper-ideal (300 s)
@@ -88,7 +92,13 @@ class Plan:
     robustness_eps1: tuple
     robustness_seeds: int
     robustness_stop: float | None = None
+    grid_step: float | None = None           # paper-ideal-sweep's master step (0.5 ms)
 
+
+#: The master step of the co-simulated eps grid when the native FMUs fly (``paper --native``): the
+#: eps1 = 0.1 row is within 5 % of the monolithic reference at this step, and not at 0.5 ms
+#: (docs/section5.md, "The eps1 = 0.1 row and the master step").
+NATIVE_GRID_STEP = 1e-4
 
 FULL = Plan(ideal_stop=None, grid_stop=None,
             ideal_grid={EPSILONS[0]: [0.1, 0.4, 0.7, 1.0], EPSILONS[1]: [0.5, 1.5, 2.5, 3.5, 4.5]},
@@ -200,7 +210,7 @@ class _Report:
 def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str = "process",
               scheduler: str | None = None, workers: int | None = None,
               fmu_dirs: Iterable[os.PathLike] | None = None, fmt: str = "png", plan: Plan | None = None,
-              reference_rhs: str = "python",
+              reference_rhs: str = "python", grid_step: float | None = None,
               on_start: Callable[[int], None] | None = None,
               on_stage: Callable[[str], None] | None = None,
               progress: Callable[[dict], None] | None = None) -> Path:
@@ -231,6 +241,8 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
     reference_rhs : str, optional
         The monolithic references' right-hand side (``sweep.run_sweep``'s ``reference_rhs``):
         ``"python"`` (default), ``"c"`` or ``"auto"``; ``paper --native`` passes ``"auto"``.
+    grid_step : float, optional
+        Replaces the plan's ``grid_step`` (the co-simulated eps grid's master step).
     on_start : callable, optional
         Called once with the total number of runs.
     on_stage : callable, optional
@@ -247,6 +259,9 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
     from .robustness import run_robustness
 
     plan = plan or (QUICK if quick else FULL)
+    quick_version = plan is QUICK
+    if grid_step is not None:
+        plan = dataclasses.replace(plan, grid_step=grid_step)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     fmu_dirs = [str(d) for d in fmu_dirs] if fmu_dirs is not None else None
@@ -292,7 +307,7 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
                               grid=plan.ideal_grid, stop_time=plan.grid_stop, reference=True,
                               reference_rhs=reference_rhs)
         grid_rows = sweep("s5-grid", "Section 5: eps grid, co-simulation", "paper-ideal-sweep",
-                          grid=plan.ideal_grid, stop_time=plan.grid_stop)
+                          grid=plan.ideal_grid, stop_time=plan.grid_stop, step=plan.grid_step)
         # ---------------------------------------------------------------- Section 6
         practical_rows = {case: sweep(f"s6-practical-{case}", f"Section 6: practical-{case}", f"practical-{case}",
                                       points=[{}], stop_time=plan.practical_stop) for case in ("rf", "helix")}
@@ -327,13 +342,13 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
     if on_stage:
         on_stage("figures and report")
     t0 = _time.perf_counter()
-    if plan is QUICK:
+    if quick_version:
         report.add("> **Not the paper's numbers: the quick version** (2 s flights, 2 x 2 grids) checks the pipeline. "
                    "Missing against the paper: ‖p~‖ after 2 s (the 5-60 s rows), the RMS windows [100, 300] s and "
                    "[50, 300] s, the decay rates λ and the 1 % times t1% of ‖z‖ and ‖x‖ (they need 60 s flights), "
                    "and the breakdown statistics over 10 seeds; `python -m orchestrator paper` flies them.", "")
-    report.add(f"# The paper reproduced: Sections 5 and 6{' (quick version)' if plan is QUICK else ''}", "",
-               f"Written by `python -m orchestrator paper{' --quick' if plan is QUICK else ''} --executor {executor}`"
+    report.add(f"# The paper reproduced: Sections 5 and 6{' (quick version)' if quick_version else ''}", "",
+               f"Written by `python -m orchestrator paper{' --quick' if quick_version else ''} --executor {executor}`"
                f" on {_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M} UTC. Every number below is measured from "
                "the runs in this folder (one subfolder per stage; each run's `results.parquet` and "
                "`metrics.json` in its point folder, each stage's `summary.parquet` / `summary.csv`). The column "
