@@ -426,7 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_native_option(p.group("experiment"))
     p.group("experiment").add_argument("--grid-step", type=float, metavar="S",
                    help="master step of the co-simulated eps grid (default: the scenario's 0.5 ms; with the "
-                        "native FMUs 0.1 ms, at which the eps1 = 0.1 row is within 5 %% of the reference, "
+                        "native FMUs 0.05 ms, at which the eps1 = 0.1 row is within 5 %% of the reference, "
                         "docs/section5.md)")
     p.group("output").add_argument("--format", choices=FIGURE_FORMATS, default="png",
                                    help="figure format (default: png)")

@@ -98,7 +98,7 @@ class Plan:
 #: The master step of the co-simulated eps grid when the native FMUs fly (``paper --native``): the
 #: eps1 = 0.1 row is within 5 % of the monolithic reference at this step, and not at 0.5 ms
 #: (docs/section5.md, "The eps1 = 0.1 row and the master step").
-NATIVE_GRID_STEP = 1e-4
+NATIVE_GRID_STEP = 5e-5
 
 FULL = Plan(ideal_stop=None, grid_stop=None,
             ideal_grid={EPSILONS[0]: [0.1, 0.4, 0.7, 1.0], EPSILONS[1]: [0.5, 1.5, 2.5, 3.5, 4.5]},
