@@ -52,6 +52,7 @@ master step.
 """
 from __future__ import annotations
 
+from .contract import MasterAlgorithm
 from .gauss_seidel import GaussSeidel
 from .jacobi import Jacobi
 from .predictor_corrector import PredictorCorrector, error_norm
@@ -59,4 +60,4 @@ from .predictor_corrector import PredictorCorrector, error_norm
 #: The algorithms by their scenario name (``[experiment] algorithm``).
 ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi, "predictor-corrector": PredictorCorrector}
 
-__all__ = ["ALGORITHMS", "GaussSeidel", "Jacobi", "PredictorCorrector", "error_norm"]
+__all__ = ["ALGORITHMS", "GaussSeidel", "Jacobi", "MasterAlgorithm", "PredictorCorrector", "error_norm"]
