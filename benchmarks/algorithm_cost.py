@@ -47,7 +47,7 @@ def measure(scenario: str, sim_time: float, repeats: int) -> dict:
         ``{variant: {"wall_s": median stepping wall time, "samples": [...], "master_steps": ...,
         "us_per_step": ..., "ratio_to_gauss_seidel": ...}}``.
     """
-    from orchestrator.master.runner import run
+    from orchestrator import run
     from orchestrator.system import load_system
 
     systems = {name: load_system(scenario, stop_time=sim_time, **settings) for name, settings in VARIANTS.items()}

@@ -27,7 +27,7 @@ KINDS = ("pythonfmu", "native")
 
 
 def _stepping(system) -> dict:
-    from orchestrator.master.runner import run
+    from orchestrator import run
 
     m = run(system).metrics
     if m.get("status") != "completed":

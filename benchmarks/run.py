@@ -169,7 +169,7 @@ def stepping(system) -> dict:
     BenchmarkError
         If the run did not complete.
     """
-    from orchestrator.master.runner import run
+    from orchestrator import run
 
     m = _completed(run(system), f"{system.name} ({system.experiment.algorithm})").metrics
     return {"simulated_s": m["simulated_time_s"], "wall_s": m["stepping_wall_time_s"]}

@@ -106,7 +106,7 @@ def measure(case: str, parameters: dict, stop_time: float, repeats: int, quick: 
     RuntimeError
         If a run's recording instants differ from the reference's.
     """
-    from orchestrator.master.runner import SimulationError, run
+    from orchestrator import SimulationError, run
     from orchestrator.analysis.reference import run_reference
     from orchestrator.system import load_system
 

@@ -21,8 +21,17 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
+#: The names whose use flies the quadrotor: resolving one registers its metrics hook
+#: (``analysis.metrics.register_domain_metrics``), so that ``run`` and ``run_sweep`` write the
+#: quadrotor's metrics into metrics.json as the command line does.
+_FLYING = {"run", "Master", "run_sweep"}
+
+
 def __getattr__(name: str):
     if name in _EXPORTS:
         import importlib
+        if name in _FLYING:
+            from .analysis.metrics import register_domain_metrics
+            register_domain_metrics()
         return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
     raise AttributeError(f"module 'orchestrator' has no attribute {name!r}")

@@ -7,7 +7,10 @@
   packages, ``benchmarks``): a package finds its modules by being installed (or, for
   ``benchmarks``, by being run as ``python3 -m benchmarks.run`` from the checkout root), not
   by patching the path;
-- no private name imported across modules (``from .x import _y``).
+- no private name imported across modules (``from .x import _y``);
+- the orchestrator's packages in layers (``LAYERS``): a module imports only modules of its own
+  package and of the layers below it, never one above (``fmubuild`` sits beside them, on
+  ``core`` alone); every package of ``orchestrator/`` is placed in a layer.
 
 Each rule reports every offender at once, with file and line.
 """
@@ -26,6 +29,16 @@ TOP_LEVEL_SCRIPTS = ("build_fmus.py",)
 # Packages: importable code that must not edit sys.path. tools/ is a folder of scripts (no
 # __init__.py), not a package, so it is not listed.
 PACKAGES = ("orchestrator", "fmus/quadmodel", "benchmarks")
+# The orchestrator's layers, lowest first (docs/architecture.md): a module of a layer imports
+# modules of its own layer and of the layers below only. Annotation-only imports (under
+# ``if TYPE_CHECKING:``) are not run and do not count. The package ``orchestrator`` itself (the
+# lazy public API) and ``orchestrator.__main__`` sit on top of everything.
+LAYERS = (("core",), ("fmi",), ("system", "ssp"), ("results",), ("master",), ("analysis",), ("views",),
+          ("studies",), ("cli",))
+# Packages outside the layers, with the layers they may import: the FMU builder needs only core
+# (and the command line builds missing FMUs with it: BESIDE_USERS).
+BESIDE = {"fmubuild": ("core",)}
+BESIDE_USERS = {"fmubuild": ("cli",)}
 
 
 def _python_files(folders=CODE_FOLDERS, scripts=TOP_LEVEL_SCRIPTS) -> list[Path]:
@@ -46,12 +59,28 @@ def _package_modules(root: Path = ROOT) -> dict[str, Path]:
     return {_module_name(p, root): p for p in (root / "orchestrator").rglob("*.py") if "__pycache__" not in p.parts}
 
 
-def _imports(path: Path, modules: dict[str, Path], root: Path = ROOT) -> list[tuple[str, int]]:
-    """(imported project module, line) of every import in ``path``, at any depth."""
+def _type_checking_lines(tree: ast.AST) -> set[int]:
+    """The lines inside ``if TYPE_CHECKING:`` blocks (imports for annotations only)."""
+    lines = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and ast.unparse(node.test) in ("TYPE_CHECKING", "typing.TYPE_CHECKING"):
+            for child in node.body:
+                lines |= set(range(child.lineno, (child.end_lineno or child.lineno) + 1))
+    return lines
+
+
+def _imports(path: Path, modules: dict[str, Path], root: Path = ROOT,
+             run_time_only: bool = False) -> list[tuple[str, int]]:
+    """(imported project module, line) of every import in ``path``, at any depth (without those
+    under ``if TYPE_CHECKING:`` when ``run_time_only``)."""
     name = _module_name(path, root)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found = []
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    tree = ast.parse(path.read_text(), str(path))
+    skipped = _type_checking_lines(tree) if run_time_only else set()
+    for node in ast.walk(tree):
+        if getattr(node, "lineno", None) in skipped:
+            continue
         if isinstance(node, ast.Import):
             found += [(alias.name, node.lineno) for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -65,6 +94,36 @@ def _imports(path: Path, modules: dict[str, Path], root: Path = ROOT) -> list[tu
                 sub = f"{base}.{alias.name}"
                 found.append((sub if sub in modules else base, node.lineno))
     return [(m, line) for m, line in found if m in modules and m != name]
+
+
+def _layer_of(module: str) -> str | None:
+    """The package of ``orchestrator.<package>...`` (None for the top: the package itself, __main__)."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 2 or (len(parts) == 2 and parts[1] != "__main__") else None
+
+
+def _layer_violations(modules: dict[str, Path], root: Path = ROOT) -> list[str]:
+    """Every run-time import from a layer into a layer above it (or beside: fmubuild), with file and line."""
+    rank = {package: level for level, row in enumerate(LAYERS) for package in row}
+    wrong: list[str] = []
+    for name, path in sorted(modules.items()):
+        home = _layer_of(name)
+        if home is None:
+            continue
+        for target, line in _imports(path, modules, root, run_time_only=True):
+            there = _layer_of(target)
+            if there is None or there == home:
+                continue
+            if home in BESIDE:
+                allowed = there in BESIDE[home]
+            elif there in BESIDE:
+                allowed = home in BESIDE_USERS.get(there, ())
+            else:
+                allowed = there in rank and home in rank and rank[there] <= rank[home]
+            found = f"{path.relative_to(root)}:{line}: {name} ({home}) imports {target} ({there})"
+            if not allowed and found not in wrong:
+                wrong.append(found)
+    return wrong
 
 
 def _cycles(graph: dict[str, list[str]]) -> list[list[str]]:
@@ -185,3 +244,39 @@ def test_no_private_name_is_imported_across_modules():
                         private.append(f"{path.relative_to(ROOT)}:{node.lineno}: "
                                        f"from {'.' * node.level}{node.module or ''} import {alias.name}")
     assert not private, "private names imported across modules:\n" + "\n".join(private)
+
+
+def test_every_package_of_the_orchestrator_is_in_a_layer():
+    placed = {package for row in LAYERS for package in row} | set(BESIDE)
+    packages = {p.parent.name for p in (ROOT / "orchestrator").glob("*/__init__.py")}
+    assert packages - placed == set(), f"packages in no layer of LAYERS/BESIDE: {sorted(packages - placed)}"
+    assert placed - packages == set(), f"layers naming no package: {sorted(placed - packages)}"
+    loose = sorted(p.name for p in (ROOT / "orchestrator").glob("*.py") if p.name not in ("__init__.py", "__main__.py"))
+    assert not loose, f"modules outside the packages (put each in the package of its role): {loose}"
+
+
+def test_the_layers_import_downwards_only():
+    wrong = _layer_violations(_package_modules())
+    assert not wrong, "imports into a higher layer:\n" + "\n".join(wrong)
+
+
+def test_the_layer_check_finds_an_upward_import(tmp_path):
+    """The checker itself: core importing master is found, in a function too; master importing core
+    is fine; an annotation-only import is not counted; fmubuild may import core only."""
+    package = tmp_path / "orchestrator"
+    for sub in ("core", "master", "fmubuild", "results"):
+        (package / sub).mkdir(parents=True)
+        (package / sub / "__init__.py").write_text("")
+    (package / "__init__.py").write_text("")
+    (package / "core" / "a.py").write_text("def f():\n    from ..master import b\n")
+    (package / "core" / "c.py").write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+                                           "    from ..results import r\n")
+    (package / "results" / "r.py").write_text("from ..core import c\n")
+    (package / "master" / "b.py").write_text("from ..core import a\nfrom ..results import r\n")
+    (package / "fmubuild" / "x.py").write_text("from ..core import a\nfrom ..results.r import y\n")
+    (package / "results" / "z.py").write_text("from ..fmubuild import x\n")
+    wrong = _layer_violations(_package_modules(tmp_path), tmp_path)
+    assert [w.split(": ", 1)[1] for w in wrong] == [
+        "orchestrator.core.a (core) imports orchestrator.master.b (master)",
+        "orchestrator.fmubuild.x (fmubuild) imports orchestrator.results.r (results)",
+        "orchestrator.results.z (results) imports orchestrator.fmubuild.x (fmubuild)"]

@@ -283,8 +283,21 @@ def _hf_power(time, forces, cutoff, report) -> tuple[float | None, float | None,
     return high / total, high / forces.shape[1], ""
 
 
+def register_domain_metrics() -> None:
+    """Add ``domain_metrics`` to the metrics.json of every run of this process from now on.
+
+    The master knows nothing of the quadrotor: the callers that fly it register these metrics
+    (the public API ``orchestrator.run``, the command line, a sweep's point in its worker, an
+    isolated flight in its child, the cross-tool check, the monolithic reference). Registering
+    twice is registering once.
+    """
+    from ..results.recorder import register_metrics_hook
+
+    register_metrics_hook(domain_metrics)
+
+
 def domain_metrics(results, system) -> dict:
-    """The metrics hook of the orchestrator (``recorder.register_metrics_hook``): ``compute``.
+    """The quadrotor's metrics hook (``recorder.register_metrics_hook``): ``compute``.
 
     Parameters
     ----------

@@ -293,8 +293,8 @@ def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12
     """
     import time as _time
 
-    from .metrics import domain_metrics
-    from ..results.recorder import add_domain_metrics, register_metrics_hook
+    from .metrics import register_domain_metrics
+    from ..results.recorder import add_domain_metrics
 
     exp = system.experiment
     loop = loop_from_system(system)
@@ -314,7 +314,7 @@ def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12
         "stop_time": exp.stop_time, "output_interval": interval,
     }
     results = Results(ref.time, [ref.columns[j] for j in keep], ref.data[:, keep], metrics)
-    register_metrics_hook(domain_metrics)
+    register_domain_metrics()
     add_domain_metrics(results, system)
     if out_dir is not None:
         results.write(out_dir)

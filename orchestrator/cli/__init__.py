@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import logging
 
+from ..analysis.metrics import register_domain_metrics
 from ..core import signals
 from ..system.preflight import OutputError, discard_created_folders, forget_created_folders
 from ..system import ConfigurationError
@@ -48,6 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     level = logging.ERROR if args.quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s: %(message)s")
     forget_created_folders()
+    register_domain_metrics()               # the quadrotor's metrics in every run's metrics.json
     with signals.handled():
         try:
             try:

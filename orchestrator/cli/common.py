@@ -102,7 +102,7 @@ def _ensure_built(fmi: int = 2, native: bool = False) -> list[Path]:
             raise SystemExit(EXIT_CONFIG) from None
         return sorted({Path(p).parent for p in (built or {}).values()})
     try:
-        # FMI 2.0: called as before fmi existed (an ensure_built without that argument still works)
+        # FMI 2.0: called without the fmi argument (an ensure_built that does not take it works too)
         built = build_fmus.ensure_built(fmi=fmi) if fmi != 2 else build_fmus.ensure_built()
     except Exception as exc:
         print(f"warning: building the FMUs failed ({exc}); using the FMUs as found", file=sys.stderr)

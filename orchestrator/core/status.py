@@ -10,7 +10,7 @@ class RunStatus(enum.StrEnum):
     """How a run (a flight, a sweep point, a reference integration) ended.
 
     A ``str`` enum: members compare equal to, and serialise to JSON as, their values, so
-    metrics.json files written before this type existed read the same.
+    metrics.json holds the plain strings and reads back as them.
 
     Attributes
     ----------

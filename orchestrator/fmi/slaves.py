@@ -222,7 +222,7 @@ class Slave:
         self.in_values = (c_double * 1)()
         self.in_np = np.zeros(0)
         self.in_src = np.zeros(0, dtype=np.intp)
-        # non-Real connections (empty for a Real-only system, which then runs exactly as before)
+        # non-Real connections (empty for a Real-only system, which then steps with the dll's Real functions alone)
         self.typed_outputs: list[TypedValues] = []     # read after each step if any feeds an input
         self.typed_connected = False                   # some typed output feeds an input
         self.typed_inputs: list[TypedValues] = []
@@ -368,7 +368,7 @@ class Slave:
         yet: that is a model error, not a request. FMUs made with pythonfmu (cppfmu) need this: their
         do_step returning False gives fmi2Discard with fmi2Terminated always true, and the project's
         FMUs report model errors that way, with a message. What the FMU logs while being asked is
-        dropped, so a plain Discard is reported exactly as before.
+        dropped: the question leaves no trace in the report of a plain Discard.
 
         Parameters
         ----------

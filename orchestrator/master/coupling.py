@@ -25,7 +25,7 @@ class Coupling:
     n_connected, terminateSimulation flag, multiplier)``; the functions are the dll's own, on
     which fmpy has set argtypes and restype. An instance with non-Real connections gets wrapped
     setter and getter functions instead (``with_typed_inputs``, ``with_typed_outputs``) and n_in,
-    n_connected that count them; a Real-only instance gets the dll's functions, as before.
+    n_connected that count them; a Real-only instance gets the dll's own functions, unwrapped.
     ``read_all_outputs``: read every output after every step instead of the connected ones only
     (a check that the lean path changes nothing).
 

@@ -66,8 +66,7 @@ from .buffers import build_buffer
 from ..core.errors import SimulationError
 from ..fmi.call_status import StatusCheck
 from .profiling import ProfiledCoupling, profile_summary
-from ..analysis.metrics import domain_metrics
-from ..results.recorder import Recorder, Results, add_domain_metrics, register_metrics_hook
+from ..results.recorder import Recorder, Results, add_domain_metrics
 from .run_metrics import run_metrics
 from ..system import Schedule, plan_schedule
 from ..fmi.slaves import STATUS_NAMES, STATUS_NAMES_3, Slave, Termination  # noqa: F401 - re-exported
@@ -78,7 +77,6 @@ log = logging.getLogger(__name__)
 
 __all__ = ["Master", "Schedule", "SimulationError", "Termination", "plan_schedule", "run"]
 
-register_metrics_hook(domain_metrics)      # the quadrotor metrics in every run's metrics.json
 
 
 class Master:

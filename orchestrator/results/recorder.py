@@ -281,8 +281,9 @@ metrics_hooks: list[MetricsHook] = []
 def register_metrics_hook(hook: MetricsHook) -> MetricsHook:
     """Register a hook that adds domain metrics to every run's metrics (``add_domain_metrics``).
 
-    The orchestrator registers the quadrotor metrics (``orchestrator.analysis.metrics.domain_metrics``)
-    where it sets up a run (``orchestrator.master.runner``, ``orchestrator.analysis.reference``); a hook
+    The callers that fly the quadrotor register its metrics
+    (``orchestrator.analysis.metrics.register_domain_metrics``: the public API, the command line,
+    the studies' workers, the monolithic reference); the master registers none. A hook
     registered twice runs once.
 
     Parameters

@@ -287,8 +287,10 @@ def run_point(task: dict) -> dict:
     """
     logging.basicConfig(level=task["log_level"], format="%(levelname)s: %(message)s")
     logging.getLogger("orchestrator.system").setLevel(logging.ERROR)    # shown once by the parent
+    from ..analysis.metrics import register_domain_metrics
     from ..master.runner import SimulationError, run
 
+    register_domain_metrics()
     row = {"index": task["index"], "folder": task["folder"], "parameters": task["point"]}
     if task.get("case") is not None:
         row["case"] = task["case"]

@@ -28,9 +28,11 @@ class ChildDied(Exception):
 
 def _flight(task: tuple) -> tuple:
     """In the child: run the flight; SimulationError is returned as its fields (it does not pickle)."""
+    from ..analysis.metrics import register_domain_metrics
     from ..core import signals
     from ..master.runner import SimulationError, run
 
+    register_domain_metrics()
     system, out_dir = task
     try:
         return RunStatus.COMPLETED, run(system, out_dir=out_dir, progress=lambda t: signals.raise_pending())

@@ -225,10 +225,12 @@ def cross_check(system, tool: str, *, columns: list[str] | None = None, replica:
     """
     from dataclasses import replace
 
+    from ...analysis.metrics import register_domain_metrics
     from ...ssp import export_ssp
 
     if tool not in TOOL_RUNNERS:
         raise ValueError(f"unknown tool {tool!r}; choose one of {', '.join(TOOLS)}")
+    register_domain_metrics()
     system = replace(system, experiment=replace(system.experiment, algorithm="jacobi"))
     positions = position_columns(system)
     columns = list(columns) if columns is not None else all_outputs(system)
