@@ -10,13 +10,17 @@
 - no private name imported across modules (``from .x import _y``);
 - the orchestrator's packages in layers (``LAYERS``): a module imports only modules of its own
   package and of the layers below it, never one above (``fmubuild`` sits beside them, on
-  ``core`` alone); every package of ``orchestrator/`` is placed in a layer.
+  ``core`` alone); every package of ``orchestrator/`` is placed in a layer;
+- statuses are enums, never string literals: no ``x.state = "..."``, no ``status="..."``, no
+  ``{"status": "..."}``, no comparison of a ``status`` or ``state`` with a string literal
+  (``RunStatus``, ``PointStatus``, ``SlaveState`` name them).
 
 Each rule reports every offender at once, with file and line.
 """
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -280,3 +284,63 @@ def test_the_layer_check_finds_an_upward_import(tmp_path):
         "orchestrator.core.a (core) imports orchestrator.master.b (master)",
         "orchestrator.fmubuild.x (fmubuild) imports orchestrator.results.r (results)",
         "orchestrator.results.z (results) imports orchestrator.fmubuild.x (fmubuild)"]
+
+
+def _status_literals(tree: ast.AST) -> list[tuple[int, str]]:
+    """(line, what) of every status or state written as a string literal (see the module docstring)."""
+    def is_str(node) -> bool:
+        return isinstance(node, ast.Constant) and isinstance(node.value, str)
+
+    def is_word(node) -> bool:     # a status-like literal: "error", "not run" (not a sentence of text)
+        return is_str(node) and re.fullmatch(r"[a-z_]+( [a-z_]+)?", node.value) is not None
+
+    def names_status(node) -> bool:
+        if isinstance(node, ast.Attribute):
+            return node.attr in ("state", "status")
+        if isinstance(node, ast.Name):
+            return node.id in ("state", "status")
+        if isinstance(node, ast.Subscript):
+            return is_str(node.slice) and node.slice.value == "status"
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "get":
+            return bool(node.args) and is_str(node.args[0]) and node.args[0].value == "status"
+        return False
+
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and is_word(node.value):
+            found += [(node.lineno, f"{ast.unparse(t)} = {node.value.value!r}") for t in node.targets
+                      if isinstance(t, ast.Attribute) and t.attr == "state"]
+        elif isinstance(node, ast.Call):
+            found += [(node.lineno, f"status={k.value.value!r}") for k in node.keywords
+                      if k.arg == "status" and is_word(k.value)]
+        elif isinstance(node, ast.Dict):
+            found += [(node.lineno, f"{{'status': {v.value!r}}}") for k, v in zip(node.keys, node.values)
+                      if k is not None and is_str(k) and k.value == "status" and is_word(v)]
+        elif isinstance(node, ast.Compare) and names_status(node.left):
+            for comparator in node.comparators:
+                options = comparator.elts if isinstance(comparator, (ast.Tuple, ast.List, ast.Set)) else [comparator]
+                found += [(node.lineno, f"{ast.unparse(node.left)} compared with {o.value!r}")
+                          for o in options if is_word(o)]
+    return found
+
+
+def test_statuses_are_enums_not_string_literals():
+    found = [f"{path.relative_to(ROOT)}:{line}: {what}"
+             for path in _python_files(folders=("orchestrator",), scripts=())
+             for line, what in _status_literals(ast.parse(path.read_text(), str(path)))]
+    assert not found, "statuses written as string literals (use RunStatus, PointStatus, SlaveState):\n" + \
+        "\n".join(found)
+
+
+@pytest.mark.parametrize("snippet, expected", [
+    ("slave.state = 'fatal'\n", 1),
+    ("row.update(status='error', error=None)\n", 1),
+    ("row = {'status': 'not run'}\n", 1),
+    ("printed = {'status': 'bounded (Figs. 9-11)'}\n", 0),
+    ("ok = row['status'] in ('crashed', RunStatus.FAILED)\n", 1),
+    ("ok = metrics.get('status') == 'completed'\n", 1),
+    ("slave.state = SlaveState.FATAL\nrow = {'status': PointStatus.ERROR}\nok = row['status'] == RunStatus.FAILED\n", 0),
+])
+def test_the_status_check_sees_literals(snippet, expected):
+    """The checker itself: each way of writing a status as a literal is found, enum members are not."""
+    assert len(_status_literals(ast.parse(snippet))) == expected

@@ -19,7 +19,7 @@ from .lazy import lazy_exports
 
 _MODULES = {
     "errors": ("OrchestratorError", "Problem", "ConfigurationError", "SimulationError", "ToolError", "BuildError"),
-    "status": ("RunStatus",),
+    "status": ("PointStatus", "RunStatus"),
     "names": ("PLANT", "CONTROLLER", "TRAJECTORY", "FORCE_CHAIN", "PRACTICAL_INSTANCES", "FORCES", "EPSILONS"),
     "atomic": ("open_atomic", "write_text"),
     "signals": ("HANDLED", "Interrupted", "signal_name", "exit_code", "raise_pending", "deferred", "handled"),

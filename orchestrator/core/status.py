@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import enum
 
-__all__ = ["RunStatus"]
+__all__ = ["PointStatus", "RunStatus"]
 
 
 class RunStatus(enum.StrEnum):
@@ -30,3 +30,32 @@ class RunStatus(enum.StrEnum):
     FAILED = "failed"
     INTERRUPTED = "interrupted"
     TERMINATED = "terminated"
+
+
+class PointStatus(enum.StrEnum):
+    """How a sweep point ended: the ``status`` of its row (summary.json, summary.csv).
+
+    A point whose run returned has its run's ``RunStatus`` (the same four values); the sweep adds
+    three of its own for a point whose run did not return. A ``str`` enum, as ``RunStatus``: a
+    member equals its value, and ``PointStatus.COMPLETED == RunStatus.COMPLETED``.
+
+    Attributes
+    ----------
+    COMPLETED, FAILED, INTERRUPTED, TERMINATED : str
+        The run's ``RunStatus``.
+    ERROR : str
+        ``"error"``: the run raised instead of returning (a bug or a broken file); the row's
+        ``error`` names the exception.
+    CRASHED : str
+        ``"crashed"``: the worker process died (killed, a crash in an FMU), the second attempt too.
+    NOT_RUN : str
+        ``"not run"``: the sweep was interrupted before the point started.
+    """
+
+    COMPLETED = RunStatus.COMPLETED.value
+    FAILED = RunStatus.FAILED.value
+    INTERRUPTED = RunStatus.INTERRUPTED.value
+    TERMINATED = RunStatus.TERMINATED.value
+    ERROR = "error"
+    CRASHED = "crashed"
+    NOT_RUN = "not run"

@@ -20,7 +20,7 @@ from __future__ import annotations
 from ..core.lazy import lazy_exports
 
 _MODULES = {
-    "slaves": ("Slave", "Termination", "STATUS_NAMES", "STATUS_NAMES_3", "CONDITION_CATEGORY",
+    "slaves": ("Slave", "SlaveState", "Termination", "STATUS_NAMES", "STATUS_NAMES_3", "CONDITION_CATEGORY",
                "condition_of_category", "release_pythonfmu"),
     "typed_values": ("TypedValues",),
     "call_status": ("StatusCheck",),

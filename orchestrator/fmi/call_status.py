@@ -23,13 +23,13 @@ from typing import Callable
 from fmpy.fmi1 import FMICallException
 
 from ..core.errors import SimulationError
-from .slaves import MAX_WARNINGS_LOGGED, STATUS_NAMES, Slave, Termination, condition_of_category
+from .slaves import MAX_WARNINGS_LOGGED, STATUS_NAMES, Slave, SlaveState, Termination, condition_of_category
 
 log = logging.getLogger(__name__)
 
 __all__ = ["StatusCheck"]
 
-_FAILED_STATE = {2: "discarded", 4: "fatal"}       # else "error"
+_FAILED_STATE = {2: SlaveState.DISCARDED, 4: SlaveState.FATAL}       # else ERROR
 
 
 class StatusCheck:
@@ -136,7 +136,7 @@ class StatusCheck:
             if slave.logged <= MAX_WARNINGS_LOGGED:
                 log.warning("%s: %s returned %s at t = %.6g s", slave.name, call, api.status_name(1), self.time())
             return
-        slave.state = _FAILED_STATE.get(status, "error")
+        slave.state = _FAILED_STATE.get(status, SlaveState.ERROR)
         raise self._failure(slave, call, api.status_name(status))
 
     def check_step(self, status: int, slave: Slave) -> None:
@@ -160,12 +160,12 @@ class StatusCheck:
             end = slave.requested_termination(status)
             if end is not None:
                 if status == 2:
-                    slave.state = "discarded"      # terminate and freeInstance are allowed (close)
+                    slave.state = SlaveState.DISCARDED      # terminate and freeInstance are allowed (close)
                 raise Termination(slave.name, end)
         if slave.terminate_requested.value:
             label = f"{slave.api.status_name(status)} with terminateSimulation = true"
             if status >= 2:
-                slave.state = _FAILED_STATE.get(status, "error")
+                slave.state = _FAILED_STATE.get(status, SlaveState.ERROR)
             raise self._failure(slave, slave.api.do_step, label, "the FMU asked to end the simulation")
         self.check(status, slave, slave.api.do_step)
 

@@ -19,6 +19,7 @@ process exit, used here and by the cross-tool runners (``orchestrator.studies.in
 from __future__ import annotations
 
 import ctypes
+import enum
 import logging
 import os
 import shutil
@@ -95,6 +96,41 @@ def release_pythonfmu(dll, generation_tool: str | None = None) -> None:
         finalize.restype = None
         finalize.argtypes = []
         finalize()
+
+
+class SlaveState(enum.StrEnum):
+    """Where an instance is in the FMI state machine, as the master tracks it (``Slave.state``).
+
+    ``NEW`` -> ``INSTANTIATED`` -> ``INITIALIZED`` -> ``TERMINATED``; a call that returned Discard,
+    Error or Fatal leaves ``DISCARDED``, ``ERROR`` or ``FATAL``, which decide what ``Slave.close``
+    may still call (terminate after Discard; no FMU-state call after Error; only the library's
+    release after Fatal). A ``str`` enum: each member equals its value ("initialized", ...).
+
+    Attributes
+    ----------
+    NEW : str
+        Not instantiated yet.
+    INSTANTIATED : str
+        Instantiated, not initialized.
+    INITIALIZED : str
+        Out of initialization mode: it steps.
+    TERMINATED : str
+        fmi2Terminate / fmi3Terminate called.
+    DISCARDED : str
+        A call returned Discard; terminate and freeInstance are still allowed.
+    ERROR : str
+        A call returned Error; only freeInstance is allowed.
+    FATAL : str
+        A call returned Fatal; no call on the instance is allowed.
+    """
+
+    NEW = "new"
+    INSTANTIATED = "instantiated"
+    INITIALIZED = "initialized"
+    TERMINATED = "terminated"
+    DISCARDED = "discarded"
+    ERROR = "error"
+    FATAL = "fatal"
 
 
 class Termination(Exception):
@@ -203,7 +239,7 @@ class Slave:
         self.unzipdir: str | None = None
         self.fmu: FMU2Slave | FMU3Slave | None = None
         self.environment: int | None = None            # FMI 3.0 instanceEnvironment token (fmi_logging)
-        self.state = "new"   # new -> instantiated -> initialized -> terminated | discarded | error | fatal
+        self.state = SlaveState.NEW
         outputs = list(instance.real_outputs if outputs is None else outputs)
         self.output_names = outputs
         self.offset = offset
@@ -440,20 +476,20 @@ class Slave:
         try:
             if fmu is None:
                 pass
-            elif self.state == "fatal":
+            elif self.state == SlaveState.FATAL:
                 release_pythonfmu(fmu.dll, tool)
             else:
                 if fmu.component is not None:
-                    if self.state != "error":
+                    if self.state != SlaveState.ERROR:
                         self.free_fmu_state()
-                    if self.state in ("initialized", "discarded"):
+                    if self.state in (SlaveState.INITIALIZED, SlaveState.DISCARDED):
                         try:
                             status = getattr(fmu, api.terminate)(fmu.component)
                             if status == 1:
                                 log.warning("%s: %s returned %s", self.name, api.terminate, api.status_name(1))
                         except FMICallException as exc:
                             log.warning("%s: %s failed: %s", self.name, api.terminate, exc)
-                        self.state = "terminated"
+                        self.state = SlaveState.TERMINATED
                     getattr(fmu, api.free_instance)(fmu.component)
                     fmu.component = None
                 release_pythonfmu(fmu.dll, tool)

@@ -69,7 +69,7 @@ from .profiling import ProfiledCoupling, profile_summary
 from ..results.recorder import Recorder, Results, add_domain_metrics
 from .run_metrics import run_metrics
 from ..system import Schedule, plan_schedule
-from ..fmi.slaves import STATUS_NAMES, STATUS_NAMES_3, Slave, Termination  # noqa: F401 - re-exported
+from ..fmi.slaves import STATUS_NAMES, STATUS_NAMES_3, Slave, SlaveState, Termination  # noqa: F401 - re-exported
 from ..core.status import RunStatus
 from ..system import System
 
@@ -215,7 +215,7 @@ class Master:
             except Exception:
                 raise SimulationError(name, slave.api.instantiate, None, "NULL",
                                       " | ".join(slave.errors or slave.messages)) from None
-            slave.state = "instantiated"
+            slave.state = SlaveState.INSTANTIATED
             slave.bind()
 
     def initialize(self) -> None:
@@ -243,7 +243,7 @@ class Master:
             api = slave.api
             self.status_check.call(slave, api.exit_initialization, getattr(slave.fmu, api.exit_initialization),
                        slave.fmu.component)
-            slave.state = "initialized"
+            slave.state = SlaveState.INITIALIZED
         for slave in self.slaves.values():
             if slave.n_out:
                 self.status_check.call(slave, slave.api.get_real, getattr(slave.fmu, slave.api.get_real), *slave.get_args)
@@ -366,7 +366,7 @@ class Master:
         for slave in self.slaves.values():
             fmu, api = slave.fmu, slave.api
             self.status_check.call(slave, api.terminate, getattr(fmu, api.terminate), fmu.component)
-            slave.state = "terminated"
+            slave.state = SlaveState.TERMINATED
         self.status_check.report_logged_errors()
         return self.results(RunStatus.COMPLETED if end is None else RunStatus.TERMINATED)
 

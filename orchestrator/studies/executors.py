@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Callable, Iterator
 
 from ..master.failure import breakdown
-from ..core.status import RunStatus
+from ..core.status import PointStatus, RunStatus
 from ..results.store import use_format
 from ..system import ConfigurationError, default_fmu_dirs, load_system, resolve_scenario
 
@@ -131,7 +131,7 @@ def _error_row(task: dict, exc: BaseException) -> dict:
     row = {"index": task["index"], "folder": task["folder"], "parameters": task["point"]}
     if task.get("case") is not None:
         row["case"] = task["case"]
-    row.update(status="error", error=f"{type(exc).__name__} on the Dask cluster: {exc}", metrics={})
+    row.update(status=PointStatus.ERROR, error=f"{type(exc).__name__} on the Dask cluster: {exc}", metrics={})
     return row
 
 
@@ -307,12 +307,12 @@ def run_point(task: dict) -> dict:
                                        f"{results.metrics['error']}")
             else:
                 results = run(system, out_dir=task["out_dir"])
-        row.update(status=RunStatus.COMPLETED, error=None, metrics=results.metrics)
+        row.update(status=PointStatus.COMPLETED, error=None, metrics=results.metrics)
     except SimulationError as exc:
         metrics = exc.results.metrics if exc.results is not None else {}
-        row.update(status=RunStatus.FAILED, error=str(exc), metrics=metrics, breakdown=breakdown(metrics))
+        row.update(status=PointStatus.FAILED, error=str(exc), metrics=metrics, breakdown=breakdown(metrics))
     except Exception as exc:        # a point that breaks must not take the sweep down
-        row.update(status="error", error=f"{type(exc).__name__}: {exc}", metrics={})
+        row.update(status=PointStatus.ERROR, error=f"{type(exc).__name__}: {exc}", metrics={})
     return row
 
 

@@ -32,7 +32,7 @@ from typing import Any, Callable, Iterable, Mapping
 from .executors import check_executor, run_on_dask, run_point
 from ..master.failure import breakdown
 from ..results.recorder import jsonable
-from ..core.status import RunStatus
+from ..core.status import PointStatus, RunStatus
 from ..results.store import check_format, results_file
 from .sweep_summary import (SEED_PARAMETER, STATISTICS_METRICS, describe_values, seed_statistics,  # noqa: F401
                             statistics_table, write_summary)
@@ -364,11 +364,11 @@ def execute(tasks: list[dict], workers: int, finished: Callable[[dict], None], i
         task = tasks[index]
         if isinstance(answer, Crash):
             again = " (also when run again)" if answer.attempts > 1 else ""
-            answer = _task_row(task, status="crashed", error=f"{answer.description}{again}")
+            answer = _task_row(task, status=PointStatus.CRASHED, error=f"{answer.description}{again}")
         elif isinstance(answer, Raised):
-            status = RunStatus.INTERRUPTED if answer.kind == RunStatus.INTERRUPTED else "error"
+            status = PointStatus.INTERRUPTED if answer.kind == RunStatus.INTERRUPTED else PointStatus.ERROR
             answer = _task_row(task, status=status, error=f"{answer.kind}: {answer.message}"
-                               if status == "error" else answer.message)
+                               if status == PointStatus.ERROR else answer.message)
         if index in retried:
             answer["retried_after"] = retried[index]     # the first attempt's end
         finished(answer)
@@ -381,7 +381,7 @@ def execute(tasks: list[dict], workers: int, finished: Callable[[dict], None], i
               fork_server=True)
 
 
-def _task_row(task: dict, *, status: str, error: str | None, metrics: dict | None = None) -> dict:
+def _task_row(task: dict, *, status: PointStatus, error: str | None, metrics: dict | None = None) -> dict:
     row = {"index": task["index"], "folder": task["folder"], "parameters": task["point"]}
     if task.get("case") is not None:
         row["case"] = task["case"]
@@ -397,8 +397,8 @@ def _missing_row(task: dict) -> dict:
     except (OSError, ValueError):
         metrics = None
     if isinstance(metrics, dict) and metrics.get("status") == RunStatus.INTERRUPTED:
-        return _task_row(task, status=RunStatus.INTERRUPTED, error=metrics.get("error"))
-    return _task_row(task, status="not run", error="the sweep was interrupted before this point ran")
+        return _task_row(task, status=PointStatus.INTERRUPTED, error=metrics.get("error"))
+    return _task_row(task, status=PointStatus.NOT_RUN, error="the sweep was interrupted before this point ran")
 
 
 def _run_identity(system) -> dict:
@@ -440,7 +440,7 @@ def finished_row(task: dict, identity: Mapping[str, Any]) -> dict | None:
         log.warning("%s: holds a run of other parameters or experiment; running it again", task["folder"])
         return None
     if metrics["status"] == RunStatus.COMPLETED:
-        return _task_row(task, status=RunStatus.COMPLETED, error=None, metrics=metrics)
-    row = _task_row(task, status=RunStatus.FAILED, error=metrics.get("error"), metrics=metrics)
+        return _task_row(task, status=PointStatus.COMPLETED, error=None, metrics=metrics)
+    row = _task_row(task, status=PointStatus.FAILED, error=metrics.get("error"), metrics=metrics)
     row["breakdown"] = breakdown(metrics)
     return row

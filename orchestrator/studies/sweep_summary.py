@@ -19,7 +19,7 @@ from ..core.atomic import open_atomic, write_text
 from ..core.names import EPSILONS
 from ..master.failure import breakdown
 from ..results.recorder import jsonable
-from ..core.status import RunStatus
+from ..core.status import PointStatus
 from ..results.store import write_table
 
 _SUMMARY_SKIP = {"retried_after", "parameters", "step_order", "notes", "error", "status", "scenario", "metrics_errors"}
@@ -99,7 +99,7 @@ def seed_statistics(rows: list[dict], metrics: Iterable[str] | None = None) -> l
     for members in groups.values():
         first = members[0]
         parameters = {k: v for k, v in first["parameters"].items() if k != SEED_PARAMETER}
-        failed = [r for r in members if r["status"] != RunStatus.COMPLETED]
+        failed = [r for r in members if r["status"] != PointStatus.COMPLETED]
         times, conditions = [], {}
         for r in failed:
             info = r.get("breakdown") or breakdown(r.get("metrics") or {})
@@ -190,8 +190,8 @@ def _write_decay_table(out: Path, grid: Mapping[str, list], rows: list[dict]) ->
     from ..analysis.metrics import decay_table
 
     table = [(float(row["parameters"][EPSILONS[0]]), float(row["parameters"][EPSILONS[1]]),
-              row["metrics"] if row["status"] == RunStatus.COMPLETED else {}) for row in rows]
-    failed = [f"- {row['folder']}: {row['error']}" for row in rows if row["status"] != RunStatus.COMPLETED]
+              row["metrics"] if row["status"] == PointStatus.COMPLETED else {}) for row in rows]
+    failed = [f"- {row['folder']}: {row['error']}" for row in rows if row["status"] != PointStatus.COMPLETED]
     text = decay_table(table) + ("\nRuns that did not complete (their cells are empty):\n\n"
                                  + "\n".join(failed) + "\n" if failed else "")
     write_text(out / "decay_table.md", text)
@@ -231,7 +231,7 @@ def write_summary(out: Path, scenario: str, grid: Mapping[str, list], rows: list
     if cases:
         summary["cases"] = {k: dict(v) for k, v in cases.items()}
     summary["points"] = rows
-    unfinished = [row["folder"] for row in rows if row["status"] in ("not run", RunStatus.INTERRUPTED)]
+    unfinished = [row["folder"] for row in rows if row["status"] in (PointStatus.NOT_RUN, PointStatus.INTERRUPTED)]
     summary["complete"] = not unfinished
     if unfinished:
         summary["unfinished"] = unfinished      # run them with --resume
