@@ -99,6 +99,31 @@ class Results:
         """What stopped the run (``metrics["error"]``), None for a completed one."""
         return self.metrics.get("error")
 
+    def to_pandas(self, columns: list[str] | None = None):
+        """The time series as a pandas DataFrame indexed by time.
+
+        Parameters
+        ----------
+        columns : list of str, optional
+            The columns wanted, in that order (default: all, in the results' order).
+
+        Returns
+        -------
+        pandas.DataFrame
+            One column per ``<instance>.<variable>`` (of its own dtype: float64, int64, uint64 or
+            bool, as ``results[name]``), indexed by the sample times (index name ``"time"``, s).
+
+        Raises
+        ------
+        KeyError
+            If a column asked for is not in the results.
+        """
+        import pandas as pd
+
+        names = self.columns if columns is None else list(columns)
+        return pd.DataFrame({name: self[name] for name in names},
+                            index=pd.Index(self.time, name="time"), columns=names)
+
     def __repr__(self) -> str:
         end = f"{self.time[-1]:g}" if len(self.time) else "-"
         return f"Results({len(self.time)} points to t = {end} s, {len(self.columns)} columns, {self.status})"
