@@ -6,14 +6,13 @@ master steps done, the simulated time and the stepping wall time (and their rati
 warnings, the stepping order, each instance's FMI version, the parameter values, each
 instance's FMU (model identifier) and the connections (as "a.y -> b.u"); when they
 apply, the step multipliers, the predictor-corrector's corrections and error estimate, the
-step-size control's summary (``accuracy.step_size_metrics``), an FMU-requested termination and
+step-size control's summary (``step_control.step_size_metrics``), an FMU-requested termination and
 the profile. The domain metrics are added afterwards by the registered hooks
 (``recorder.add_domain_metrics``).
 """
 from __future__ import annotations
 
 from .step_control import step_size_metrics
-from .algorithms import PredictorCorrector
 from ..core.status import RunStatus
 
 __all__ = ["run_metrics"]
@@ -64,19 +63,13 @@ def run_metrics(master, status: RunStatus, error: str | None = None) -> dict:
         "parameters": master.system.parameter_values,
         "instances": {name: _model_identifier(inst) for name, inst in master.system.instances.items()},
         "connections": [str(c) for c in master.system.connections],
+        "loop": {"kind": master.loop_used, "reason": master.loop_reason},
     }
     multipliers = {name: s.multiplier for name, s in master.slaves.items() if s.multiplier != 1}
     if multipliers:
         metrics["step_multipliers"] = multipliers
-    algorithm = master.algorithm
-    if isinstance(algorithm, PredictorCorrector):
-        metrics["predictor_corrector"] = {
-            "corrector_iterations": algorithm.iterations,
-            "corrected": [op[0].name for op in algorithm.corrected],
-            "not_corrected": algorithm.uncorrected,
-            "error_estimate": algorithm.error_metrics(),
-            "error_norm": "max over connected outputs of |y_corrected - y_predicted| / (1 + |y_corrected|)",
-        }
+    if master.algorithm is not None:
+        metrics.update(master.algorithm.metrics())
     if getattr(exp, "tolerance", None) is not None:
         metrics["step_size_control"] = step_size_metrics(exp.tolerance, master.step_log, master.rejected_steps)
     if master.termination is not None:

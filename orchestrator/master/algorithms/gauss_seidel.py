@@ -16,12 +16,15 @@ class GaussSeidel:
     """
 
     name = "gauss-seidel"
+    estimates_error = False
+    order = 1
+    last_error = 0.0
 
     def __init__(self, coupling: Coupling):
         self.coupling = coupling
         self.step_ops = coupling.ops(coupling.schedule.step_order)
 
-    def step(self, t: float, h: float, k: int | None) -> None:
+    def step(self, t: float, h: float, k: int | None, states_saved: bool = False) -> None:
         """Advance every instance from t to t + h.
 
         Parameters
@@ -33,11 +36,25 @@ class GaussSeidel:
         k : int or None
             The master step index (instances with a step multiplier step on their own grid);
             None under step-size control (every instance steps every step).
+        states_saved : bool, default False
+            The caller saved every instance's FMU state at t (not needed here).
         """
         self.sweep(t, h, k)
 
     def accept(self) -> None:
-        """Step-size control kept the step just taken (nothing to remember here)."""
+        """The step just taken is kept (nothing to remember here)."""
+
+    def reject(self) -> None:
+        """The step just taken is dropped (nothing to forget here)."""
+
+    def metrics(self) -> dict:
+        """What this algorithm adds to metrics.json (nothing).
+
+        Returns
+        -------
+        dict
+        """
+        return {}
 
     def sweep(self, t: float, h: float, k: int | None) -> None:
         """One Gauss-Seidel sweep: each instance in turn sets its inputs, steps, reads its outputs.

@@ -2,12 +2,11 @@
 from __future__ import annotations
 
 import logging
-from ctypes import byref
 
 import numpy as np
 
 from .gauss_seidel import GaussSeidel
-from ..coupling import COMPONENT, IN_SRC, MULTIPLIER, N_IN, SLAVE, Coupling
+from ..coupling import IN_SRC, MULTIPLIER, N_IN, SLAVE, Coupling
 
 log = logging.getLogger(__name__)
 
@@ -116,47 +115,6 @@ class PredictorCorrector(GaussSeidel):
         self.last_error = 0.0
         self.last_errors = np.zeros(len(self.names))
 
-    # ------------------------------------------------------------------ FMU states
-    def _state_call(self, s, which: int):
-        calls = self.state_calls.get(s.name)
-        return (calls or s.state_functions())[which]
-
-    def save_states(self, ops) -> None:
-        """fmi2GetFMUstate (fmi3GetFMUState) of every instance of ``ops`` into its ``fmu_state``.
-
-        The state saved before is freed first: pythonfmu allocates a new state at every get, also
-        when given one to update (20 000 gets grew the process by 30 MB), so reusing the pointer
-        would leak every state but the last.
-
-        Parameters
-        ----------
-        ops : list of tuple
-            The ops of the instances (``Coupling.ops``).
-        """
-        check = self.coupling.check
-        for op in ops:
-            s = op[SLAVE]
-            if s.fmu_state:
-                self._state_call(s, 2)(op[COMPONENT], byref(s.fmu_state))
-            status = self._state_call(s, 0)(op[COMPONENT], byref(s.fmu_state))
-            if status:
-                check(status, s, "fmi2GetFMUstate" if s.api.fmi == 2 else "fmi3GetFMUState")
-
-    def restore_states(self, ops) -> None:
-        """fmi2SetFMUstate (fmi3SetFMUState) of every instance of ``ops`` from its ``fmu_state``.
-
-        Parameters
-        ----------
-        ops : list of tuple
-            The ops of the instances (``Coupling.ops``).
-        """
-        check = self.coupling.check
-        for op in ops:
-            s = op[SLAVE]
-            status = self._state_call(s, 1)(op[COMPONENT], s.fmu_state)
-            if status:
-                check(status, s, "fmi2SetFMUstate" if s.api.fmi == 2 else "fmi3SetFMUState")
-
     # ------------------------------------------------------------------ stepping
     def step(self, t: float, h: float, k: int | None, states_saved: bool = False) -> None:
         """One step: predictor, then the corrector sweeps and the error estimate (``last_error``).
@@ -177,7 +135,7 @@ class PredictorCorrector(GaussSeidel):
         y, y0, mean = self.coupling.y, self.y0, self.mean
         y0[:] = y
         if self.corrected and not states_saved:
-            self.save_states(self.corrected)
+            self.coupling.save_states(self.corrected)
         if self.predictor == "extrapolated":
             if self.h_previous:
                 # mean over [t_k, t_k + h] of the line through (t_k-1, y_k-1) and (t_k, y_k)
@@ -192,8 +150,6 @@ class PredictorCorrector(GaussSeidel):
         self._h_pending = h
         if not self.iterations:
             self.last_error = 0.0
-            if k is not None:
-                self.accept()
             return
         self.yp[:] = y
         for _ in range(self.iterations):
@@ -201,13 +157,36 @@ class PredictorCorrector(GaussSeidel):
             mean *= 0.5
             self._sweep(t, h, k, self.corrector_plan)
         self._estimate()
-        if k is not None:
-            self.accept()
+
+    @property
+    def estimates_error(self) -> bool:
+        """Whether ``last_error`` estimates the step's error (at least one corrector sweep)."""
+        return self.iterations >= 1
 
     def accept(self) -> None:
         """The step just taken is kept: its start values become the extrapolation's previous point."""
         self.y_previous[:] = self.y0
         self.h_previous = self._h_pending
+
+    def reject(self) -> None:
+        """The step just taken is dropped: the extrapolation keeps its previous point."""
+        self._h_pending = None
+
+    def metrics(self) -> dict:
+        """``metrics["predictor_corrector"]``: the corrector sweeps, the instances corrected or not, the
+        error estimate over the run.
+
+        Returns
+        -------
+        dict
+        """
+        return {"predictor_corrector": {
+            "corrector_iterations": self.iterations,
+            "corrected": [op[SLAVE].name for op in self.corrected],
+            "not_corrected": self.uncorrected,
+            "error_estimate": self.error_metrics(),
+            "error_norm": "max over connected outputs of |y_corrected - y_predicted| / (1 + |y_corrected|)",
+        }}
 
     def _sweep(self, t: float, h: float, k: int | None, plan) -> None:
         """One sweep of ``plan`` (see ``__init__``); ``mean`` holds the inputs of "held" and "restored"
@@ -233,9 +212,9 @@ class PredictorCorrector(GaussSeidel):
                     check_step(status, s)
             elif kind != "refresh":
                 if kind == "restored":
-                    status = self.state_calls[s.name][1](comp, s.fmu_state)
+                    status = self.state_calls[s.name].set(comp, s.fmu_state)
                     if status:
-                        check(status, s, "fmi2SetFMUstate" if s.api.fmi == 2 else "fmi3SetFMUState")
+                        check(status, s, s.api.state_names.set)
                 take(mean, in_src, out=in_np, mode="clip")
                 status = set_real(*set_args)
                 if status:
