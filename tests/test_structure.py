@@ -39,10 +39,11 @@ PACKAGES = ("orchestrator", "fmus/quadmodel", "benchmarks")
 # lazy public API) and ``orchestrator.__main__`` sit on top of everything.
 LAYERS = (("core",), ("fmi",), ("system", "ssp"), ("results",), ("master",), ("analysis",), ("views",),
           ("studies",), ("cli",))
-# Packages outside the layers, with the layers they may import: the FMU builder needs only core
-# (and the command line builds missing FMUs with it: BESIDE_USERS).
+# Packages outside the layers, with the layers they may import: the FMU builder needs only core.
+# BESIDE_USERS: who may import them: the command line builds missing FMUs with it, the master's
+# compiled stepping kernel (master/kernel) is built with its compiler and build folders.
 BESIDE = {"fmubuild": ("core",)}
-BESIDE_USERS = {"fmubuild": ("cli",)}
+BESIDE_USERS = {"fmubuild": ("cli", "master")}
 
 
 def _python_files(folders=CODE_FOLDERS, scripts=TOP_LEVEL_SCRIPTS) -> list[Path]:
