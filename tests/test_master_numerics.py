@@ -102,9 +102,10 @@ def test_a_stop_time_off_the_recording_grid_is_recorded(real_fmus):
     expected = [0.0, 0.1, 0.2, 0.25]
     exp = Experiment(stop_time=0.25, step=0.05, output_interval=0.1)
     assert record_times(exp).tolist() == pytest.approx(expected, abs=1e-15)
-    fixed = run(load_system("paper-ideal", stop_time=0.25, step=0.05, output_interval=0.1,
-                            algorithm="gauss-seidel", fmu_dirs=[fmu_dir]))
-    assert fixed.time.tolist() == pytest.approx(expected, abs=1e-12)
+    for loop in ("python", "auto"):              # the Python loop, and the compiled kernel where it runs
+        fixed = run(load_system("paper-ideal", stop_time=0.25, step=0.05, output_interval=0.1,
+                                algorithm="gauss-seidel", fmu_dirs=[fmu_dir]), loop=loop)
+        assert fixed.time.tolist() == pytest.approx(expected, abs=1e-12), loop
     adaptive = run(load_system("paper-ideal", stop_time=0.25, step=0.05, output_interval=0.1, max_step=0.05,
                                algorithm="predictor-corrector", tolerance=1e-3, corrector_iterations=1,
                                fmu_dirs=[fmu_dir]))
@@ -118,9 +119,10 @@ def test_an_output_interval_that_is_a_multiple_of_the_step_after_rounding(real_f
     assert exp.steps_per_output == 3 and exp.n_steps == 9
     assert record_times(exp).tolist() == [0.0, 0.3, 0.6, 0.8999999999999999]   # start + j * interval
     fmu_dir = next(iter(real_fmus.values())).parent
-    results = run(load_system("paper-ideal", stop_time=0.09, step=0.01, output_interval=0.03,
-                              algorithm="gauss-seidel", fmu_dirs=[fmu_dir]))
-    assert results.time.tolist() == pytest.approx([0.0, 0.03, 0.06, 0.09], abs=1e-12)
+    for loop in ("python", "auto"):              # the Python loop, and the compiled kernel where it runs
+        results = run(load_system("paper-ideal", stop_time=0.09, step=0.01, output_interval=0.03,
+                                  algorithm="gauss-seidel", fmu_dirs=[fmu_dir]), loop=loop)
+        assert results.time.tolist() == pytest.approx([0.0, 0.03, 0.06, 0.09], abs=1e-12), loop
 
 
 @pytest.mark.parametrize("results_format", ["parquet", "csv"])
