@@ -331,24 +331,23 @@ def test_an_fmu_that_needs_its_tool_is_named_in_a_warning(tmp_path, fmus):
 def test_a_real_only_system_steps_with_the_dlls_own_functions(tmp_path, fmus, real_fmus):
     """The fast path: without non-Real connections every op holds the dll's fmi2SetReal / fmi2GetReal
     (no wrapper, no per-step cost); with them only the instances concerned get wrappers."""
-    from orchestrator.master.coupling import GET_REAL, SET_REAL
     from orchestrator.master.runner import Master
 
     system = load_system("paper-ideal", stop_time=0.01, fmu_dirs=[real_fmus["Controller"].parent])
     with Master(system) as master:
         algorithm = master.make_algorithm()
         for op in algorithm.step_ops:
-            s = op[0]
-            assert op[SET_REAL] is getattr(s.fmu.dll, s.api.set_real) and not s.typed_inputs
-            assert op[GET_REAL] is getattr(s.fmu.dll, s.api.get_real) and not s.typed_outputs
+            s = op.slave
+            assert op.set_real is getattr(s.fmu.dll, s.api.set_real) and not s.typed_inputs
+            assert op.get_real is getattr(s.fmu.dll, s.api.get_real) and not s.typed_outputs
     path = scenario(tmp_path, {"pass": (fmus("Passthrough", 2), {}), "ball": (fmus("Bouncer", 2), {}),
                                "end": (fmus("Passthrough", 2), {})},
                     ["ball.h -> pass.Real_in", "ball.bounces -> pass.Integer_in", "pass.Real_out -> end.Real_in"],
                     "stop_time = 0.2\nstep = 0.1\n" + 'record = ["end.Real_out"]')
     with Master(load_system(path)) as master:
-        ops = {op[0].name: op for op in master.make_algorithm().step_ops}
-        assert ops["end"][SET_REAL] is getattr(ops["end"][0].fmu.dll, "fmi2SetReal")      # Real only
-        assert ops["pass"][SET_REAL] is not getattr(ops["pass"][0].fmu.dll, "fmi2SetReal")  # Integer in
+        ops = {op.slave.name: op for op in master.make_algorithm().step_ops}
+        assert ops["end"].set_real is getattr(ops["end"].slave.fmu.dll, "fmi2SetReal")      # Real only
+        assert ops["pass"].set_real is not getattr(ops["pass"].slave.fmu.dll, "fmi2SetReal")  # Integer in
         assert ops["ball"][GET_REAL] is not getattr(ops["ball"][0].fmu.dll, "fmi2GetReal")  # Integer out
 
 

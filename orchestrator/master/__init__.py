@@ -22,7 +22,7 @@ from ..core.lazy import lazy_exports
 _MODULES = {
     "runner": ("Master", "run"),
     "algorithms": ("ALGORITHMS", "GaussSeidel", "Jacobi", "PredictorCorrector", "error_norm"),
-    "coupling": ("Coupling",),
+    "coupling": ("Coupling", "Op"),
     "buffers": ("OutputBuffer", "build_buffer"),
     "step_control": ("record_times", "run_adaptive", "step_size_metrics"),
     "profiling": ("ProfiledCoupling", "profile_summary"),

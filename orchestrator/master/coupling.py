@@ -1,31 +1,69 @@
 """The run-time view of the instances that every master algorithm steps: ``Coupling`` and its ops.
 
-An op is a tuple, resolved once per instance, of the dll's own FMI functions and their argument
-packs (fields indexed by ``SLAVE`` .. ``MULTIPLIER``), so that a master step makes no attribute
-look-up and no Python-level argument packing. ``Coupling.propagate`` sets the inputs and reads
-the outputs of the feedthrough instances at a communication point. Instances with connections
+An op (``Op``, a named tuple) is resolved once per instance: the dll's own FMI functions and
+their argument packs, so that a master step makes no attribute look-up and no Python-level
+argument packing. ``Coupling.advance`` is the one set-inputs / doStep / read-outputs sequence
+of an instance (statuses checked), ``Coupling.refresh`` the same without the doStep, and
+``Coupling.propagate`` refreshes the feedthrough instances at a communication point. Instances with connections
 of the other FMI types get wrapped setters and getters (``with_typed_inputs``,
 ``with_typed_outputs``) that move those values too (``orchestrator.fmi.typed_values``).
 """
 from __future__ import annotations
 
 from ctypes import byref
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
-# op tuple fields (resolved once per instance by Coupling)
-(SLAVE, SET_REAL, SET_ARGS, GET_REAL, GET_ARGS, DO_STEP, COMPONENT, TAIL, N_IN, IN_NP, IN_SRC, N_OUT, STOP,
- MULTIPLIER) = range(14)
+
+class Op(NamedTuple):
+    """One instance as the algorithms step it, resolved once (``Coupling.ops``).
+
+    Attributes
+    ----------
+    slave : Slave
+        The instance.
+    set_real, get_real, do_step : callable
+        The dll's setReal / getReal (FMI 3.0: setFloat64 / getFloat64) and doStep, or, for an
+        instance with non-Real connections, wrapped setter and getter (``with_typed_inputs``,
+        ``with_typed_outputs``).
+    set_args, get_args : tuple
+        Their argument packs (``get_args``: the connected outputs, or every output).
+    component : int
+        The FMI instance handle.
+    step_tail : tuple
+        doStep's arguments after (component, t, h).
+    n_in, n_out : int
+        Inputs set and outputs read (typed ones counted).
+    in_np, in_src : numpy.ndarray
+        The Real input buffer and, per input, its source's slot in ``y``.
+    terminate : ctypes.c_bool
+        fmi3DoStep's terminateSimulation flag (never set for FMI 2.0).
+    multiplier : int
+        Stepped every ``multiplier`` master steps.
+    """
+
+    slave: Any
+    set_real: Callable
+    set_args: tuple
+    get_real: Callable
+    get_args: tuple
+    do_step: Callable
+    component: int
+    step_tail: tuple
+    n_in: int
+    in_np: np.ndarray
+    in_src: np.ndarray
+    n_out: int
+    terminate: Any
+    multiplier: int
 
 
 class Coupling:
     """The run-time view of the instances that every algorithm steps.
 
-    ``ops(names)``: per instance, in the order given, the tuple
-    ``(slave, setReal, its arguments, getReal, its arguments (connected outputs), doStep,
-    component, doStep's arguments after (component, t, h), n_in, input buffer, input sources,
-    n_connected, terminateSimulation flag, multiplier)``; the functions are the dll's own, on
-    which fmpy has set argtypes and restype. An instance with non-Real connections gets wrapped
+    ``ops(names)``: per instance, in the order given, its ``Op``; the functions are the dll's
+    own, on which fmpy has set argtypes and restype. An instance with non-Real connections gets wrapped
     setter and getter functions instead (``with_typed_inputs``, ``with_typed_outputs``) and n_in,
     n_connected that count them; a Real-only instance gets the dll's functions, as before.
     ``read_all_outputs``: read every output after every step instead of the connected ones only
@@ -60,7 +98,7 @@ class Coupling:
         self.t0 = t0
         self._state_calls: dict = {}     # per instance, its StateCalls, resolved at first use
 
-    def ops(self, names) -> list[tuple]:
+    def ops(self, names) -> list[Op]:
         """The ops of the instances ``names`` (see the class docstring).
 
         Parameters
@@ -70,8 +108,8 @@ class Coupling:
 
         Returns
         -------
-        list of tuple
-            One op per instance, fields indexed by ``SLAVE`` .. ``MULTIPLIER``.
+        list of Op
+            One per instance.
         """
         ops = []
         for n in names:
@@ -84,11 +122,64 @@ class Coupling:
                 set_real, n_in = with_typed_inputs(s, set_real, n_in, self.check), n_in + len(s.typed_inputs)
             if s.typed_connected:
                 get_real, n_out = with_typed_outputs(s, get_real, n_out, self.check), n_out + 1
-            ops.append((s, set_real, s.set_args, get_real,
-                        s.get_args if every else s.get_connected_args, getattr(dll, api.do_step),
-                        s.fmu.component, s.step_tail, n_in, s.in_np, s.in_src,
-                        n_out, s.terminate_requested, s.multiplier))
+            ops.append(Op(s, set_real, s.set_args, get_real, s.get_args if every else s.get_connected_args,
+                          getattr(dll, api.do_step), s.fmu.component, s.step_tail, n_in, s.in_np, s.in_src,
+                          n_out, s.terminate_requested, s.multiplier))
         return ops
+
+    def advance(self, op: Op, t: float, h: float, source: np.ndarray, read: bool = True) -> None:
+        """The one set / doStep / get sequence of an instance, every status checked.
+
+        Sets its inputs from their sources' slots in ``source`` (if it has inputs), steps it from t
+        over h, and reads its outputs into ``y`` (if it has any and ``read``).
+
+        Parameters
+        ----------
+        op : Op
+            The instance.
+        t, h : float
+            Its step's start and length, s.
+        source : numpy.ndarray
+            Where the inputs come from: ``y``, or held values laid out as ``y`` (the
+            predictor-corrector's means).
+        read : bool, default True
+            Read the outputs after the step.
+        """
+        s, set_real, set_args, get_real, get_args, do_step, comp, tail, n_in, in_np, in_src, n_out, stop, _ = op
+        if n_in:
+            np.take(source, in_src, out=in_np, mode="clip")
+            status = set_real(*set_args)
+            if status:
+                self.check(status, s, s.api.set_real)
+        status = do_step(comp, t, h, *tail)
+        if status or stop.value:
+            self.check_step(status, s)
+        if read and n_out:
+            status = get_real(*get_args)
+            if status:
+                self.check(status, s, s.api.get_real)
+
+    def refresh(self, op: Op, source: np.ndarray) -> None:
+        """Set an instance's inputs from ``source`` and read its outputs, without a step (its outputs
+        follow its inputs: direct feedthrough), every status checked.
+
+        Parameters
+        ----------
+        op : Op
+            The instance.
+        source : numpy.ndarray
+            Where the inputs come from (laid out as ``y``).
+        """
+        s, set_real, set_args, get_real, get_args, _, _, _, n_in, in_np, in_src, n_out, _, _ = op
+        if n_in:
+            np.take(source, in_src, out=in_np, mode="clip")
+            status = set_real(*set_args)
+            if status:
+                self.check(status, s, s.api.set_real)
+        if n_out:
+            status = get_real(*get_args)
+            if status:
+                self.check(status, s, s.api.get_real)
 
     def propagate(self, ops, k: int | None = None) -> None:
         """Set inputs and read outputs of the feedthrough instances at the communication point t_k.
@@ -98,24 +189,17 @@ class Coupling:
 
         Parameters
         ----------
-        ops : list of tuple
+        ops : list of Op
             The ops in the propagation order (``Schedule.propagation_order``), passes repeated.
         k : int, optional
             The master step index; None: every instance.
         """
-        y, take, check = self.y, np.take, self.check
-        for s, set_real, set_args, get_real, get_args, _, _, _, n_in, in_np, in_src, n_out, _, m in ops:
+        y, refresh = self.y, self.refresh
+        for op in ops:
+            m = op.multiplier
             if m != 1 and k is not None and k % m:
                 continue
-            if n_in:
-                take(y, in_src, out=in_np, mode="clip")
-                status = set_real(*set_args)
-                if status:
-                    check(status, s, s.api.set_real)
-            if n_out:
-                status = get_real(*get_args)
-                if status:
-                    check(status, s, s.api.get_real)
+            refresh(op, y)
 
 
     def save_states(self, ops) -> None:
@@ -127,16 +211,16 @@ class Coupling:
 
         Parameters
         ----------
-        ops : list of tuple
+        ops : list of Op
             The ops of the instances (``ops``).
         """
         check, known = self.check, self._state_calls
         for op in ops:
-            s = op[SLAVE]
+            s = op.slave
             calls = known.get(s.name) or known.setdefault(s.name, s.state_functions())
             if s.fmu_state:
-                calls.free(op[COMPONENT], byref(s.fmu_state))
-            status = calls.get(op[COMPONENT], byref(s.fmu_state))
+                calls.free(op.component, byref(s.fmu_state))
+            status = calls.get(op.component, byref(s.fmu_state))
             if status:
                 check(status, s, s.api.state_names.get)
 
@@ -145,14 +229,14 @@ class Coupling:
 
         Parameters
         ----------
-        ops : list of tuple
+        ops : list of Op
             The ops of the instances (``ops``).
         """
         check, known = self.check, self._state_calls
         for op in ops:
-            s = op[SLAVE]
+            s = op.slave
             calls = known.get(s.name) or known.setdefault(s.name, s.state_functions())
-            status = calls.set(op[COMPONENT], s.fmu_state)
+            status = calls.set(op.component, s.fmu_state)
             if status:
                 check(status, s, s.api.state_names.set)
 

@@ -46,7 +46,7 @@ class ProfiledCoupling(Coupling):
         self.cells = {name: [0.0, 0.0, 0.0, 0] for name in coupling.slaves}
         self._ops_of: dict = {}
 
-    def ops(self, names) -> list[tuple]:
+    def ops(self, names) -> list:
         """The ops of ``Coupling.ops``, with timed setReal, doStep and getReal functions.
 
         Parameters
@@ -61,12 +61,13 @@ class ProfiledCoupling(Coupling):
         """
         ops = []
         for op in super().ops(names):
-            name = op[0].name
+            name = op.slave.name
             if name not in self._ops_of:
                 cell = self.cells[name]
-                self._ops_of[name] = (_timed(op[1], cell, 0), _timed(op[5], cell, 1), _timed(op[3], cell, 2))
+                self._ops_of[name] = (_timed(op.set_real, cell, 0), _timed(op.do_step, cell, 1),
+                                      _timed(op.get_real, cell, 2))
             set_real, do_step, get_real = self._ops_of[name]
-            ops.append(op[:1] + (set_real, op[2], get_real, op[4], do_step) + op[6:])
+            ops.append(op._replace(set_real=set_real, get_real=get_real, do_step=do_step))
         return ops
 
 

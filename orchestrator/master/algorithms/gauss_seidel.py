@@ -1,8 +1,6 @@
 """Gauss-Seidel, the default master algorithm (see ``orchestrator.master.algorithms``)."""
 from __future__ import annotations
 
-import numpy as np
-
 from ..coupling import Coupling
 
 
@@ -70,24 +68,12 @@ class GaussSeidel:
             None under step-size control (every instance steps every step).
         """
         c = self.coupling
-        y, take, check, check_step, t0 = c.y, np.take, c.check, c.check_step, c.t0
-        for s, set_real, set_args, get_real, get_args, do_step, comp, tail, n_in, in_np, in_src, n_out, stop, m \
-                in self.step_ops:
+        y, advance, t0 = c.y, c.advance, c.t0
+        for op in self.step_ops:
+            m = op.multiplier
             if m != 1 and k is not None:
                 if (k + 1) % m:
                     continue
-                ts, hs = t0 + (k + 1 - m) * h, m * h
+                advance(op, t0 + (k + 1 - m) * h, m * h, y)
             else:
-                ts, hs = t, h
-            if n_in:
-                take(y, in_src, out=in_np, mode="clip")
-                status = set_real(*set_args)
-                if status:
-                    check(status, s, s.api.set_real)
-            status = do_step(comp, ts, hs, *tail)
-            if status or stop.value:
-                check_step(status, s)
-            if n_out:
-                status = get_real(*get_args)
-                if status:
-                    check(status, s, s.api.get_real)
+                advance(op, t, h, y)

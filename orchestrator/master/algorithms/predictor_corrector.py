@@ -6,7 +6,7 @@ import logging
 import numpy as np
 
 from .gauss_seidel import GaussSeidel
-from ..coupling import IN_SRC, MULTIPLIER, N_IN, SLAVE, Coupling
+from ..coupling import Coupling
 
 log = logging.getLogger(__name__)
 
@@ -72,19 +72,19 @@ class PredictorCorrector(GaussSeidel):
         #: local error order of the predictor, O(h^(order+1)): the step-size control's exponent
         self.order = 2 if predictor == "extrapolated" else 1
         slaves = coupling.slaves
-        held = [op for op in self.step_ops if op[N_IN] and op[MULTIPLIER] == 1]
-        self.corrected = [op for op in held if op[SLAVE].can_get_and_set_state] if iterations else []
-        corrected = {op[SLAVE].name for op in self.corrected}
-        self.uncorrected = [op[SLAVE].name for op in self.step_ops if op[N_IN] and op[SLAVE].name not in corrected]
+        held = [op for op in self.step_ops if op.n_in and op.multiplier == 1]
+        self.corrected = [op for op in held if op.slave.can_get_and_set_state] if iterations else []
+        corrected = {op.slave.name for op in self.corrected}
+        self.uncorrected = [op.slave.name for op in self.step_ops if op.n_in and op.slave.name not in corrected]
         for name in self.uncorrected if iterations else ():
             s = slaves[name]
             why = ("its FMU cannot get and set its state (canGetAndSetFMUstate is not true)"
                    if not s.can_get_and_set_state else f"it has a step multiplier of {s.multiplier}")
             log.warning("predictor-corrector: %s is stepped once, not corrected, because %s", name, why)
-        self.state_calls = {op[SLAVE].name: op[SLAVE].state_functions() for op in self.corrected}
+        self.state_calls = {op.slave.name: op.slave.state_functions() for op in self.corrected}
 
         def entry(op, kind):
-            s = op[SLAVE]
+            s = op.slave
             return op, kind, s.instance.feedthrough, slice(s.offset, s.offset + s.n_connected)
 
         # the sweeps, resolved once: (op, kind, feedthrough, slice of its connected outputs in y), kind
@@ -92,9 +92,9 @@ class PredictorCorrector(GaussSeidel):
         # (Gauss-Seidel: end values), "refresh" (no step: end values in, outputs out)
         held_ids = {id(op) for op in held}
         self.predictor_plan = [entry(op, "held" if id(op) in held_ids else "plain") for op in self.step_ops]
-        self.corrector_plan = [entry(op, "restored" if op[SLAVE].name in corrected else "refresh")
+        self.corrector_plan = [entry(op, "restored" if op.slave.name in corrected else "refresh")
                                for op in self.step_ops
-                               if op[SLAVE].name in corrected or (op[N_IN] and op[SLAVE].instance.feedthrough)]
+                               if op.slave.name in corrected or (op.n_in and op.slave.instance.feedthrough)]
         self.predictor_plan = _without_unread_means(self.predictor_plan)
         self.corrector_plan = _without_unread_means(self.corrector_plan)
         y = coupling.y
@@ -182,7 +182,7 @@ class PredictorCorrector(GaussSeidel):
         """
         return {"predictor_corrector": {
             "corrector_iterations": self.iterations,
-            "corrected": [op[SLAVE].name for op in self.corrected],
+            "corrected": [op.slave.name for op in self.corrected],
             "not_corrected": self.uncorrected,
             "error_estimate": self.error_metrics(),
             "error_norm": "max over connected outputs of |y_corrected - y_predicted| / (1 + |y_corrected|)",
@@ -192,9 +192,9 @@ class PredictorCorrector(GaussSeidel):
         """One sweep of ``plan`` (see ``__init__``); ``mean`` holds the inputs of "held" and "restored"
         instances and takes each instance's new end values as they come."""
         c = self.coupling
-        y, y0, mean, take, check, check_step, t0 = c.y, self.y0, self.mean, np.take, c.check, c.check_step, c.t0
+        y, y0, mean, t0, advance, refresh, check = c.y, self.y0, self.mean, c.t0, c.advance, c.refresh, c.check
         for op, kind, feedthrough, segment in plan:
-            s, set_real, set_args, get_real, get_args, do_step, comp, tail, n_in, in_np, in_src, n_out, stop, m = op
+            m = op.multiplier
             if m != 1 and k is not None:
                 if (k + 1) % m:
                     continue
@@ -202,40 +202,25 @@ class PredictorCorrector(GaussSeidel):
             else:
                 ts, hs = t, h
             if kind == "plain":
-                if n_in:
-                    take(y, in_src, out=in_np, mode="clip")
-                    status = set_real(*set_args)
-                    if status:
-                        check(status, s, s.api.set_real)
-                status = do_step(comp, ts, hs, *tail)
-                if status or stop.value:
-                    check_step(status, s)
-            elif kind != "refresh":
+                advance(op, ts, hs, y)
+            elif kind == "refresh":
+                refresh(op, y)
+            else:
                 if kind == "restored":
-                    status = self.state_calls[s.name].set(comp, s.fmu_state)
+                    s = op.slave
+                    status = self.state_calls[s.name].set(op.component, s.fmu_state)
                     if status:
                         check(status, s, s.api.state_names.set)
-                take(mean, in_src, out=in_np, mode="clip")
-                status = set_real(*set_args)
-                if status:
-                    check(status, s, s.api.set_real)
-                status = do_step(comp, ts, hs, *tail)
-                if status or stop.value:
-                    check_step(status, s)
-            if kind == "refresh" or (feedthrough and kind != "plain"):
-                # a feedthrough instance's outputs at t_k+1 follow its inputs at t_k+1
-                take(y, in_src, out=in_np, mode="clip")
-                status = set_real(*set_args)
-                if status:
-                    check(status, s, s.api.set_real)
-            if n_out:
-                status = get_real(*get_args)
-                if status:
-                    check(status, s, s.api.get_real)
-                if segment is not None:
-                    part = mean[segment]      # later instances hold the mean with these end values
-                    np.add(y0[segment], y[segment], out=part)
-                    part *= 0.5
+                if feedthrough:
+                    # a feedthrough instance's outputs at t_k+1 follow its inputs at t_k+1
+                    advance(op, ts, hs, mean, read=False)
+                    refresh(op, y)
+                else:
+                    advance(op, ts, hs, mean)
+            if segment is not None and op.n_out:
+                part = mean[segment]      # later instances hold the mean with these end values
+                np.add(y0[segment], y[segment], out=part)
+                part *= 0.5
 
     def _estimate(self) -> None:
         """The error estimate of the step just taken, per instance (``last_errors``) and overall."""
@@ -271,7 +256,7 @@ def _without_unread_means(plan: list) -> list:
     out = []
     for i, (op, kind, feedthrough, segment) in enumerate(plan):
         positions = set(range(segment.start, segment.stop))
-        later = any(k in ("held", "restored") and positions.intersection(o[IN_SRC].tolist())
+        later = any(k in ("held", "restored") and positions.intersection(o.in_src.tolist())
                     for o, k, _, _ in plan[i + 1:])
         out.append((op, kind, feedthrough, segment if later else None))
     return out

@@ -136,12 +136,12 @@ class KernelLoop:
         names = list(master.slaves)
         self.slaves = [master.slaves[n] for n in names]
         position = {n: j for j, n in enumerate(names)}
-        get_args = {op[0].name: op[4] for op in coupling.ops(names)}
+        get_args = {op.slave.name: op.get_args for op in coupling.ops(names)}
         ops = (QkOp * len(names))(*[self._op(master.slaves[n], get_args[n]) for n in names])
         self._keep.append(ops)
 
         def indices(op_list) -> np.ndarray:
-            array = _int64([position[op[0].name] for op in op_list])
+            array = _int64([position[op.slave.name] for op in op_list])
             self._keep.append(array)
             return array
 
@@ -191,14 +191,14 @@ class KernelLoop:
             rows = []
             for op, kind, feedthrough, segment in plan:
                 start, stop = (segment.start, segment.stop) if segment is not None else (-1, -1)
-                rows.append(QkEntry(position[op[0].name], KIND_CODES[kind], int(bool(feedthrough)), start, stop))
+                rows.append(QkEntry(position[op.slave.name], KIND_CODES[kind], int(bool(feedthrough)), start, stop))
             array = (QkEntry * max(1, len(rows)))(*rows)
             self._keep.append(array)
             return addressof(array), len(rows)
 
         r.predictor, r.n_predictor = entries(algorithm.predictor_plan)
         r.corrector, r.n_corrector = entries(algorithm.corrector_plan)
-        corrected = _int64([position[op[0].name] for op in algorithm.corrected])
+        corrected = _int64([position[op.slave.name] for op in algorithm.corrected])
         self._keep.append(corrected)
         r.corrected, r.n_corrected = _pointer(corrected), len(corrected)
         for field in ("y0", "yp", "mean", "y_previous"):
