@@ -348,7 +348,7 @@ def test_a_real_only_system_steps_with_the_dlls_own_functions(tmp_path, fmus, re
         ops = {op.slave.name: op for op in master.make_algorithm().step_ops}
         assert ops["end"].set_real is getattr(ops["end"].slave.fmu.dll, "fmi2SetReal")      # Real only
         assert ops["pass"].set_real is not getattr(ops["pass"].slave.fmu.dll, "fmi2SetReal")  # Integer in
-        assert ops["ball"][GET_REAL] is not getattr(ops["ball"][0].fmu.dll, "fmi2GetReal")  # Integer out
+        assert ops["ball"].get_real is not getattr(ops["ball"].slave.fmu.dll, "fmi2GetReal")  # Integer out
 
 
 def test_typed_values_are_saved_and_restored_for_a_rejected_step(tmp_path, fmus):
