@@ -110,8 +110,10 @@ def run_adaptive(master, algorithm) -> None:
     typed_saved: list = []
     t, h = t0, min(exp.step, h_max)
     master.adaptive_time = t
+    finite = master.finite
     propagate()
     read_recorded()
+    finite(t)
     record(t)
     if on_step is not None:
         on_step(t, master)
@@ -151,8 +153,12 @@ def run_adaptive(master, algorithm) -> None:
         master.simulated_time = t - t0
         if master.schedule.propagate_each_step:
             propagate()
-        if abs(t - times[next_record]) <= 1e-9 * max(1.0, abs(t)):
+        recording = abs(t - times[next_record]) <= 1e-9 * max(1.0, abs(t))
+        if recording:
             read_recorded()
+        if not finite.ok():
+            finite(t)
+        if recording:
             record(times[next_record])
             next_record += 1
             if progress is not None:

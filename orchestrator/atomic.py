@@ -4,7 +4,8 @@
 that resumes) never sees a half-written results.csv, metrics.json or summary, whatever
 stopped the writer: a full disk, a signal, a crash. The temporary file sits in the target's
 folder (same file system) and is removed if writing fails; an older complete file of the
-same name stays in place until the new one is complete.
+same name stays in place until the new one is complete. The file gets the mode a plain
+``open()`` would give it (0o666 without the umask), as every other file of a run.
 """
 from __future__ import annotations
 
@@ -40,6 +41,7 @@ def open_atomic(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator[
     target = Path(path)
     fd, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
+        os.fchmod(fd, default_mode())       # mkstemp makes it 0600; a file of ours is 0666 & ~umask
         with os.fdopen(fd, mode, **kwargs) as f:
             yield f
             f.flush()
@@ -49,6 +51,19 @@ def open_atomic(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator[
         with contextlib.suppress(OSError):
             os.unlink(temporary)
         raise
+
+
+def default_mode() -> int:
+    """The mode ``open()`` gives a new file: 0o666 without the process's umask bits.
+
+    Returns
+    -------
+    int
+        E.g. 0o644 under umask 022.
+    """
+    mask = os.umask(0o022)         # read it (there is no other way) and put it back at once
+    os.umask(mask)
+    return 0o666 & ~mask
 
 
 def write_text(path: str | os.PathLike, text: str) -> None:

@@ -193,6 +193,11 @@ def describe_failure(results, *, scenario: str | None = None, out_dir: str | Pat
                  + (" (in the master step starting at that time)" if failure.get("call") == "fmi2DoStep" else "")
                  + f" because {reason}"
                  + (f" [condition: {condition}]." if condition and condition != reason else ".")]
+    if failure.get("status") == "non-finite":     # orchestrator.nonfinite: the producer's output
+        consumer = failure.get("consumer")
+        sentences = [f"{name}: simulation stopped {when}{of}: {instance}.{failure.get('variable', '?')} is "
+                     f"{failure.get('value', '?')} (a non-finite output of '{instance}')"
+                     + (f", and {consumer}" if consumer else "") + "."]
     n = len(results.time)
     if n:
         t_last = float(results.time[-1])

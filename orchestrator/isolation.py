@@ -35,7 +35,8 @@ def _flight(task: tuple) -> tuple:
     try:
         return RunStatus.COMPLETED, run(system, out_dir=out_dir, progress=lambda t: signals.raise_pending())
     except SimulationError as exc:
-        return RunStatus.FAILED, (exc.instance, exc.call, exc.time, exc.status, exc.fmu_message, exc.results)
+        return RunStatus.FAILED, (exc.instance, exc.call, exc.time, exc.status, exc.fmu_message, exc.results,
+                                  str(exc), exc.condition)
 
 
 def run_in_child(system, out_dir: str | Path) -> Results:
@@ -74,5 +75,7 @@ def run_in_child(system, out_dir: str | Path) -> Results:
     status, value = answer
     if status == RunStatus.COMPLETED:
         return value
-    instance, call, time, fmi_status, message, results = value
-    raise SimulationError(instance, call, time, fmi_status, message, results)
+    instance, call, time, fmi_status, message, results, text, condition = value
+    error = SimulationError(instance, call, time, fmi_status, message, results, condition)
+    error.args = (text,)          # the child's own message (a NonFiniteOutput's names the output)
+    raise error

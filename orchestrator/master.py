@@ -47,10 +47,16 @@ Every FMI status is checked (``fmi_status.StatusCheck``): a warning is logged (w
 and time), discard/error/fatal stop the run with a SimulationError naming instance, call,
 simulation time, the FMU's log message and, when the FMU reports it, the violated condition;
 the results recorded up to then are kept (``SimulationError.results``) and written.
+
+No silent NaN: at every communication point the output buffer is checked for NaN and infinities
+(``orchestrator.nonfinite``); one stops the run as a ``NonFiniteOutput`` naming the producer,
+its output and the time, also when the value reached another FMU first and that one failed.
 """
 from __future__ import annotations
 
 import logging
+import shutil
+import signal
 import time as _time
 from ctypes import c_uint
 from pathlib import Path
@@ -58,7 +64,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import fmi_logging
+from . import fmi_logging, signals
 from .accuracy import record_times, run_adaptive
 from .algorithms import ALGORITHMS, Coupling, PredictorCorrector
 from .buffers import build_buffer
@@ -66,6 +72,7 @@ from .errors import SimulationError
 from .fmi_status import StatusCheck
 from .profiling import ProfiledCoupling, profile_summary
 from .metrics import domain_metrics
+from .nonfinite import FiniteCheck, NonFiniteOutput, describe_value
 from .recorder import Recorder, Results, add_domain_metrics, register_metrics_hook
 from .run_metrics import run_metrics
 from .system import Schedule, plan_schedule
@@ -349,12 +356,21 @@ class Master:
                                   for s in self.slaves.values() if s.n_recorded]
         self._owner = {id(p): s for s in self.slaves.values() for p in s.typed_outputs}
         self._propagation = coupling.ops(self.schedule.propagation_order) * self.schedule.propagation_passes
+        self.finite = FiniteCheck(self.y_np, self.output_index, self.slaves, self.schedule.step_order)
         wall0 = _time.perf_counter()
         try:
-            if getattr(exp, "tolerance", None) is not None:
-                run_adaptive(self, algorithm)
-            else:
-                self._run_fixed(algorithm)
+            try:
+                if getattr(exp, "tolerance", None) is not None:
+                    run_adaptive(self, algorithm)
+                else:
+                    self._run_fixed(algorithm)
+            except NonFiniteOutput:
+                raise
+            except SimulationError as exc:      # a NaN that reached this FMU first: name its producer
+                blamed = self.finite.error(self.time, consumer=exc)
+                if blamed is None:
+                    raise
+                raise blamed from None
         except Termination as end:
             self._end_requested(end)
         finally:
@@ -383,6 +399,7 @@ class Master:
                     self.status_check.check(status, slave, slave.api.get_real)
         if self._typed_records:
             self._read_typed_recorded()
+        self.finite(end.time)
         recorder = self.recorder
         if recorder.n == 0 or end.time > recorder.time[recorder.n - 1]:
             recorder.record(end.time)
@@ -399,6 +416,8 @@ class Master:
         progress = self.progress
         on_step = self.on_step
         progress_every = max(1, n_steps // 500)
+        finite = self.finite
+        finite_ok = finite.ok
         k = 0
         while True:
             self.k = k
@@ -407,7 +426,11 @@ class Master:
                 propagate(propagation, k)
             if k % every == 0 or k == n_steps:
                 read_recorded()
+                if not finite_ok():
+                    finite(t)
                 record(t)
+            elif not finite_ok():
+                finite(t)
             if on_step is not None:
                 on_step(t, self)
             if progress is not None and k % progress_every == 0:
@@ -479,8 +502,25 @@ def run(system: System, *, out_dir: str | Path | None = None,
     wall0 = _time.perf_counter()
     master = Master(system, progress=progress, profile=profile, on_step=on_step)
     error: BaseException | None = None
+
+    def last_words(signum: int) -> str:
+        """A signal the main thread cannot take (stuck in an FMU call): the rows so far, as interrupted."""
+        name = signal.Signals(signum).name
+        partial = master.results(RunStatus.INTERRUPTED, f"interrupted by {name}")
+        partial.metrics.update(signal=name, wall_time_s=_time.perf_counter() - wall0,
+                               stuck_call=f"an FMU call did not return within {signals.HANG_GRACE_S:g} s")
+        add_domain_metrics(partial, system)
+        for slave in master.slaves.values():       # never call a stuck FMU: only remove its folder
+            if slave.unzipdir is not None:
+                shutil.rmtree(slave.unzipdir, ignore_errors=True)
+        if out_dir is None:
+            return f"{len(partial)} rows recorded up to t = {partial.time[-1]:g} s are lost (no output folder)" \
+                if len(partial) else ""
+        partial.write(out_dir)
+        return f"results so far ({len(partial)} rows) written to {out_dir}/"
+
     try:
-        with master:
+        with signals.last_words(last_words), master:
             results = master.run()
     except SimulationError as exc:
         error = exc
@@ -489,6 +529,9 @@ def run(system: System, *, out_dir: str | Path | None = None,
         results.metrics["failure"] = {"instance": exc.instance, "call": exc.call, "time_s": exc.time,
                                       "status": exc.status, "fmu_message": exc.fmu_message,
                                       "condition": exc.condition}
+        if isinstance(exc, NonFiniteOutput):
+            results.metrics["failure"].update(variable=exc.variable, value=describe_value(exc.value),
+                                              consumer=None if exc.consumer is None else str(exc.consumer))
     except KeyboardInterrupt as exc:     # Ctrl-C, or SIGTERM / SIGHUP as signals.Interrupted
         error = exc
         name = getattr(exc, "signal_name", "SIGINT")

@@ -29,6 +29,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from multiprocessing.connection import wait
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from . import signals
@@ -100,6 +101,35 @@ def describe_exit(exitcode: int | None) -> str:
     return f"the worker process exited with status {exitcode} without an answer"
 
 
+def _orphaned(job) -> bool:
+    """True if the child lives on after its fork server died (a signal to the whole process group):
+    its exit status is then unknown (multiprocessing says 255), its answer still comes."""
+    return job.process.exitcode == 255 and _alive(job.process.pid) and _child_of_nobody(job.process.pid)
+
+
+def _child_of_nobody(pid: int) -> bool:
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return True                   # no /proc: trust that the pid is still the child
+    return fields[0] != "Z"           # a zombie has ended
+
+
+def _kill_orphan(job) -> None:
+    if _orphaned(job):
+        try:
+            os.kill(job.process.pid, signal.SIGKILL)
+        except OSError:
+            pass
+
+
+def _stopped_by(exitcode: int | None) -> str | None:
+    """The signal's name if ``exitcode`` is 128 + a handled signal (``signals.HANDLED``), else None."""
+    if exitcode is None or exitcode - 128 not in signals.HANDLED:
+        return None
+    return signal.Signals(exitcode - 128).name
+
+
 def _watchdog(parent: int) -> None:
     # The child's parent process is the task's parent, or a fork server that ends with it: either
     # way the child is re-parented when the task's parent is gone.
@@ -125,15 +155,26 @@ def _child_main(function: Callable, task: Any, connection, parent: int) -> None:
     if hasattr(os, "setpgrp"):
         os.setpgrp()
     threading.Thread(target=_watchdog, args=(parent,), daemon=True).start()
-    with signals.handled():
+
+    def send(answer) -> None:
+        try:
+            connection.send(answer)
+            connection.close()
+        except OSError:               # the parent is gone (BrokenPipeError): nobody to tell
+            pass
+
+    def stuck(signum: int) -> None:   # the signal watchdog ends this process: say so first
+        send(("raised", Raised("interrupted", f"interrupted by {signal.Signals(signum).name} (an FMU call did "
+                                              f"not return within {signals.HANG_GRACE_S:g} s)")))
+
+    with signals.handled(), signals.last_words(stuck):
         try:
             answer = ("ok", function(task))
         except KeyboardInterrupt as exc:
             answer = ("raised", Raised("interrupted", f"interrupted by {signals.signal_name(exc)}"))
         except BaseException as exc:      # noqa: BLE001 - reported to the parent, not lost
             answer = ("raised", Raised(type(exc).__name__, str(exc)))
-        connection.send(answer)
-        connection.close()
+        send(answer)
 
 
 # What a sweep's child needs, imported once by the fork server instead of by every child (a
@@ -211,7 +252,7 @@ def run_tasks(function: Callable[[Any], Any], tasks: Sequence[Any], *, workers: 
     def collect(index: int, job: _Running, final: bool, passed_on: int | None = None) -> bool:
         """Take the answer of a child that has one or has ended; False if it is still running."""
         message = None
-        alive = job.process.exitcode is None      # first: an ended child's answer is in the pipe by now
+        alive = job.process.exitcode is None or _orphaned(job)   # an ended child's answer is in the pipe by now
         if job.reader.poll():
             try:
                 message = job.reader.recv()
@@ -223,6 +264,7 @@ def run_tasks(function: Callable[[Any], Any], tasks: Sequence[Any], *, workers: 
         if job.process.exitcode is None:
             job.process.kill()
             job.process.join()
+        _kill_orphan(job)
         job.reader.close()
         del running[index]
         if message is not None:
@@ -231,6 +273,11 @@ def run_tasks(function: Callable[[Any], Any], tasks: Sequence[Any], *, workers: 
         if passed_on is not None and job.process.exitcode == -passed_on:
             # ended by the signal the parent passed on, before its own handler was in place
             finish(index, Raised("interrupted", f"interrupted by {signal.Signals(passed_on).name}"))
+            return True
+        stopped = _stopped_by(job.process.exitcode)
+        if stopped is not None:
+            # its signal watchdog ended it (stuck in an FMU call), after writing the rows so far
+            finish(index, Raised("interrupted", f"interrupted by {stopped} (an FMU call did not return)"))
             return True
         crash = Crash(describe_exit(job.process.exitcode), job.process.exitcode, job.attempt)
         if job.attempt <= retries and not final:
@@ -252,7 +299,8 @@ def run_tasks(function: Callable[[Any], Any], tasks: Sequence[Any], *, workers: 
                     process.start()
                     writer.close()
                     running[index] = _Running(process, reader, attempt)
-            handles = [job.reader for job in running.values()] + [job.process.sentinel for job in running.values()]
+            handles = [job.reader for job in running.values()] + [job.process.sentinel for job in running.values()
+                                                                  if not _orphaned(job)]
             wait(handles, timeout=1.0)
             with signals.deferred():
                 for index, job in list(running.items()):
@@ -275,7 +323,8 @@ def _stop(running: dict, signum: int, collect: Callable) -> None:
                 pass
     deadline = time.monotonic() + STOP_GRACE_S
     while running and time.monotonic() < deadline:
-        handles = [job.reader for job in running.values()] + [job.process.sentinel for job in running.values()]
+        handles = [job.reader for job in running.values()] + [job.process.sentinel for job in running.values()
+                                                              if not _orphaned(job)]
         try:
             wait(handles, timeout=0.5)
         except KeyboardInterrupt:         # a second signal: stop waiting
@@ -289,5 +338,6 @@ def _stop(running: dict, signum: int, collect: Callable) -> None:
                 break
     for index, job in list(running.items()):
         job.process.kill()
+        _kill_orphan(job)
         job.process.join()
         collect(index, job)

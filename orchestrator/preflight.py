@@ -1,7 +1,7 @@
 """Checks made before a flight starts, so that it is not lost at its end.
 
 - ``check_output_dir``: the output folder can be created and written (not a file, not
-  read-only), before any FMU is loaded.
+  read-only), before any FMU is loaded, and no other process writes there (``outlock``).
 - ``recording_problem``: the recording (``rows x columns x 8`` bytes of float64, as the
   master preallocates it) fits in the memory available; a stop time of 1e12 s is refused
   with the numbers instead of failing in numpy.
@@ -11,6 +11,8 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+
+from . import outlock
 
 #: refuse a recording larger than this fraction of the available memory
 MEMORY_FRACTION = 0.5
@@ -23,7 +25,10 @@ class OutputError(Exception):
 
 
 def check_output_dir(path: str | os.PathLike, option: str = "--out") -> Path:
-    """Create ``path`` (with parents) and check that a file can be written in it.
+    """Create ``path`` (with parents), check that a file can be written in it, and lock it.
+
+    The lock (``outlock.lock``) is this process's until ``outlock.release`` (the command line
+    releases it when the command ends) or the process ends.
 
     Parameters
     ----------
@@ -40,8 +45,9 @@ def check_output_dir(path: str | os.PathLike, option: str = "--out") -> Path:
     Raises
     ------
     OutputError
-        Naming ``option`` and the path: it or one of its parents is a file, or it cannot be
-        created or written (permissions, read-only file system, ...).
+        Naming ``option`` and the path: it or one of its parents is a file, it cannot be
+        created or written (permissions, read-only file system, ...), or another process owns
+        it (the message names its pid).
     """
     out = Path(path)
     if out.exists() and not out.is_dir():
@@ -55,6 +61,12 @@ def check_output_dir(path: str | os.PathLike, option: str = "--out") -> Path:
             pass
     except OSError as exc:
         raise OutputError(f"{option} {out} cannot be written: {exc.strerror or exc}") from None
+    try:
+        outlock.lock(out, option)
+    except outlock.FolderBusy as exc:
+        raise OutputError(str(exc)) from None
+    except OSError as exc:
+        raise OutputError(f"{option} {out} cannot be locked: {exc.strerror or exc}") from None
     return out
 
 

@@ -1,9 +1,9 @@
-"""SIGINT, SIGTERM and SIGHUP as one exception, raised where the master can handle it.
+"""SIGINT, SIGTERM, SIGHUP and SIGQUIT as one exception, raised where the master can handle it.
 
 A scheduler's SIGTERM (``docker stop``, a batch system's time limit), a closed terminal's
-SIGHUP and Ctrl-C's SIGINT all raise :class:`Interrupted` (a KeyboardInterrupt, so every
-``except KeyboardInterrupt`` path that writes the results so far handles all three), and the
-command line exits with ``128 + signal number`` (130, 143, 129).
+SIGHUP, Ctrl-C's SIGINT and Ctrl-\\'s SIGQUIT all raise :class:`Interrupted` (a KeyboardInterrupt,
+so every ``except KeyboardInterrupt`` path that writes the results so far handles them all), and
+the command line exits with ``128 + signal number`` (130, 143, 129, 131).
 
 Never inside an FMU. pythonfmu FMUs run their Python code in this interpreter, so a Python
 signal handler can run while an FMU's ``do_step`` (or a logging callback called from C) is on
@@ -14,19 +14,31 @@ handler only records it and re-checks it a few milliseconds later (SIGALRM timer
 as soon as the master's own code runs; :func:`raise_pending` raises it from a known-safe place
 (the run's progress callback). A second signal of the same kind while one is pending is
 raised at once, wherever it lands.
+
+An FMU call that never returns. Python runs a signal handler only between bytecodes of the main
+thread, so a doStep stuck in C code (or FMU Python code that loops for ever) would put the signal
+off for good. Within :func:`handled`, a watchdog thread learns of every signal (``signal.set_wakeup_fd``);
+when the handler has not raised it ``HANG_GRACE_S`` (2 s) later, the watchdog calls the
+registered last words (:func:`last_words`: the run writes the rows recorded so far with status
+``interrupted`` and removes its extracted FMUs), prints what they say and ends the process with
+``128 + signal number`` (``os._exit``: the stuck call cannot be unwound).
 """
 from __future__ import annotations
 
 import contextlib
 import os
 import signal
+import sys
 import tempfile
 import threading
+import time
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 HANDLED = tuple(s for s in (getattr(signal, "SIGINT", None), getattr(signal, "SIGTERM", None),
-                            getattr(signal, "SIGHUP", None)) if s is not None)
+                            getattr(signal, "SIGHUP", None), getattr(signal, "SIGQUIT", None)) if s is not None)
+#: How long a signal may stay unhandled (the main thread stuck in an FMU call) before the watchdog acts, s.
+HANG_GRACE_S = 2.0
 _RETRY_S = 0.005
 _pending: list[int] = []
 _TEMP = os.path.realpath(tempfile.gettempdir())
@@ -34,9 +46,9 @@ _CALLBACK_FILES = {str(Path(__file__).with_name("fmi_logging.py"))}
 
 
 class Interrupted(KeyboardInterrupt):
-    """The process got SIGINT, SIGTERM or SIGHUP.
+    """The process got SIGINT, SIGTERM, SIGHUP or SIGQUIT.
 
-    A KeyboardInterrupt, so every ``except KeyboardInterrupt`` path handles all three.
+    A KeyboardInterrupt, so every ``except KeyboardInterrupt`` path handles them all.
 
     Parameters
     ----------
@@ -105,6 +117,13 @@ def _in_fmu_code(frame) -> bool:
 
 
 _deferring = [0]      # depth of nested deferred() blocks
+_raised = [0]         # signals the handler has raised (the watchdog compares with those it saw)
+
+
+def _raise(signum: int):
+    _pending.clear()
+    _raised[0] += 1
+    raise Interrupted(signum)
 
 
 def _handler(signum, frame) -> None:
@@ -113,8 +132,7 @@ def _handler(signum, frame) -> None:
             _pending.append(signum)
         return
     if signum in _pending or not _in_fmu_code(frame):
-        _pending.clear()
-        raise Interrupted(signum)
+        _raise(signum)
     _pending.append(signum)
     _arm_retry()
 
@@ -125,9 +143,7 @@ def _retry(signum, frame) -> None:
     if _in_fmu_code(frame):
         _arm_retry()
         return
-    pending = _pending[0]
-    _pending.clear()
-    raise Interrupted(pending)
+    _raise(_pending[0])
 
 
 def _arm_retry() -> None:
@@ -144,9 +160,7 @@ def raise_pending() -> None:
         If a signal is pending; it is then no longer pending.
     """
     if _pending:
-        pending = _pending[0]
-        _pending.clear()
-        raise Interrupted(pending)
+        _raise(_pending[0])
 
 
 @contextlib.contextmanager
@@ -168,12 +182,126 @@ def deferred() -> Iterator[None]:
         raise_pending()
 
 
+_words: list[Callable[[int], str | None]] = []
+
+
+@contextlib.contextmanager
+def last_words(callback: Callable[[int], str | None]) -> Iterator[None]:
+    """Within the block, ``callback(signum)`` is what the watchdog runs before it ends a stuck process.
+
+    See the module docstring. The callback runs in the watchdog's thread while the main thread is
+    stuck in an FMU call: it must not call the FMUs; it may write files. What it returns (one
+    line, or None) is printed on stderr.
+
+    Parameters
+    ----------
+    callback : callable
+        ``callback(signum) -> str or None``.
+
+    Yields
+    ------
+    None
+    """
+    _words.append(callback)
+    try:
+        yield
+    finally:
+        _words.remove(callback)
+
+
+def _stuck(signum: int) -> None:
+    """The main thread did not take ``signum`` within HANG_GRACE_S: last words, then exit 128 + signum."""
+    name = signal.Signals(signum).name
+    lines = [f"interrupted by {name}: the call in progress (an FMU's?) did not return within {HANG_GRACE_S:g} s"]
+    for callback in reversed(list(_words)):
+        try:
+            said = callback(signum)
+        except BaseException as exc:      # noqa: BLE001 - the process ends anyway; say why the words failed
+            said = f"could not write the results so far: {type(exc).__name__}: {exc}"
+        if said:
+            lines.append(said)
+    try:
+        sys.stderr.write("".join(f"error: {line}\n" for line in lines))
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
+    os._exit(128 + signum)
+
+
+def _watch(read_fd: int) -> None:
+    """The watchdog thread: every handled signal the handler has not raised within HANG_GRACE_S ends
+    the process (``_stuck``)."""
+    seen = 0
+    while True:
+        try:
+            data = os.read(read_fd, 64)
+        except InterruptedError:
+            continue
+        except OSError:
+            return
+        if not data:
+            return
+        for signum in data:
+            if signum not in HANDLED:       # the retry timer's SIGALRM also wakes us
+                continue
+            seen += 1
+            deadline = time.monotonic() + HANG_GRACE_S
+            while _raised[0] < seen and time.monotonic() < deadline:
+                time.sleep(0.02)
+            if _raised[0] < seen and _watching[0]:
+                _stuck(signum)
+            seen = max(seen, _raised[0])
+
+
+_watching = [0]       # depth of nested handled() blocks with the watchdog
+
+
+@contextlib.contextmanager
+def _watchdog() -> Iterator[None]:
+    """The watchdog of the module docstring, for the outermost ``handled`` block (not nested, and
+    only where no other wakeup fd is in use)."""
+    if _watching[0] or not hasattr(signal, "set_wakeup_fd"):
+        _watching[0] += bool(_watching[0])
+        try:
+            yield
+        finally:
+            _watching[0] -= bool(_watching[0])
+        return
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    try:
+        previous = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    except (ValueError, OSError):
+        os.close(read_fd)
+        os.close(write_fd)
+        yield
+        return
+    if previous != -1:           # someone else's (an event loop's): leave it theirs
+        signal.set_wakeup_fd(previous)
+        os.close(read_fd)
+        os.close(write_fd)
+        yield
+        return
+    _watching[0] = 1
+    _raised[0] = 0
+    thread = threading.Thread(target=_watch, args=(read_fd,), name="signal-watchdog", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        _watching[0] = 0
+        signal.set_wakeup_fd(-1)
+        os.close(write_fd)            # the thread's read returns b"": it ends and closes its end
+        thread.join(timeout=HANG_GRACE_S + 1)
+        os.close(read_fd)
+
+
 @contextlib.contextmanager
 def handled(signals: tuple[int, ...] = HANDLED) -> Iterator[None]:
     """Within the block, ``signals`` raise :class:`Interrupted` (see the module docstring).
 
-    The previous handlers come back after it, and a pending signal is forgotten. A no-op outside
-    the main thread.
+    The previous handlers come back after it, and a pending signal is forgotten. The outermost
+    block also runs the watchdog of stuck calls (module docstring). A no-op outside the main thread.
 
     Parameters
     ----------
@@ -192,7 +320,8 @@ def handled(signals: tuple[int, ...] = HANDLED) -> Iterator[None]:
     if hasattr(signal, "SIGALRM") and signal.getsignal(signal.SIGALRM) in (signal.SIG_DFL, None):
         alarm = signal.signal(signal.SIGALRM, _retry)
     try:
-        yield
+        with _watchdog():
+            yield
     finally:
         if alarm is not None:
             signal.setitimer(signal.ITIMER_REAL, 0)

@@ -9,7 +9,8 @@ still written.
 
 Exit status: 0 done (also when an FMU ended the simulation itself), 1 the simulation failed
 (or nothing to plot), 2 bad configuration or usage (an unusable output folder included),
-128 + the signal number when stopped by a signal: 130 SIGINT (Ctrl-C), 143 SIGTERM, 129 SIGHUP
+128 + the signal number when stopped by a signal: 130 SIGINT (Ctrl-C), 143 SIGTERM, 129 SIGHUP,
+131 SIGQUIT
 (see docs/reliability.md). ``--debug`` shows the traceback of an unexpected error, which is
 otherwise one line.
 
@@ -21,7 +22,7 @@ from __future__ import annotations
 
 import logging
 
-from .. import signals
+from .. import outlock, signals
 from ..preflight import OutputError
 from ..system import ConfigurationError
 from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, print_error
@@ -61,3 +62,5 @@ def main(argv: list[str] | None = None) -> int:
                 raise
             print_error(f"{args.command} failed: {type(exc).__name__}: {exc} (--debug shows the traceback)")
             return EXIT_FAILED
+        finally:
+            outlock.release()          # the output folders this command locked
