@@ -73,6 +73,7 @@ from .fmi_status import StatusCheck
 from .profiling import ProfiledCoupling, profile_summary
 from .metrics import domain_metrics
 from .nonfinite import FiniteCheck, NonFiniteOutput, describe_value
+from .rowstream import RowStream
 from .recorder import Recorder, Results, add_domain_metrics, register_metrics_hook
 from .run_metrics import run_metrics
 from .system import Schedule, plan_schedule
@@ -108,6 +109,8 @@ class Master:
         lean path changes nothing).
     on_step : callable, optional
         Called with ``(t, master)`` at every communication point, after recording.
+    stream_to : str or pathlib.Path, optional
+        A run folder to stream the recorded rows to as the flight goes (``rowstream``).
 
     Attributes
     ----------
@@ -135,7 +138,8 @@ class Master:
 
     def __init__(self, system: System, *, progress: Callable[[float], None] | None = None,
                  schedule: Schedule | None = None, profile: bool = False, read_all_outputs: bool = False,
-                 on_step: Callable[[float, "Master"], None] | None = None):
+                 on_step: Callable[[float, "Master"], None] | None = None,
+                 stream_to: str | Path | None = None):
         self.system = system
         self.experiment = system.experiment
         self.schedule = schedule or plan_schedule(system)
@@ -170,6 +174,10 @@ class Master:
         self.recorder = Recorder(columns, self.y_np, [index[tuple(c.split(".", 1))] for c in columns],
                                  self._n_records() + 1,    # + the row of an FMU-requested end
                                  types={c: t for c, t in types.items() if t != "Real"})
+        self.stream: RowStream | None = None
+        if stream_to is not None:
+            self.stream = RowStream(stream_to, columns, [c for c in columns if types[c] not in ("Real", "Float32")])
+            self.recorder.stream_to(self.stream)
 
     def _n_records(self) -> int:
         exp = self.experiment
@@ -500,7 +508,7 @@ def run(system: System, *, out_dir: str | Path | None = None,
         On Ctrl-C (or SIGTERM / SIGHUP), after writing the results so far.
     """
     wall0 = _time.perf_counter()
-    master = Master(system, progress=progress, profile=profile, on_step=on_step)
+    master = Master(system, progress=progress, profile=profile, on_step=on_step, stream_to=out_dir)
     error: BaseException | None = None
 
     def last_words(signum: int) -> str:
@@ -517,6 +525,7 @@ def run(system: System, *, out_dir: str | Path | None = None,
             return f"{len(partial)} rows recorded up to t = {partial.time[-1]:g} s are lost (no output folder)" \
                 if len(partial) else ""
         partial.write(out_dir)
+        master.stream.close()
         return f"results so far ({len(partial)} rows) written to {out_dir}/"
 
     try:
@@ -537,14 +546,23 @@ def run(system: System, *, out_dir: str | Path | None = None,
         name = getattr(exc, "signal_name", "SIGINT")
         results = master.results(RunStatus.INTERRUPTED, f"interrupted by {name}")
         results.metrics["signal"] = name
+    except BaseException:           # a bug: the streamed rows stay, the file is closed
+        if master.stream is not None:
+            master.stream.close(remove=False)
+        raise
     results.metrics["wall_time_s"] = _time.perf_counter() - wall0
     add_domain_metrics(results, system)
     if out_dir is not None:
-        results.write(out_dir)
-        step_log = getattr(results, "step_log", None)
-        if step_log is not None:
-            np.savetxt(Path(out_dir) / "steps.csv", step_log, delimiter=",", fmt="%.17g",
-                       header="t_start,step,error_estimate", comments="")
+        try:
+            results.write(out_dir)
+            step_log = getattr(results, "step_log", None)
+            if step_log is not None:
+                np.savetxt(Path(out_dir) / "steps.csv", step_log, delimiter=",", fmt="%.17g",
+                           header="t_start,step,error_estimate", comments="")
+        except BaseException:
+            master.stream.close(remove=False)    # the streamed rows stay where the complete file is not
+            raise
+        master.stream.close()       # the complete results file is there: the streamed copy goes
     if isinstance(error, SimulationError):
         error.results = results
         raise error

@@ -251,6 +251,22 @@ class Recorder:
         np.take(self.source, self.indices, out=self.data[n], mode="clip")
         self.n = n + 1
 
+    def stream_to(self, stream) -> None:
+        """From now on, every ``record`` also hands the new rows to ``stream`` when a chunk is due.
+
+        Parameters
+        ----------
+        stream : orchestrator.rowstream.RowStream
+            Where the rows go (``due()``, ``flush(times, data, n)``).
+        """
+        plain = self.record
+
+        def record(t: float) -> None:
+            plain(t)
+            if stream.due():
+                stream.flush(self.time, self.data, self.n)
+        self.record = record            # the loops look ``recorder.record`` up once
+
     def results(self, metrics: dict[str, Any] | None = None) -> Results:
         """The rows recorded so far (copies), as Results.
 

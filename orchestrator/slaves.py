@@ -22,6 +22,7 @@ import ctypes
 import logging
 import os
 import shutil
+import sys
 from collections import deque
 from ctypes import (byref, c_bool, c_char_p, c_double, c_float, c_int, c_int8, c_int16, c_int32, c_int64, c_uint,
                     c_uint8, c_uint16, c_uint32, c_uint64, c_void_p)
@@ -67,6 +68,26 @@ def condition_of_category(category: str) -> str | None:
     if head == CONDITION_CATEGORY and sep and condition.strip():
         return condition.strip()
     return None
+
+
+def forget_resources(unzipdir: str) -> None:
+    """Take the extracted FMU's ``resources/`` folder off ``sys.path`` (and the importer cache).
+
+    pythonfmu's binary puts every instance's ``resources/`` on ``sys.path`` and never takes it
+    off: a process that flies hundreds of runs (a Dask worker, a notebook) would carry thousands
+    of dead entries, scanned by every import. Only entries inside ``unzipdir`` are removed.
+
+    Parameters
+    ----------
+    unzipdir : str
+        The instance's extraction folder.
+    """
+    root = os.path.join(unzipdir, "")
+    stale = [entry for entry in sys.path if isinstance(entry, str) and os.path.join(entry, "").startswith(root)]
+    for entry in stale:
+        while entry in sys.path:
+            sys.path.remove(entry)          # undoes pythonfmu's own addition (tests/test_structure.py)
+        sys.path_importer_cache.pop(entry, None)
 
 
 def release_pythonfmu(dll, generation_tool: str | None = None) -> None:
@@ -465,6 +486,7 @@ class Slave:
             fmi_logging.release_environment(self.environment)
             self.environment = None
             if self.unzipdir is not None:
+                forget_resources(self.unzipdir)
                 shutil.rmtree(self.unzipdir, ignore_errors=True)
                 self.unzipdir = None
 

@@ -36,6 +36,8 @@ import numpy as np
 
 FORMATS = ("csv", "parquet")
 FILES = {"csv": "results.csv", "parquet": "results.parquet"}
+#: The rows a run streams as it goes (``orchestrator.rowstream``): what a killed run leaves.
+PARTIAL = "results.partial.csv"
 PARQUET_OPTIONS = dict(compression="zstd", compression_level=3, use_dictionary=False,
                        use_byte_stream_split=True, write_statistics=False)
 
@@ -100,6 +102,9 @@ def use_format(results_format: str) -> Iterator[None]:
 def results_file(folder: str | os.PathLike) -> Path | None:
     """The results file of a run folder (results.parquet, else results.csv), or None.
 
+    A folder with neither but with ``results.partial.csv`` (the rows a killed run had streamed,
+    ``orchestrator.rowstream``) gives that.
+
     Parameters
     ----------
     folder : str or os.PathLike
@@ -108,10 +113,10 @@ def results_file(folder: str | os.PathLike) -> Path | None:
     Returns
     -------
     pathlib.Path or None
-        None when the folder holds neither file.
+        None when the folder holds none of these files.
     """
     folder = Path(folder)
-    for name in (FILES["parquet"], FILES["csv"]):
+    for name in (FILES["parquet"], FILES["csv"], PARTIAL):
         if (folder / name).is_file():
             return folder / name
     return None

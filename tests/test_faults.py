@@ -210,3 +210,52 @@ def test_every_file_of_a_run_has_the_mode_open_gives_it(tmp_path, fmu):
         os.umask(mask)
     modes = {p.name: p.stat().st_mode & 0o777 for p in (tmp_path / "out").iterdir()}
     assert modes == {"metrics.json": 0o640, "results.csv": 0o640}
+
+
+# --------------------------------------------------------------------------- SIGKILL: the streamed rows
+
+def test_a_sigkilled_run_leaves_the_rows_it_had_streamed(tmp_path):
+    from fixtures.fmus import build_fixture, write_scenario
+    from orchestrator.rowstream import PARTIAL_NAME
+
+    integ, gain = build_fixture("FxIntegrator"), build_fixture("FxGain")
+    path = write_scenario(tmp_path, [("integ", integ, {"x0": 1.0}), ("gain", gain, {"k": -2.0})],
+                          ["integ.x -> gain.u", "gain.y -> integ.u"], name="decay",
+                          experiment={"stop_time": 1e5, "step": 0.01})
+    out = tmp_path / "out"
+    process, _ = _start(tmp_path, "run", path, "--out", out, "--no-plot")
+    partial = out / PARTIAL_NAME
+    while process.poll() is None and (not partial.is_file() or partial.read_text().count("\n") < 3):
+        time.sleep(0.05)                # the first chunks are on disk while the flight goes on
+    assert process.poll() is None, process.stderr.read()
+    process.kill()
+    process.wait()
+    results = Results.read(out)         # no results.csv: the streamed rows
+    assert sorted(p.name for p in out.iterdir()) == [".lock", PARTIAL_NAME]
+    n = len(results)
+    assert n >= 2 and np.allclose(results.time, np.arange(n) * 0.01)
+    assert np.isfinite(results.data).all() and results.columns == ["integ.x", "gain.y"]
+    assert np.allclose(results["gain.y"], -2.0 * results["integ.x"])
+
+
+def test_a_completed_run_leaves_no_streamed_copy_and_the_same_file(tmp_path):
+    """The streamed rows are the same text as results.csv (checked on a run that ends)."""
+    from fixtures.fmus import build_fixture, write_scenario
+    from orchestrator import rowstream
+    from orchestrator.master import Master
+
+    integ, gain = build_fixture("FxIntegrator"), build_fixture("FxGain")
+    path = write_scenario(tmp_path, [("integ", integ, {"x0": 1.0}), ("gain", gain, {"k": -2.0})],
+                          ["integ.x -> gain.u", "gain.y -> integ.u"], name="decay",
+                          experiment={"stop_time": 1.0, "step": 0.01})
+    system = load_system(path)
+    results = run(system, out_dir=tmp_path / "out")
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["metrics.json", "results.csv"]
+    streamed = tmp_path / "streamed"
+    with Master(system, stream_to=streamed) as master:
+        master.stream.chunk_s = master.stream.next_flush = 0.0      # a chunk after every row
+        master.run()
+        assert master.stream.written == master.recorder.n
+        master.stream.close(remove=False)
+    assert (streamed / rowstream.PARTIAL_NAME).read_text() == (tmp_path / "out" / "results.csv").read_text()
+    assert len(results) == 101

@@ -6,7 +6,8 @@
 - no ``sys.path`` edits inside the packages (``orchestrator``, the FMU sources' support
   packages, ``benchmarks``): a package finds its modules by being installed (or, for
   ``benchmarks``, by being run as ``python3 -m benchmarks.run`` from the checkout root), not
-  by patching the path;
+  by patching the path (``sys.path.remove`` is allowed: it adds no way to find a module, and
+  the slave layer uses it to take pythonfmu's ``resources/`` entries off again);
 - no private name imported across modules (``from .x import _y``).
 
 Each rule reports every offender at once, with file and line.
@@ -105,7 +106,8 @@ def _sys_path_edits(tree: ast.AST) -> list[tuple[int, str]]:
         if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
             owner = node.func.value
             if (isinstance(owner, ast.Attribute) and owner.attr == "path" and isinstance(owner.value, ast.Name)
-                    and owner.value.id == "sys" and node.func.attr not in ("index", "count", "copy")):
+                    and owner.value.id == "sys" and node.func.attr not in ("index", "count", "copy", "remove")):
+                # remove: taking an entry off finds no module; the slave layer undoes pythonfmu's additions
                 edits.append((node.lineno, f"sys.path.{node.func.attr}(...)"))
         if isinstance(node, (ast.Assign, ast.AugAssign)):
             targets = node.targets if isinstance(node, ast.Assign) else [node.target]
