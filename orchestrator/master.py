@@ -559,10 +559,8 @@ def run(system: System, *, out_dir: str | Path | None = None,
             if step_log is not None:
                 np.savetxt(Path(out_dir) / "steps.csv", step_log, delimiter=",", fmt="%.17g",
                            header="t_start,step,error_estimate", comments="")
-        except BaseException:
-            master.stream.close(remove=False)    # the streamed rows stay where the complete file is not
-            raise
-        master.stream.close()       # the complete results file is there: the streamed copy goes
+        finally:
+            master.stream.close()   # the complete file is there, or the write failed (disk full): no stray copy
     if isinstance(error, SimulationError):
         error.results = results
         raise error
