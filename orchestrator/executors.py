@@ -172,6 +172,32 @@ def require_dask() -> None:
                                  f"leaves out: {DASK_EXTRA}")
 
 
+#: Where a LocalCluster's dashboard listens: this machine only, unless ``expose_dashboard`` says otherwise.
+_DASHBOARD = ["127.0.0.1:0"]
+
+
+def dashboard_address() -> str:
+    """The ``dashboard_address`` of the LocalClusters started here (default ``127.0.0.1:0``).
+
+    Returns
+    -------
+    str
+        ``host:port`` (port 0: any free port).
+    """
+    return _DASHBOARD[0]
+
+
+def expose_dashboard(address: str) -> None:
+    """Make the LocalClusters' dashboard listen on ``address`` (``--dashboard``; ``0.0.0.0:8787`` exposes it).
+
+    Parameters
+    ----------
+    address : str
+        ``host:port`` or ``:port`` (every interface).
+    """
+    _DASHBOARD[0] = address
+
+
 def run_on_dask(tasks: list[dict], system, *, workers: int, scheduler: str | None = None,
                 announce: Callable[[str], None] | None = _announce) -> Iterator[dict]:
     """Run the sweep's ``tasks`` on a Dask cluster; yield each point's row as it finishes.
@@ -221,9 +247,12 @@ def run_on_dask(tasks: list[dict], system, *, workers: int, scheduler: str | Non
             client = Client(scheduler, timeout="30s")
         except (OSError, TimeoutError) as exc:
             raise ConfigurationError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler ({exc})") from None
+        except (ValueError, TypeError) as exc:      # a malformed address ("tcp://:::bad")
+            raise ConfigurationError(f"--scheduler {scheduler}: not a Dask scheduler address ({exc}); "
+                                     f"give e.g. tcp://host:8786 or tls://host:8786") from None
     else:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.ERROR)
+                               dashboard_address=dashboard_address(), silence_logs=logging.ERROR)
         client = Client(cluster)
     try:
         n = _worker_count(client) if scheduler else workers

@@ -249,7 +249,7 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
     if executor == "dask" and scheduler is None:
         import logging
 
-        from .executors import require_dask
+        from .executors import dashboard_address, require_dask
 
         require_dask()
         from distributed import LocalCluster
@@ -257,7 +257,7 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
         for name in ("distributed", "bokeh", "tornado"):
             logging.getLogger(name).setLevel(logging.ERROR)
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.ERROR)
+                               dashboard_address=dashboard_address(), silence_logs=logging.ERROR)
         scheduler = cluster.scheduler_address
     stages: dict[str, Stage] = {}
     started = _time.perf_counter()

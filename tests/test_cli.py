@@ -128,7 +128,7 @@ def test_list_shows_shipped_scenarios(capsys):
 
 
 def test_plot_needs_a_results_folder(tmp_path, capsys):
-    assert main("plot", tmp_path) == 1
+    assert main("plot", tmp_path) == 2
     assert "neither results.csv nor summary.json" in capsys.readouterr().err
 
 

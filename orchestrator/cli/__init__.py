@@ -21,6 +21,8 @@ Modules: ``parser`` (the options of every command), ``common`` (what the command
 from __future__ import annotations
 
 import logging
+import os
+import sys
 
 from .. import outlock, signals
 from ..preflight import OutputError
@@ -29,6 +31,15 @@ from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, print_e
 from .parser import build_parser
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_CONFIG", "EXIT_INTERRUPTED"]
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null, so that flushing it at exit raises no second BrokenPipeError."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -54,6 +65,9 @@ def main(argv: list[str] | None = None) -> int:
         except (ConfigurationError, OutputError) as exc:
             print_error(str(exc))
             return EXIT_CONFIG
+        except BrokenPipeError:               # the reader closed early (``list | head -1``): no failure
+            _quiet_stdout()
+            return EXIT_OK
         except KeyboardInterrupt as exc:     # SIGINT, SIGTERM, SIGHUP (signals.Interrupted)
             print_error(f"interrupted by {signals.signal_name(exc)}")
             return signals.exit_code(exc)

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from ..preflight import check_output_dir
 from ..system import load_system, shipped_scenarios
 from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_OK, RUNS_DIR, fmu_folders, optional_module, print_error
@@ -30,7 +32,12 @@ def cmd_plot(args) -> int:
     if not is_sweep and results_file(folder) is None:
         print_error(f"{folder} holds neither results.csv nor summary.json (nor results.parquet); give a folder"
                " written by 'run' or 'sweep'")
-        return EXIT_FAILED
+        return EXIT_CONFIG
+    if not is_sweep:
+        problem = _unplottable(results_file(folder))
+        if problem:
+            print_error(problem)
+            return EXIT_FAILED
     name = "plot_sweep" if is_sweep else "plot_run"
     try:
         plots = optional_module("orchestrator.plots")
@@ -52,6 +59,28 @@ def cmd_plot(args) -> int:
     if written:
         print(f"figures written: {', '.join(str(p) for p in written)}")
     return EXIT_OK
+
+
+def _unplottable(path) -> str | None:
+    """Why the run's results file cannot be drawn (no rows, no finite value), None if it can; a
+    warning on stderr for some non-finite values (they are left out of the figures)."""
+    from ..store import read_results
+
+    try:
+        time, columns, data = read_results(path)
+    except (OSError, ValueError) as exc:
+        return f"{path}: cannot be read: {exc}"
+    if len(time) == 0:
+        return f"{path}: no rows to plot (the run recorded nothing)"
+    finite = np.isfinite(data)
+    if not finite.any() or not np.isfinite(time).all():
+        return f"{path}: no finite value to plot ({len(time)} rows, all NaN or infinite)"
+    bad = [c for c, ok in zip(columns, finite.all(axis=0)) if not ok]
+    if bad:
+        first = float(time[np.flatnonzero(~finite.all(axis=1))[0]])
+        print_error(f"{path}: {len(bad)} column(s) hold NaN or infinite values ({', '.join(bad[:4])}"
+                    f"{', ...' if len(bad) > 4 else ''}), from t = {first:g} s; they are left out of the figures")
+    return None
 
 
 def cmd_animate(args) -> int:

@@ -111,6 +111,9 @@ def _add_executor_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="join the running dask.distributed cluster of this scheduler, e.g. tcp://10.0.0.5:8786 "
                         "(implies --executor dask)")
+    p.add_argument("--dashboard", metavar="HOST:PORT", default=None,
+                   help="where the dashboard of the LocalCluster that --executor dask starts listens (default "
+                        "127.0.0.1:0, this machine only, any free port; ':8787' exposes it on every interface)")
 
 
 def _float_list(text: str) -> list[float]:

@@ -18,6 +18,10 @@ def _executor(args) -> dict:
     executor = "dask" if args.scheduler else args.executor
     if executor == "dask":
         require_dask()
+        if getattr(args, "dashboard", None):
+            from ..executors import expose_dashboard
+
+            expose_dashboard(args.dashboard)
     return dict(executor=executor, scheduler=args.scheduler, results_format=args.results_format or "parquet")
 
 
