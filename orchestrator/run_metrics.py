@@ -16,6 +16,8 @@ from .accuracy import step_size_metrics
 from .algorithms import PredictorCorrector
 from .status import RunStatus
 
+from .run_identity import experiment_identity
+
 __all__ = ["run_metrics"]
 
 
@@ -64,6 +66,8 @@ def run_metrics(master, status: RunStatus, error: str | None = None) -> dict:
         "parameters": master.system.parameter_values,
         "instances": {name: _model_identifier(inst) for name, inst in master.system.instances.items()},
         "connections": [str(c) for c in master.system.connections],
+        "rows": master.recorder.n,
+        "experiment_identity": experiment_identity(master.system),
     }
     multipliers = {name: s.multiplier for name, s in master.slaves.items() if s.multiplier != 1}
     if multipliers:

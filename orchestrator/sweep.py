@@ -33,7 +33,8 @@ from .executors import check_executor, run_on_dask, run_point
 from .failure import breakdown
 from .recorder import jsonable
 from .status import RunStatus
-from .store import check_format, results_file
+from .run_identity import experiment_identity
+from .store import PARTIAL, check_format, read_results, results_file
 from .sweep_summary import (SEED_PARAMETER, STATISTICS_METRICS, describe_values, seed_statistics,  # noqa: F401
                             statistics_table, write_summary)
 from .system import ConfigurationError, Problem, load_system, parse_assignment
@@ -271,7 +272,7 @@ def run_sweep(scenario: str | os.PathLike, grid: Mapping[str, list] | None = Non
             try:
                 system = load_system(base.file, parameters={**case_parameters, **parameters, **point},
                                      fmu_dirs=fmu_dirs, **experiment)
-                expected.append(_run_identity(system))
+                expected.append(_run_identity(system, reference))
             except ConfigurationError as exc:
                 problems += [p for p in exc.problems if p not in problems]
     if problems:
@@ -401,20 +402,44 @@ def _missing_row(task: dict) -> dict:
     return _task_row(task, status="not run", error="the sweep was interrupted before this point ran")
 
 
-def _run_identity(system) -> dict:
+def _run_identity(system, reference: bool = False) -> dict:
     """What makes two runs the same run: parameter values and experiment, as metrics.json stores them."""
     exp = system.experiment
-    return jsonable({"parameters": system.parameter_values, "start_time_s": exp.start_time,
-                      "stop_time_s": exp.stop_time, "step_s": exp.step})
+    identity = {"parameters": system.parameter_values, "start_time_s": exp.start_time,
+                "stop_time_s": exp.stop_time, "step_s": exp.step}
+    if not reference:       # the monolithic reference has no algorithm, step control nor FMUs of its own
+        identity["experiment_identity"] = experiment_identity(system)
+    return jsonable(identity)
+
+
+def _damaged(folder: Path, metrics: Mapping[str, Any]) -> str | None:
+    """Why the folder's results file is not the whole of what metrics.json describes, None if it is."""
+    path = results_file(folder)
+    if path is None or path.name == PARTIAL:
+        return "its results file is missing"
+    try:
+        time, columns, _ = read_results(path)
+    except Exception as exc:       # noqa: BLE001 - any unreadable file is run again
+        return f"its {path.name} does not read back ({type(exc).__name__}: {exc})"
+    rows = metrics.get("rows")
+    if rows is not None and len(time) != rows:
+        return f"its {path.name} holds {len(time)} rows, metrics.json says {rows}"
+    recorded = (metrics.get("experiment_identity") or {}).get("recorded")
+    if recorded is not None and list(columns) != list(recorded):
+        return f"its {path.name} has other columns than the run recorded"
+    return None
 
 
 def finished_row(task: dict, identity: Mapping[str, Any]) -> dict | None:
     """The summary row of a point whose folder already holds a finished run (``--resume``), or None.
 
-    Finished: metrics.json (written last, atomically) says "completed" or "failed" (an FMU
-    failure, not an interruption), its parameter values, start, stop time and step are those of
-    this point, and its results file (csv or parquet) is there. A folder holding a run of other
-    values is run again (with a warning).
+    Finished: metrics.json (written last, atomically) says "completed", "terminated" (the FMU
+    ended it) or "failed" (an FMU failure, not an interruption); its parameter values, start,
+    stop time, step and whole experiment (``run_identity.experiment_identity``: algorithm,
+    tolerance, output interval, recorded variables, the FMUs' SHA-256) are those of this point;
+    and its results file (csv or parquet) reads back whole, with the rows and columns
+    metrics.json says. A folder holding a run of other values, or a damaged results file, is
+    run again (with a warning).
 
     Parameters
     ----------
@@ -433,13 +458,17 @@ def finished_row(task: dict, identity: Mapping[str, Any]) -> dict | None:
         metrics = json.loads((folder / "metrics.json").read_text())
     except (OSError, ValueError):
         return None
-    if not isinstance(metrics, dict) or metrics.get("status") not in (RunStatus.COMPLETED, RunStatus.FAILED) \
-            or results_file(folder) is None:
+    finished = (RunStatus.COMPLETED, RunStatus.TERMINATED, RunStatus.FAILED)
+    if not isinstance(metrics, dict) or metrics.get("status") not in finished or results_file(folder) is None:
         return None
     if any(metrics.get(key) != value for key, value in identity.items()):
         log.warning("%s: holds a run of other parameters or experiment; running it again", task["folder"])
         return None
-    if metrics["status"] == RunStatus.COMPLETED:
+    damage = _damaged(folder, metrics)
+    if damage:
+        log.warning("%s: %s; running it again", task["folder"], damage)
+        return None
+    if metrics["status"] in (RunStatus.COMPLETED, RunStatus.TERMINATED):
         return _task_row(task, status=RunStatus.COMPLETED, error=None, metrics=metrics)
     row = _task_row(task, status=RunStatus.FAILED, error=metrics.get("error"), metrics=metrics)
     row["breakdown"] = breakdown(metrics)
