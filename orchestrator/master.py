@@ -68,7 +68,8 @@ from . import fmi_logging, signals
 from .accuracy import record_times, run_adaptive
 from .algorithms import ALGORITHMS, Coupling, PredictorCorrector
 from .buffers import build_buffer
-from .errors import SimulationError
+from .errors import ConfigurationError, Problem, SimulationError
+from .fmu_check import BrokenFmu
 from .fmi_status import StatusCheck
 from .profiling import ProfiledCoupling, profile_summary
 from .metrics import domain_metrics
@@ -219,10 +220,14 @@ class Master:
         ------
         SimulationError
             If an FMU cannot be loaded or instantiated (the message names it).
+        ConfigurationError
+            If an FMU archive is broken (``fmu_check.BrokenFmu``).
         """
         for name, slave in self.slaves.items():
             try:
                 slave.load()
+            except BrokenFmu as exc:          # a broken archive is a configuration error (exit 2)
+                raise ConfigurationError(Problem(f"broken FMU archive: {exc}", slave.instance.fmu, name)) from None
             except Exception as exc:
                 raise SimulationError(name, "loading the shared library", None, "failed", str(exc)) from None
             try:

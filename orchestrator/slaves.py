@@ -23,6 +23,9 @@ import logging
 import os
 import shutil
 import sys
+import tempfile
+import zipfile
+import zlib
 from collections import deque
 from ctypes import (byref, c_bool, c_char_p, c_double, c_float, c_int, c_int8, c_int16, c_int32, c_int64, c_uint,
                     c_uint8, c_uint16, c_uint32, c_uint64, c_void_p)
@@ -68,6 +71,72 @@ def condition_of_category(category: str) -> str | None:
     if head == CONDITION_CATEGORY and sep and condition.strip():
         return condition.strip()
     return None
+
+
+_EXTRACTION_PREFIX = "quadrotor-fmi-"
+_swept = [False]
+
+
+def extraction_folder() -> str:
+    """A new folder to extract an FMU into, ``<temp>/quadrotor-fmi-<pid>-<random>``.
+
+    The first call of a process also removes the extraction folders that killed runs left
+    behind: those named after a process that no longer exists (SIGKILL, a crash: nobody removed
+    them).
+
+    Returns
+    -------
+    str
+        The folder (created).
+    """
+    if not _swept[0]:
+        _swept[0] = True
+        remove_stale_extractions()
+    return tempfile.mkdtemp(prefix=f"{_EXTRACTION_PREFIX}{os.getpid()}-")
+
+
+def remove_stale_extractions(root: str | None = None) -> list[str]:
+    """Remove the ``quadrotor-fmi-<pid>-*`` folders of ``root`` whose process has ended.
+
+    Parameters
+    ----------
+    root : str, optional
+        The folder to look in (default: the temp folder).
+
+    Returns
+    -------
+    list of str
+        The folders removed.
+    """
+    root = root or tempfile.gettempdir()
+    removed = []
+    try:
+        names = os.listdir(root)
+    except OSError:
+        return removed
+    for name in names:
+        if not name.startswith(_EXTRACTION_PREFIX):
+            continue
+        pid = name[len(_EXTRACTION_PREFIX):].split("-", 1)[0]
+        if not pid.isdigit() or _process_exists(int(pid)):
+            continue
+        path = os.path.join(root, name)
+        shutil.rmtree(path, ignore_errors=True)
+        if not os.path.exists(path):
+            removed.append(path)
+    if removed:
+        log.info("removed %d extraction folders left by killed runs in %s", len(removed), root)
+    return removed
+
+
+def _process_exists(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True
+    return True
 
 
 def forget_resources(unzipdir: str) -> None:
@@ -320,10 +389,24 @@ class Slave:
         self.typed_inputs.append(port)
 
     def load(self) -> None:
-        """Extract the FMU and load its shared library (raises what fmpy raises)."""
+        """Extract the FMU and load its shared library (raises what fmpy raises).
+
+        The archive is extracted into a fresh ``quadrotor-fmi-<pid>-*`` folder of the temp folder
+        (``extraction_folder``); a broken archive (a damaged member, an unsupported compression)
+        raises ``fmu_check.BrokenFmu`` and leaves no partial extraction.
+        """
         md = self.instance.model_description
         fmu_check.check_before_load(self.instance.fmu, md)      # GUID, binary, pythonfmu resources
-        self.unzipdir = fmpy.extract(str(self.instance.fmu))
+        folder = extraction_folder()
+        try:
+            fmpy.extract(str(self.instance.fmu), unzipdir=folder)
+        except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError, ValueError) as exc:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise fmu_check.BrokenFmu(f"{self.instance.fmu}: the archive cannot be extracted: {exc}") from None
+        except BaseException:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise
+        self.unzipdir = folder
         with fmu_check.kept_working_directory():                 # fmpy does not chdir back on failure
             self.fmu = self.api.slave_class(guid=md.guid, unzipDirectory=self.unzipdir,
                                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)

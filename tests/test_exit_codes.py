@@ -74,3 +74,9 @@ def test_the_local_clusters_dashboard_listens_on_localhost_only_by_default(decay
     said = capsys.readouterr().err
     assert "dashboard http://127.0.0.1:" in said, said
     assert executors.dashboard_address() == "127.0.0.1:0"
+
+
+def test_more_than_1e9_master_steps_are_refused_with_the_count(decay, capsys):
+    assert main("run", decay, "--step", "1e-6", "--stop-time", "2000", "--output-interval", "1000", "--no-plot") == 2
+    said = capsys.readouterr().err
+    assert "2,000,000,000 master steps, more than 1e+09" in said and "Traceback" not in said

@@ -259,3 +259,41 @@ def test_a_completed_run_leaves_no_streamed_copy_and_the_same_file(tmp_path):
         master.stream.close(remove=False)
     assert (streamed / rowstream.PARTIAL_NAME).read_text() == (tmp_path / "out" / "results.csv").read_text()
     assert len(results) == 101
+
+
+# --------------------------------------------------------------------------- broken archives, stale folders
+
+def test_an_archive_broken_inside_is_exit_2_and_leaves_no_partial_extraction(tmp_path, fmu):
+    """The zip's directory is fine (the check passes), a member is damaged: the extraction finds it."""
+    import zipfile
+
+    data = bytearray(fmu.read_bytes())
+    with zipfile.ZipFile(fmu) as archive:
+        info = next(i for i in archive.infolist() if i.filename.endswith(".so"))
+    start = info.header_offset + 30 + len(info.filename) + len(info.extra) + 100
+    data[start:start + 50] = bytes(50)
+    broken = tmp_path / "Broken.fmu"
+    broken.write_bytes(bytes(data))
+    path = _scenario(tmp_path, broken, {"a": ("none", 0)})
+    process, tmp = _start(tmp_path, "run", path, "--out", tmp_path / "out", "--no-plot")
+    _, err = process.communicate()
+    assert process.returncode == 2, err
+    assert "broken FMU archive" in err and "Bad CRC-32" in err and "Traceback" not in err
+    assert list(tmp.iterdir()) == []
+
+
+def test_the_next_run_removes_the_extraction_folders_of_killed_runs(tmp_path, fmu):
+    path = _scenario(tmp_path, fmu, {"a": ("none", 0)})
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    stale = tmp / f"quadrotor-fmi-{int(dead.stdout)}-x1y2"
+    (stale / "binaries").mkdir(parents=True)
+    alive = tmp / f"quadrotor-fmi-{os.getpid()}-a1b2"          # a live process's folder is its own
+    alive.mkdir()
+    other = tmp / "someone-else"
+    other.mkdir()
+    process, _ = _start(tmp_path, "run", path, "--out", tmp_path / "out", "--no-plot")
+    _, err = process.communicate()
+    assert process.returncode == 0, err
+    assert sorted(p.name for p in tmp.iterdir()) == sorted([alive.name, other.name])

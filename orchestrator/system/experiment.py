@@ -15,6 +15,10 @@ from .model import ALGORITHMS, DEFAULT_STEP, PREDICTORS, Experiment, Instance
 __all__ = ["build_experiment", "start_of", "step_multiplier"]
 
 
+#: More master steps than this are refused (at a few microseconds each, a 1e9-step run takes hours).
+MAX_MASTER_STEPS = 1e9
+
+
 def build_experiment(raw: dict, stop_time: float | None, step: float | None, algorithm: str | None,
                      output_interval: float | None, record: list[str] | None, problem: Callable[[str], None],
                      control: dict | None = None) -> Experiment | None:
@@ -108,6 +112,10 @@ def build_experiment(raw: dict, stop_time: float | None, step: float | None, alg
         problem(f"experiment.stop_time ({stop}) is before start_time ({start})")
         return None
     n = (stop - start) / h
+    if n > MAX_MASTER_STEPS and control_values["tolerance"] is None:
+        problem(f"experiment: (stop_time - start_time) / step = {stop - start:g} s / {h:g} s = {n:,.0f} master "
+                f"steps, more than {MAX_MASTER_STEPS:.0e} (years of wall time); shorten stop_time or raise step")
+        return None
     if abs(n - round(n)) > 1e-9 * max(1.0, n):
         problem(f"experiment.stop_time - start_time ({stop - start} s) is not a whole number of steps of {h} s")
         return None
