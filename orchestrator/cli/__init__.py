@@ -25,9 +25,9 @@ import os
 import sys
 
 from .. import outlock, signals
-from ..preflight import OutputError
+from ..preflight import OutputError, discard_created_folders, forget_created_folders
 from ..system import ConfigurationError
-from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, print_error
+from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, finish_output, print_error
 from .parser import build_parser
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_CONFIG", "EXIT_INTERRUPTED"]
@@ -59,10 +59,16 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     level = logging.ERROR if args.quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s: %(message)s")
+    forget_created_folders()
     with signals.handled():
         try:
-            return args.handler(args)
+            try:
+                return args.handler(args)
+            finally:
+                finish_output(args)
         except (ConfigurationError, OutputError) as exc:
+            outlock.release()                # first: its .lock file would keep the folder
+            discard_created_folders()        # no empty runs/<name>/ left by a refused command
             print_error(str(exc))
             return EXIT_CONFIG
         except BrokenPipeError:               # the reader closed early (``list | head -1``): no failure
