@@ -127,11 +127,24 @@ def _write_atomically(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def _error_row(task: dict, exc: BaseException) -> dict:
+def _error_row(task: dict, exc: BaseException, workers_left: int | None = None, status: str | None = None) -> dict:
+    """The row of a point whose task did not answer: ``crashed`` when its worker died under it
+    (KilledWorker), ``not run`` when the cluster has no worker left (the sweep is then not
+    complete), else ``error``; ``status`` given: that status, the exception's message as error."""
     row = {"index": task["index"], "folder": task["folder"], "parameters": task["point"]}
     if task.get("case") is not None:
         row["case"] = task["case"]
-    row.update(status="error", error=f"{type(exc).__name__} on the Dask cluster: {exc}", metrics={})
+    name = type(exc).__name__
+    if status is not None:
+        row.update(status=status, error=str(exc), metrics={})
+    elif name == "KilledWorker":
+        row.update(status="crashed", error=f"the worker died running it, also when run again ({name}: {exc})",
+                   metrics={})
+    elif workers_left == 0:
+        row.update(status="not run", error=f"all workers lost (the Dask cluster has no worker left; {name})",
+                   metrics={})
+    else:
+        row.update(status="error", error=f"{name} on the Dask cluster: {exc}", metrics={})
     return row
 
 
@@ -171,6 +184,9 @@ def require_dask() -> None:
         raise ConfigurationError(f"--executor dask needs {' and '.join(missing)}, which the base install "
                                  f"leaves out: {DASK_EXTRA}")
 
+
+#: The resource every LocalCluster worker has one of, and every point needs (one point per worker).
+POINT_SLOT = "point"
 
 #: Where a LocalCluster's dashboard listens: this machine only, unless ``expose_dashboard`` says otherwise.
 _DASHBOARD = ["127.0.0.1:0"]
@@ -251,8 +267,15 @@ def run_on_dask(tasks: list[dict], system, *, workers: int, scheduler: str | Non
             raise ConfigurationError(f"--scheduler {scheduler}: not a Dask scheduler address ({exc}); "
                                      f"give e.g. tcp://host:8786 or tls://host:8786") from None
     else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=dashboard_address(), silence_logs=logging.ERROR)
+        import dask
+
+        # one point per worker at a time (resources), and one retry of a point whose worker died,
+        # as the process pool does: only the point that crashed is suspected, never a queued one;
+        # non-daemonic workers, so that each point runs in a child of its worker (_isolated_point)
+        with dask.config.set({"distributed.scheduler.allowed-failures": 1, "distributed.worker.daemon": False}):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=dashboard_address(), silence_logs=logging.ERROR,
+                                   resources={POINT_SLOT: 1})
         client = Client(cluster)
     try:
         n = _worker_count(client) if scheduler else workers
@@ -268,7 +291,7 @@ def run_on_dask(tasks: list[dict], system, *, workers: int, scheduler: str | Non
             if task.get("fmu_dirs") is None:    # the client's defaults, not the worker's
                 task = dict(task, fmu_dirs=default_dirs)
             future = client.submit(_run_remote, task, digest, shipped, key=f"point-{task['index']:05d}-{digest[:12]}",
-                                   pure=False)
+                                   pure=False, **({"resources": {POINT_SLOT: 1}} if cluster is not None else {}))
             by_future[future] = task
         try:
             for future in as_completed(by_future):
@@ -276,7 +299,11 @@ def run_on_dask(tasks: list[dict], system, *, workers: int, scheduler: str | Non
                 try:
                     row, written = future.result()
                 except Exception as exc:      # the task raised, or its worker died (KilledWorker)
-                    yield _error_row(task, exc)
+                    try:
+                        left = _worker_count(client)
+                    except Exception:         # noqa: BLE001 - the scheduler itself is gone
+                        left = 0
+                    yield _error_row(task, exc, left)
                     continue
                 out = Path(task["out_dir"])
                 for name, data in written.items():
@@ -366,6 +393,27 @@ def _extract(digest: str, files: dict[str, bytes]) -> Path:
     return root
 
 
+def _isolated_point(task: dict) -> dict:
+    """``run_point`` in a child process of this worker (``pool.run_tasks``), so that a crash of an FMU
+    (a segfault) fails its point, named as the process pool names it, instead of killing the Dask
+    worker (and with it the points queued there). In-process where the worker is a daemonic
+    process (an external cluster's default), which may not have children."""
+    import multiprocessing
+
+    if multiprocessing.current_process().daemon:
+        return run_point(task)
+    from .pool import Crash, Raised, run_tasks
+
+    answer = run_tasks(run_point, [task], workers=1, retries=1, fork_server=True)[0]
+    if isinstance(answer, Crash):
+        again = " (also when run again)" if answer.attempts > 1 else ""
+        return _error_row(task, RuntimeError(f"{answer.description}{again}"), status="crashed")
+    if isinstance(answer, Raised):
+        status = RunStatus.INTERRUPTED if answer.kind == RunStatus.INTERRUPTED else "error"
+        return _error_row(task, RuntimeError(answer.message), status=status)
+    return answer
+
+
 def _run_remote(task: dict, digest: str, files: dict[str, bytes]) -> tuple[dict, dict[str, bytes]]:
     """Worker: run one point from the shipped files; return its row and the files it wrote."""
 
@@ -376,7 +424,7 @@ def _run_remote(task: dict, digest: str, files: dict[str, bytes]) -> tuple[dict,
     work = Path(tempfile.mkdtemp(prefix="run-", dir=root))
     try:
         local["out_dir"] = str(work / "point")
-        row = run_point(local)
+        row = _isolated_point(local)
         if isinstance(row.get("error"), str):       # messages name the client's paths, not the copies
             row["error"] = row["error"].replace(str(root), "")
         written = {p.relative_to(work / "point").as_posix(): p.read_bytes()

@@ -200,7 +200,7 @@ class _Report:
 def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str = "process",
               scheduler: str | None = None, workers: int | None = None,
               fmu_dirs: Iterable[os.PathLike] | None = None, fmt: str = "png", plan: Plan | None = None,
-              on_start: Callable[[int], None] | None = None,
+              on_start: Callable[[int], None] | None = None, resume: bool = False,
               on_stage: Callable[[str], None] | None = None,
               progress: Callable[[dict], None] | None = None) -> Path:
     """Run Sections 5 and 6 and write ``out_dir/report.md``; returns its path.
@@ -229,6 +229,9 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
         Replaces both ``FULL`` and ``QUICK`` (``quick`` is then ignored).
     on_start : callable, optional
         Called once with the total number of runs.
+    resume : bool, default False
+        Keep the sweeps' finished points in ``out_dir`` (``run_sweep(..., resume=True)``); the
+        robustness map runs again.
     on_stage : callable, optional
         Called with each stage's title as it starts.
     progress : callable, optional
@@ -272,7 +275,7 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
             on_stage(title)
         t0 = _time.perf_counter()
         rows = run_sweep(scenario, out_dir=out / key, workers=workers, fmu_dirs=fmu_dirs, executor=executor,
-                         scheduler=scheduler, progress=progress, **options)
+                         scheduler=scheduler, progress=progress, resume=resume, **options)
         stage.wall_s = _time.perf_counter() - t0
         _account(stage, rows)
         return rows

@@ -80,3 +80,21 @@ def test_more_than_1e9_master_steps_are_refused_with_the_count(decay, capsys):
     assert main("run", decay, "--step", "1e-6", "--stop-time", "2000", "--output-interval", "1000", "--no-plot") == 2
     said = capsys.readouterr().err
     assert "2,000,000,000 master steps, more than 1e+09" in said and "Traceback" not in said
+
+
+def test_paper_reports_sigterm_as_143_and_passes_resume_on(tmp_path, monkeypatch, capsys):
+    import signal
+
+    from orchestrator import paper, signals
+
+    seen = {}
+
+    def interrupted(out, **options):
+        seen.update(options)
+        raise signals.Interrupted(signal.SIGTERM)
+
+    monkeypatch.setattr(paper, "run_paper", interrupted)
+    assert main("paper", "--quick", "--no-build", "--out", tmp_path / "p", "--resume", "-q") == 143
+    said = capsys.readouterr().err
+    assert "interrupted by SIGTERM" in said and "complete it with --resume" in said
+    assert seen["resume"] is True

@@ -297,3 +297,15 @@ def test_the_next_run_removes_the_extraction_folders_of_killed_runs(tmp_path, fm
     _, err = process.communicate()
     assert process.returncode == 0, err
     assert sorted(p.name for p in tmp.iterdir()) == sorted([alive.name, other.name])
+
+
+@pytest.mark.slow          # a LocalCluster of 2 workers, one of them restarted twice: about a minute
+def test_a_segfault_under_dask_fails_only_its_point(tmp_path, fmu):
+    pytest.importorskip("distributed")
+    path = _scenario(tmp_path, fmu, {"a": ("segfault", 0.35)})
+    out = tmp_path / "sweep"
+    assert cli.main(["-q", "sweep", str(path), "--grid", "a.fault_at=0.35,100,200", "--executor", "dask",
+                     "--workers", "2", "--out", str(out)]) == 1
+    rows = json.loads((out / "summary.json").read_text())["points"]
+    assert [row["status"] for row in rows] == ["crashed", "completed", "completed"]
+    assert rows[0]["error"] == "the worker process crashed (SIGSEGV) (also when run again)"

@@ -169,8 +169,8 @@ def test_sweep_out_onto_a_file(command, decay, tmp_path, capsys):
 
 def test_huge_stop_time_is_refused_with_the_numbers(decay, capsys):
     assert main("run", decay, "--no-build", "--no-plot", "--stop-time", "1e12") == 2
-    err = capsys.readouterr().err
-    assert "recording" in err and "of memory" in err and "Traceback" not in err
+    err = capsys.readouterr().err      # the step count is refused first (the memory: the test below)
+    assert "100,000,000,000,000 master steps, more than 1e+09" in err and "Traceback" not in err
 
 
 def test_recording_estimate_against_a_given_memory():

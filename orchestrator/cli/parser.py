@@ -405,6 +405,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "paper's numbers)")
     p.group("output").add_argument("--out", type=Path, metavar="DIR",
                                    help="report folder (default: runs/paper/, runs/paper-quick/ with --quick)")
+    p.group("execution").add_argument("--resume", action="store_true",
+                                      help="complete an interrupted paper run in --out: the sweeps keep their "
+                                           "finished points (as sweep --resume); the robustness map runs again")
     p.group("execution").add_argument("--workers", type=int, metavar="N",
                                       help="worker processes (default: number of CPUs)")
     _add_executor_options(p)

@@ -8,7 +8,7 @@ from ..executors import require_dask
 from ..preflight import check_output_dir
 from ..status import RunStatus
 from ..system import ConfigurationError
-from .common import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, RUNS_DIR, fmu_folders, plot_figures, print_error,
+from .common import (EXIT_FAILED, EXIT_OK, RUNS_DIR, fmu_folders, plot_figures, print_error,
                      progress_bar, sweep_experiment_options, watch_output)
 
 __all__ = ["cmd_sweep", "cmd_robustness", "cmd_paper"]
@@ -183,12 +183,14 @@ def cmd_paper(args) -> int:
     options.pop("results_format")
     try:
         report = run_paper(out, quick=args.quick, workers=args.workers, fmu_dirs=fmu_folders(args), fmt=args.format,
+                           resume=args.resume,
                            on_start=lambda n: bar.reset(total=n), on_stage=bar.set_description,
                            progress=lambda row: bar.update(1), **options)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         bar.close()
-        print_error(f"interrupted; the stages finished so far are in {out}/ (no report.md)")
-        return EXIT_INTERRUPTED
+        print_error(f"interrupted by {signals.signal_name(exc)}; the stages finished so far are in {out}/ "
+                    f"(no report.md; complete it with --resume)")
+        return signals.exit_code(exc)
     finally:
         bar.close()
     if not args.quiet:
