@@ -67,7 +67,7 @@ def test_a_malformed_scheduler_address_is_a_usage_error(decay, tmp_path, capsys)
 
 def test_the_local_clusters_dashboard_listens_on_localhost_only_by_default(decay, tmp_path, capsys):
     pytest.importorskip("distributed")
-    from orchestrator import executors
+    from orchestrator.studies import executors
 
     assert main("sweep", decay, "--grid", "gain.k=-1", "--executor", "dask", "--workers", "1",
                 "--out", tmp_path / "s") == 0
@@ -85,7 +85,8 @@ def test_more_than_1e9_master_steps_are_refused_with_the_count(decay, capsys):
 def test_paper_reports_sigterm_as_143_and_passes_resume_on(tmp_path, monkeypatch, capsys):
     import signal
 
-    from orchestrator import paper, signals
+    from orchestrator.core import signals
+    from orchestrator.studies import paper
 
     seen = {}
 

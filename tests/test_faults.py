@@ -14,8 +14,8 @@ import pytest
 
 import faulty_fmus
 from orchestrator import cli, load_system, run
-from orchestrator.master import SimulationError
-from orchestrator.recorder import Results
+from orchestrator.core.errors import SimulationError
+from orchestrator.results.recorder import Results
 
 ROOT = Path(__file__).resolve().parents[1]
 ALGORITHMS = {"gauss-seidel": 'algorithm = "gauss-seidel"', "jacobi": 'algorithm = "jacobi"',
@@ -216,7 +216,7 @@ def test_every_file_of_a_run_has_the_mode_open_gives_it(tmp_path, fmu):
 
 def test_a_sigkilled_run_leaves_the_rows_it_had_streamed(tmp_path):
     from fixtures.fmus import build_fixture, write_scenario
-    from orchestrator.rowstream import PARTIAL_NAME
+    from orchestrator.results.rowstream import PARTIAL_NAME
 
     integ, gain = build_fixture("FxIntegrator"), build_fixture("FxGain")
     path = write_scenario(tmp_path, [("integ", integ, {"x0": 1.0}), ("gain", gain, {"k": -2.0})],
@@ -241,8 +241,8 @@ def test_a_sigkilled_run_leaves_the_rows_it_had_streamed(tmp_path):
 def test_a_completed_run_leaves_no_streamed_copy_and_the_same_file(tmp_path):
     """The streamed rows are the same text as results.csv (checked on a run that ends)."""
     from fixtures.fmus import build_fixture, write_scenario
-    from orchestrator import rowstream
-    from orchestrator.master import Master
+    from orchestrator.results import rowstream
+    from orchestrator.master.runner import Master
 
     integ, gain = build_fixture("FxIntegrator"), build_fixture("FxGain")
     path = write_scenario(tmp_path, [("integ", integ, {"x0": 1.0}), ("gain", gain, {"k": -2.0})],

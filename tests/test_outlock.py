@@ -1,4 +1,4 @@
-"""One owner per output folder (orchestrator.outlock, docs/reliability.md)."""
+"""One owner per output folder (orchestrator.core.outlock, docs/reliability.md)."""
 import os
 import signal
 import subprocess
@@ -9,10 +9,11 @@ from pathlib import Path
 import pytest
 
 from fixtures.fmus import build_fixture, write_scenario
-from orchestrator import cli, outlock
+from orchestrator import cli
+from orchestrator.core import outlock
 
 ROOT = Path(__file__).resolve().parents[1]
-HOLD = "import sys, time; from orchestrator import outlock; outlock.lock(sys.argv[1]); print('held', flush=True); time.sleep(600)"
+HOLD = "import sys, time; from orchestrator.core import outlock; outlock.lock(sys.argv[1]); print('held', flush=True); time.sleep(600)"
 
 
 @pytest.fixture

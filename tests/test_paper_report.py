@@ -6,8 +6,8 @@ import base64
 import re
 from pathlib import Path
 
-from orchestrator.paper_printed import BREAKDOWN, GRID, IDEAL, IDEAL_TIMES, PRACTICAL, caption, printed_grid_table
-from orchestrator.report_html import markdown_to_html
+from orchestrator.studies.paper_printed import BREAKDOWN, GRID, IDEAL, IDEAL_TIMES, PRACTICAL, caption, printed_grid_table
+from orchestrator.studies.report_html import markdown_to_html
 
 MODEL = (Path(__file__).resolve().parents[1] / "docs" / "model.md").read_text()
 

@@ -1,5 +1,5 @@
 """``sweep --resume`` takes a point as it is only when its results read back whole and its whole
-experiment matches (orchestrator.run_identity, docs/reliability.md)."""
+experiment matches (orchestrator.master.run_identity, docs/reliability.md)."""
 import json
 
 import c_test_fmus
@@ -7,7 +7,7 @@ import pytest
 
 from fixtures.fmus import build_fixture, write_scenario
 from orchestrator import cli
-from orchestrator.recorder import Results
+from orchestrator.results.recorder import Results
 
 
 def main(*argv):

@@ -150,7 +150,7 @@ def cleared(removed: list, out: Path, quiet: bool) -> None:
 
 def watch_output(args, out: Path, sweep: bool = False) -> None:
     """Note what an earlier run wrote into ``out``; ``finish_output`` removes what the command did
-    not write again (``orchestrator.outputs``), after the command's handler returned.
+    not write again (``orchestrator.results.outputs``), after the command's handler returned.
 
     Parameters
     ----------
@@ -161,7 +161,7 @@ def watch_output(args, out: Path, sweep: bool = False) -> None:
     sweep : bool, optional
         The command writes a sweep folder (point folders, summary).
     """
-    from ..outputs import snapshot
+    from ..results.outputs import snapshot
 
     args.output_snapshot = snapshot(out, sweep=sweep)
 
@@ -174,7 +174,7 @@ def finish_output(args) -> None:
     args : argparse.Namespace
         The command line; nothing happens without an ``output_snapshot``.
     """
-    from ..outputs import remove_stale
+    from ..results.outputs import remove_stale
 
     shot = getattr(args, "output_snapshot", None)
     if shot is not None:
@@ -203,7 +203,7 @@ def optional_module(name: str):
 
 
 def plot_figures(out: Path, fmt: str, sweep: bool = False) -> None:
-    """Draw the figures of a run or sweep folder with ``orchestrator.plots``, if it exists.
+    """Draw the figures of a run or sweep folder with ``orchestrator.views.plots``, if it exists.
 
     Parameters
     ----------
@@ -222,7 +222,7 @@ def plot_figures(out: Path, fmt: str, sweep: bool = False) -> None:
     """
     name = "plot_sweep" if sweep else "plot_run"
     try:
-        plots = optional_module("orchestrator.plots")
+        plots = optional_module("orchestrator.views.plots")
         function = getattr(plots, name, None) if plots is not None else None
         if function is not None:
             return function(out, fmt)
