@@ -309,3 +309,38 @@ def test_a_segfault_under_dask_fails_only_its_point(tmp_path, fmu):
     rows = json.loads((out / "summary.json").read_text())["points"]
     assert [row["status"] for row in rows] == ["crashed", "completed", "completed"]
     assert rows[0]["error"] == "the worker process crashed (SIGSEGV) (also when run again)"
+
+
+def test_an_isolated_segfault_says_which_streamed_rows_are_left(tmp_path, fmu, capsys):
+    path = _scenario(tmp_path, fmu, {"a": ("segfault", 0.35)})
+    out = tmp_path / "out"
+    assert cli.main(["run", str(path), "--out", str(out), "--no-plot", "--isolate"]) == 1
+    said = capsys.readouterr().err
+    assert "the worker process crashed (SIGSEGV)" in said
+    # the flight is microseconds long: no chunk was due before the crash, only the header is on disk
+    assert "nothing it had recorded reached the disk" in said
+
+
+def test_reference_keeps_its_rows_on_a_signal(real_fmus, tmp_path, monkeypatch):
+    import signal as signals_module
+
+    from orchestrator.analysis import reference
+    from orchestrator.core import signals
+
+    calls = []
+    original = reference.solve_ivp
+
+    def interrupted_later(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise signals.Interrupted(signals_module.SIGTERM)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(reference, "solve_ivp", interrupted_later)
+    out = tmp_path / "ref"
+    assert cli.main(["reference", "paper-ideal", "--no-build", "--fmu-dir", str(real_fmus["Quadrotor"].parent),
+                     "--stop-time", "5", "--out", str(out), "--no-plot", "-q"]) == 143
+    written = Results.read(out)
+    assert written.metrics["status"] == "interrupted" and written.metrics["signal"] == "SIGTERM"
+    assert written.time[-1] == pytest.approx(2.0)          # two 1 s segments integrated
+    assert np.isfinite(written.data).all()

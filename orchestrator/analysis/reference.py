@@ -186,6 +186,7 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
     y = np.array(loop.initial_state, float)
     t0, nfev, index = 0.0, 0, 0
     status, message, failure_time = RunStatus.COMPLETED, None, None
+    interrupt = None
     n_segments = max(1, int(np.ceil(stop_time / segment - 1e-12)))
     for k in range(n_segments):
         t1 = min(stop_time, (k + 1) * segment)
@@ -193,6 +194,10 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
             sol = solve_ivp(loop.rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=atol, dense_output=True)
         except ModelError as error:
             status, message, failure_time = RunStatus.FAILED, str(error), error.time
+            break
+        except KeyboardInterrupt as exc:      # SIGINT/SIGTERM/...: the segments done so far are kept
+            interrupt = exc
+            status, message = RunStatus.INTERRUPTED, f"interrupted by {getattr(exc, 'signal_name', 'SIGINT')}"
             break
         nfev += sol.nfev
         if not sol.success:
@@ -207,7 +212,9 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
             progress(t1)
     columns = loop.columns()
     metrics = {"status": status, "error": message, "failure_time": failure_time, "rhs_evaluations": nfev}
-    return Results(np.array(kept_times), columns, np.array(rows).reshape(len(rows), len(columns)), metrics)
+    results = Results(np.array(kept_times), columns, np.array(rows).reshape(len(rows), len(columns)), metrics)
+    results.interrupt = interrupt       # the caller writes the rows, then raises it
+    return results
 
 
 IDEAL_BLOCKS = {"Quadrotor": "plant", "Controller": "controller", "Trajectory": "trajectory"}
@@ -290,6 +297,9 @@ def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12
     ------
     orchestrator.system.ConfigurationError
         The system is not the ideal loop.
+    KeyboardInterrupt
+        On Ctrl-C, SIGTERM, SIGHUP or SIGQUIT, after writing the rows integrated so far (status
+        ``interrupted``, ``metrics["signal"]``) into ``out_dir``.
     """
     import time as _time
 
@@ -314,8 +324,13 @@ def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12
         "stop_time": exp.stop_time, "output_interval": interval,
     }
     results = Results(ref.time, [ref.columns[j] for j in keep], ref.data[:, keep], metrics)
+    interrupt = getattr(ref, "interrupt", None)
+    if interrupt is not None:
+        results.metrics["signal"] = getattr(interrupt, "signal_name", "SIGINT")
     register_metrics_hook(domain_metrics)
     add_domain_metrics(results, system)
     if out_dir is not None:
         results.write(out_dir)
+    if interrupt is not None:           # as ``master.run``: the rows so far are written, then the interrupt
+        raise interrupt
     return results

@@ -104,22 +104,10 @@ def _fly(args, system, out: Path) -> int:
     try:
         with logging_redirect_tqdm(), use_format(args.results_format or "csv"):
             results = run(system, out_dir=out, progress=progress, **({"on_step": on_step} if on_step else {}))
-    except SimulationError as exc:
+    except (SimulationError, KeyboardInterrupt) as exc:
         bar.close()
         _finish_pacing(out, pacer, view, args.quiet)
-        if exc.results is None:
-            print_error(f"simulation stopped: {exc}")
-            return EXIT_FAILED
-        from ..master.failure import describe_failure
-
-        figures = plot_figures(out, args.format) if not args.no_plot and len(exc.results.time) > 1 else None
-        print_error(describe_failure(exc.results, scenario=system.name, out_dir=out, figures=figures))
-        return EXIT_FAILED
-    except KeyboardInterrupt as exc:
-        bar.close()
-        _finish_pacing(out, pacer, view, args.quiet)
-        print_error(f"interrupted by {signals.signal_name(exc)}; results so far written to {out}/")
-        return signals.exit_code(exc)
+        return _stopped(args, system, out, exc)
     except OSError as exc:
         bar.close()
         if view is not None:
@@ -168,6 +156,23 @@ def _details(m: dict, results, out: Path) -> str:
     return "\n".join(lines)
 
 
+def _stopped(args, system, out: Path, exc: BaseException) -> int:
+    """How a flight that did not complete ends, the same for ``run``, ``run --isolate`` and
+    ``reference``: an FMU failure's paragraph (and the figures of the rows so far), or an
+    interrupt's line; the exit status (1, or 128 + the signal number)."""
+    if isinstance(exc, KeyboardInterrupt):
+        print_error(f"interrupted by {signals.signal_name(exc)}; results so far written to {out}/")
+        return signals.exit_code(exc)
+    if exc.results is None:
+        print_error(f"simulation stopped: {exc}")
+        return EXIT_FAILED
+    from ..master.failure import describe_failure
+
+    figures = plot_figures(out, args.format) if not args.no_plot and len(exc.results.time) > 1 else None
+    print_error(describe_failure(exc.results, scenario=system.name, out_dir=out, figures=figures))
+    return EXIT_FAILED
+
+
 def _run_isolated(args, system, out: Path) -> int:
     """``run --isolate``: the flight in a child process (``isolation.run_in_child``)."""
     from ..studies.isolation import ChildDied, run_in_child
@@ -175,25 +180,14 @@ def _run_isolated(args, system, out: Path) -> int:
 
     try:
         results = run_in_child(system, out)
-    except KeyboardInterrupt as exc:      # passed on to the child, which wrote its results so far
-        print_error(f"interrupted by {signals.signal_name(exc)}; results so far written to {out}/")
-        return signals.exit_code(exc)
+    except (SimulationError, KeyboardInterrupt) as exc:    # a signal is passed on to the child, which wrote
+        return _stopped(args, system, out, exc)            # its results so far
     except ChildDied as exc:
         print_error(f"{system.name}: {exc}")
         return EXIT_FAILED
-    except SimulationError as exc:
-        from ..master.failure import describe_failure
-
-        if exc.results is None:
-            print_error(f"simulation stopped: {exc}")
-            return EXIT_FAILED
-        figures = plot_figures(out, args.format) if not args.no_plot and len(exc.results.time) > 1 else None
-        print_error(describe_failure(exc.results, scenario=system.name, out_dir=out, figures=figures))
-        return EXIT_FAILED
     if results.metrics.get("status") == RunStatus.INTERRUPTED:      # the child alone got the signal
         name = results.metrics.get("signal", "SIGINT")
-        print_error(f"the flight was interrupted by {name}; results so far written to {out}/")
-        return 128 + int(getattr(signal, name, signal.SIGINT))
+        return _stopped(args, system, out, signals.Interrupted(getattr(signal, name, signal.SIGINT)))
     if not args.no_plot:
         plot_figures(out, args.format)
     _summary_line(args, system, results, out)
@@ -246,8 +240,7 @@ def _integrate(args, system, out: Path) -> int:
                                     progress=lambda t: bar.update(t - exp.start_time - bar.n))
     except KeyboardInterrupt as exc:
         bar.close()
-        print_error(f"interrupted by {signals.signal_name(exc)}")
-        return signals.exit_code(exc)
+        return _stopped(args, system, out, exc)
     except OSError as exc:
         bar.close()
         print_error(f"cannot write the results to {out}: {exc.strerror or exc}")

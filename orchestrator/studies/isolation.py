@@ -5,7 +5,8 @@ FMU someone else built. ``run_in_child`` runs ``master.run`` in a child process
 (``pool.run_tasks``: spawn, its own process group, signals passed on, no orphan) and gives
 back what ``master.run`` would have: the Results (written into ``out_dir`` by the child), a
 SimulationError with its results, or :class:`ChildDied` when the process ended without an
-answer (the results it had recorded are then lost: they were in its memory).
+answer (then only the rows it had streamed to results.partial.csv are left, up to about a
+second before it died).
 """
 from __future__ import annotations
 
@@ -39,6 +40,22 @@ def _flight(task: tuple) -> tuple:
                                   str(exc), exc.condition)
 
 
+def _streamed(out_dir) -> str:
+    """What is left of a flight whose process died: the rows it had streamed (``results.rowstream``)."""
+    from ..results.rowstream import PARTIAL_NAME
+    from ..results.store import read_results
+
+    path = Path(out_dir) / PARTIAL_NAME
+    try:
+        time = read_results(path, columns=[])[0]
+    except (OSError, ValueError):
+        time = []
+    if not len(time):
+        return "nothing it had recorded reached the disk"
+    return (f"the {len(time)} rows it had streamed, up to t = {time[-1]:g} s, are in {path} "
+            f"(the last second of the flight is lost)")
+
+
 def run_in_child(system, out_dir: str | Path) -> Results:
     """``master.run(system, out_dir=out_dir)`` in a child process (see the module docstring).
 
@@ -66,8 +83,7 @@ def run_in_child(system, out_dir: str | Path) -> Results:
 
     answer = run_tasks(_flight, [(system, str(out_dir))], workers=1, retries=0)[0]
     if isinstance(answer, Crash):
-        raise ChildDied(f"{answer.description} during the flight (an FMU crashed?); the results it had "
-                        f"recorded are lost")
+        raise ChildDied(f"{answer.description} during the flight (an FMU crashed?); {_streamed(out_dir)}")
     if isinstance(answer, Raised):
         if answer.kind == RunStatus.INTERRUPTED and (Path(out_dir) / "metrics.json").is_file():
             return Results.read(out_dir)
