@@ -64,7 +64,7 @@ def cmd_plot(args) -> int:
 def _unplottable(path) -> str | None:
     """Why the run's results file cannot be drawn (no rows, no finite value), None if it can; a
     warning on stderr for some non-finite values (they are left out of the figures)."""
-    from ..store import read_results
+    from ..results.store import read_results
 
     try:
         time, columns, data = read_results(path)

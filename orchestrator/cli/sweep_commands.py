@@ -19,7 +19,7 @@ def _executor(args) -> dict:
     if executor == "dask":
         require_dask()
         if getattr(args, "dashboard", None):
-            from ..executors import expose_dashboard
+            from ..studies.executors import expose_dashboard
 
             expose_dashboard(args.dashboard)
     return dict(executor=executor, scheduler=args.scheduler, results_format=args.results_format or "parquet")
