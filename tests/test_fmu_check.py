@@ -79,7 +79,7 @@ def test_changed_guid_after_validation_is_noticed(tmp_path):
         xml = z.read("modelDescription.xml")
     changed = re.sub(rb'guid="[^"]*"', b'guid="{00000000-0000-0000-0000-000000000000}"', xml)
     _variant(good, target, replace={"modelDescription.xml": changed})
-    with pytest.raises(SimulationError) as excinfo:
+    with pytest.raises(ConfigurationError) as excinfo:      # a broken archive is a configuration error (exit 2)
         run(system)
     assert excinfo.value.instance == "gain" and "GUID" in str(excinfo.value)
 
