@@ -66,12 +66,13 @@ import numpy as np
 
 from ..core import signals
 from ..fmi import fmu_log as fmi_logging
-from .step_control import record_times, run_adaptive
+from .step_control import AdaptiveStep, FixedStep, record_times
 from .algorithms import ALGORITHMS, PredictorCorrector
 from .coupling import Coupling
 from .buffers import build_buffer
 from ..core.errors import ConfigurationError, Problem, SimulationError
 from ..fmi.fmu_check import BrokenFmu
+from .kernel import KernelLoop
 from ..fmi.call_status import StatusCheck
 from .profiling import ProfiledCoupling, profile_summary
 from ..analysis.metrics import domain_metrics
@@ -89,6 +90,9 @@ log = logging.getLogger(__name__)
 __all__ = ["Master", "Schedule", "SimulationError", "Termination", "plan_schedule", "run"]
 
 register_metrics_hook(domain_metrics)      # the quadrotor metrics in every run's metrics.json
+
+#: The choices of ``Master(loop=...)`` and ``run --loop``.
+LOOPS = ("auto", "kernel", "python")
 
 
 class Master:
@@ -114,6 +118,10 @@ class Master:
         Called with ``(t, master)`` at every communication point, after recording.
     stream_to : str or pathlib.Path, optional
         A run folder to stream the recorded rows to as the flight goes (``rowstream``).
+    loop : {"auto", "kernel", "python"}, default "auto"
+        Which fixed-step loop steps the run: ``"auto"`` the compiled kernel
+        (``orchestrator.master.kernel``) where it covers the run, else the Python loop; ``"kernel"``
+        the kernel or a ConfigurationError saying why it cannot; ``"python"`` the Python loop.
 
     Attributes
     ----------
@@ -130,20 +138,29 @@ class Master:
         The status handling of every FMI call and log message.
     steps_done, simulated_time, stepping_wall_time : int, float, float
         Progress of the run (master steps, s simulated, s of wall time in the loop).
+    controller : FixedStep or AdaptiveStep or None
+        The step controller of the run (``orchestrator.master.step_control``), once it runs.
     step_log, rejected_steps : list, int
         Under step-size control: (t_start, h, error estimate) of the accepted steps, and the
-        number of rejected ones.
-    adaptive_time : float or None
-        The communication point under step-size control (None for a fixed step).
+        number of rejected ones (the controller's).
     termination : Termination or None
         Set when an FMU asked to end the simulation.
+    loop_used, loop_reason : str or None
+        After ``run``: ``"kernel"`` or ``"python"``, and why the Python loop ran (None if the
+        kernel did, or if it was asked for).
     """
 
     def __init__(self, system: System, *, progress: Callable[[float], None] | None = None,
                  schedule: Schedule | None = None, profile: bool = False, read_all_outputs: bool = False,
                  on_step: Callable[[float, "Master"], None] | None = None,
-                 stream_to: str | Path | None = None):
+                 stream_to: str | Path | None = None, loop: str = "auto"):
+        if loop not in LOOPS:
+            raise ConfigurationError(f"loop must be one of {', '.join(LOOPS)}, got {loop!r}")
         self.system = system
+        self.loop = loop
+        self.loop_used: str | None = None
+        self.loop_reason: str | None = None
+        self._kernel: KernelLoop | None = None
         self.experiment = system.experiment
         self.schedule = schedule or plan_schedule(system)
         self.progress = progress
@@ -151,13 +168,11 @@ class Master:
         self.profile = profile
         self.read_all_outputs = read_all_outputs
         self.k = 0                      # current master step (the communication point t_k)
-        self.adaptive_time: float | None = None     # the communication point, under step-size control
+        self.controller: FixedStep | AdaptiveStep | None = None
         self.steps_done = 0
         self.simulated_time = 0.0
         self.stepping_wall_time = 0.0
         self.algorithm = None
-        self.step_log: list[tuple[float, float, float]] = []   # (t_start, h, error estimate) of accepted steps
-        self.rejected_steps = 0
         self.profile_data: dict | None = None
         self.termination: Termination | None = None     # set when an FMU asked to end the simulation
         self._propagation: list = []
@@ -192,9 +207,21 @@ class Master:
     @property
     def time(self) -> float:
         """Simulation time of the current communication point, s."""
-        if self.adaptive_time is not None:
-            return self.adaptive_time
+        if self._kernel is not None:        # read while the kernel steps
+            return self.experiment.start_time + self._kernel.run_state.k * self.experiment.step
+        if self.controller is not None:
+            return self.controller.time
         return self.experiment.start_time + self.k * self.experiment.step
+
+    @property
+    def step_log(self) -> list:
+        """(t_start, h, error estimate) of the accepted steps under step-size control (else empty)."""
+        return self.controller.step_log if self.controller is not None else []
+
+    @property
+    def rejected_steps(self) -> int:
+        """Steps rejected by the step-size control so far."""
+        return self.controller.rejected_steps if self.controller is not None else 0
 
     @property
     def warning_count(self) -> int:
@@ -251,14 +278,8 @@ class Master:
         """
         exp = self.experiment
         for slave in self.slaves.values():
-            fmu, api = slave.fmu, slave.api
-            if api.fmi == 2:
-                self.status_check.call(slave, "fmi2SetupExperiment", fmu.fmi2SetupExperiment,
-                           fmu.component, 0, 0.0, exp.start_time, 1, exp.stop_time)
-                self.status_check.call(slave, api.enter_initialization, fmu.fmi2EnterInitializationMode, fmu.component)
-            else:   # (toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime)
-                self.status_check.call(slave, api.enter_initialization, fmu.fmi3EnterInitializationMode,
-                           fmu.component, False, 0.0, exp.start_time, True, exp.stop_time)
+            for name, function, args in slave.initialization_calls(exp.start_time, exp.stop_time):
+                self.status_check.call(slave, name, function, *args)
             values = dict(slave.instance.start_values)
             values.update(slave.instance.parameters)
             self._set_values(slave, values)
@@ -372,13 +393,16 @@ class Master:
         self._owner = {id(p): s for s in self.slaves.values() for p in s.typed_outputs}
         self._propagation = coupling.ops(self.schedule.propagation_order) * self.schedule.propagation_passes
         self.finite = FiniteCheck(self.y_np, self.output_index, self.slaves, self.schedule.step_order)
+        adaptive = getattr(exp, "tolerance", None) is not None
+        kernel = self._choose_loop(None if adaptive else algorithm)     # compiles the kernel at first use
+        self.controller = AdaptiveStep(exp, self.slaves, self.y_np, algorithm) if adaptive else FixedStep(exp)
         wall0 = _time.perf_counter()
         try:
             try:
-                if getattr(exp, "tolerance", None) is not None:
-                    run_adaptive(self, algorithm)
+                if kernel:
+                    self._kernel.run(self, on_nonfinite=self.finite)     # the same check, in C
                 else:
-                    self._run_fixed(algorithm)
+                    self._run_loop(self.controller, algorithm)
             except NonFiniteOutput:
                 raise
             except SimulationError as exc:      # a NaN that reached this FMU first: name its producer
@@ -402,6 +426,22 @@ class Master:
         self.status_check.report_logged_errors()
         return self.results(RunStatus.COMPLETED if end is None else RunStatus.TERMINATED)
 
+    def _choose_loop(self, algorithm) -> bool:
+        """Whether the compiled kernel steps the run (``loop``); sets ``loop_used`` and ``loop_reason``."""
+        if self.loop == "python":
+            self.loop_used, self.loop_reason = "python", "asked for (loop = python)"
+            return False
+        kernel = KernelLoop()
+        if algorithm is not None and kernel.prepare(self, algorithm):
+            self._kernel = kernel
+            self.loop_used, self.loop_reason = "kernel", None
+            return True
+        reason = kernel.reason if algorithm is not None else "step-size control (tolerance) runs in the Python loop"
+        if self.loop == "kernel":
+            raise ConfigurationError(f"loop = kernel: the stepping kernel cannot run {self.system.name}: {reason}")
+        self.loop_used, self.loop_reason = "python", reason
+        return False
+
     def _end_requested(self, end: Termination) -> None:
         """An FMU asked to end the simulation (see the module docstring): read every output, record
         the row at its last successful time, note it."""
@@ -420,42 +460,44 @@ class Master:
             recorder.record(end.time)
         self.simulated_time = end.time - self.experiment.start_time
 
-    def _run_fixed(self, algorithm) -> None:
-        """The fixed-step loop (see the module docstring)."""
-        exp = self.experiment
-        t0, h, n_steps, every = exp.start_time, exp.step, exp.n_steps, exp.steps_per_output
+    def _run_loop(self, controller, algorithm) -> None:
+        """The stepping loop over a step controller (``orchestrator.master.step_control``: ``FixedStep``, or
+        ``AdaptiveStep`` under step-size control): at every communication point propagate (at the
+        first, or at each if the schedule asks), record, ``on_step``, progress; then one step."""
         record, read_recorded = self.recorder.record, self.read_recorded
         propagate, propagation = algorithm.coupling.propagate, self._propagation
         propagate_each = self.schedule.propagate_each_step
-        step = algorithm.step
-        progress = self.progress
-        on_step = self.on_step
-        progress_every = max(1, n_steps // 500)
+        progress, on_step = self.progress, self.on_step
+        record_time, done, step = controller.record_time, controller.done, controller.step
+        fixed = controller.index is not None
+        first = True
         finite = self.finite
         finite_ok = finite.ok
-        k = 0
         while True:
-            self.k = k
-            t = t0 + k * h
-            if k == 0 or propagate_each:
-                propagate(propagation, k)
-            if k % every == 0 or k == n_steps:
+            index = controller.index
+            if fixed:
+                self.k = index
+            t = controller.time
+            if first or propagate_each:
+                propagate(propagation, index)
+                first = False
+            instant = record_time()
+            if instant is not None:
                 read_recorded()
                 if not finite_ok():
                     finite(t)
-                record(t)
+                record(instant)
             elif not finite_ok():
                 finite(t)
             if on_step is not None:
                 on_step(t, self)
-            if progress is not None and k % progress_every == 0:
+            if progress is not None and controller.progress_due():
                 progress(t)
-            if k == n_steps:
+            if done():
                 break
-            step(t, h, k)
-            k += 1
-            self.steps_done = k
-            self.simulated_time = k * h
+            step(algorithm)
+            self.steps_done = controller.steps_done
+            self.simulated_time = controller.simulated_time
 
     def results(self, status: RunStatus, error: str | None = None) -> Results:
         """The recorded results so far, with the generic run metrics (``run_metrics``).
@@ -481,7 +523,7 @@ class Master:
 
 def run(system: System, *, out_dir: str | Path | None = None,
         progress: Callable[[float], None] | None = None, profile: bool = False,
-        on_step: Callable[[float, Master], None] | None = None) -> Results:
+        on_step: Callable[[float, Master], None] | None = None, loop: str = "auto") -> Results:
     """Run ``system`` and return its Results; write them into ``out_dir`` if given.
 
     Parameters
@@ -498,6 +540,8 @@ def run(system: System, *, out_dir: str | Path | None = None,
         Called with ``(t, master)`` at every communication point (every accepted step, t_0
         included), right after the recording (``master.recorder`` holds the rows so far); used
         by the real-time pacing and the live view (``orchestrator.views.realtime``, ``live``).
+    loop : {"auto", "kernel", "python"}, default "auto"
+        The fixed-step loop (``Master``); ``metrics["loop"]`` says which ran and why.
 
     Returns
     -------
@@ -515,7 +559,7 @@ def run(system: System, *, out_dir: str | Path | None = None,
         On Ctrl-C (or SIGTERM / SIGHUP), after writing the results so far.
     """
     wall0 = _time.perf_counter()
-    master = Master(system, progress=progress, profile=profile, on_step=on_step, stream_to=out_dir)
+    master = Master(system, progress=progress, profile=profile, on_step=on_step, stream_to=out_dir, loop=loop)
     error: BaseException | None = None
 
     def last_words(signum: int) -> str:
