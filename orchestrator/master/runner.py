@@ -48,15 +48,12 @@ and time), discard/error/fatal stop the run with a SimulationError naming instan
 simulation time, the FMU's log message and, when the FMU reports it, the violated condition;
 the results recorded up to then are kept (``SimulationError.results``) and written.
 
-No silent NaN: at every communication point the output buffer is checked for NaN and infinities
-(``orchestrator.master.nonfinite``); one stops the run as a ``NonFiniteOutput`` naming the producer,
-its output and the time, also when the value reached another FMU first and that one failed.
+No silent NaN: a NaN or infinite output stops the run naming the producer, its output and the time
+(``orchestrator.master.nonfinite``).
 """
 from __future__ import annotations
 
 import logging
-import shutil
-import signal
 import time as _time
 from ctypes import c_uint
 from pathlib import Path
@@ -80,6 +77,7 @@ from .nonfinite import FiniteCheck, NonFiniteOutput, describe_value
 from ..results.rowstream import RowStream
 from ..results.recorder import Recorder, Results, add_domain_metrics, register_metrics_hook
 from .run_metrics import run_metrics
+from .stuck import stuck_words
 from ..system import Schedule, plan_schedule
 from ..fmi.slaves import STATUS_NAMES, STATUS_NAMES_3, Slave, Termination  # noqa: F401 - re-exported
 from ..core.status import RunStatus
@@ -471,8 +469,7 @@ class Master:
         record_time, done, step = controller.record_time, controller.done, controller.step
         fixed = controller.index is not None
         first = True
-        finite = self.finite
-        finite_ok = finite.ok
+        finite, finite_ok = self.finite, self.finite.ok
         while True:
             index = controller.index
             if fixed:
@@ -562,25 +559,8 @@ def run(system: System, *, out_dir: str | Path | None = None,
     master = Master(system, progress=progress, profile=profile, on_step=on_step, stream_to=out_dir, loop=loop)
     error: BaseException | None = None
 
-    def last_words(signum: int) -> str:
-        """A signal the main thread cannot take (stuck in an FMU call): the rows so far, as interrupted."""
-        name = signal.Signals(signum).name
-        partial = master.results(RunStatus.INTERRUPTED, f"interrupted by {name}")
-        partial.metrics.update(signal=name, wall_time_s=_time.perf_counter() - wall0,
-                               stuck_call=f"an FMU call did not return within {signals.HANG_GRACE_S:g} s")
-        add_domain_metrics(partial, system)
-        for slave in master.slaves.values():       # never call a stuck FMU: only remove its folder
-            if slave.unzipdir is not None:
-                shutil.rmtree(slave.unzipdir, ignore_errors=True)
-        if out_dir is None:
-            return f"{len(partial)} rows recorded up to t = {partial.time[-1]:g} s are lost (no output folder)" \
-                if len(partial) else ""
-        partial.write(out_dir)
-        master.stream.close()
-        return f"results so far ({len(partial)} rows) written to {out_dir}/"
-
     try:
-        with signals.last_words(last_words), master:
+        with signals.last_words(stuck_words(master, system, out_dir, wall0)), master:
             results = master.run()
     except SimulationError as exc:
         error = exc
