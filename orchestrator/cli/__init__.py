@@ -24,7 +24,12 @@ import logging
 import os
 import sys
 
+<<<<<<< HEAD
 from ..core import outlock, signals
+=======
+from ..analysis.metrics import register_domain_metrics
+from ..core import signals
+>>>>>>> main
 from ..system.preflight import OutputError, discard_created_folders, forget_created_folders
 from ..system import ConfigurationError
 from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, finish_output, print_error
@@ -60,6 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     level = logging.ERROR if args.quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s: %(message)s")
     forget_created_folders()
+    register_domain_metrics()               # the quadrotor's metrics in every run's metrics.json
     with signals.handled():
         try:
             try:

@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Callable, Iterator
 
 from ..master.failure import breakdown
-from ..core.status import RunStatus
+from ..core.status import PointStatus, RunStatus
 from ..results.store import use_format
 from ..system import ConfigurationError, default_fmu_dirs, load_system, resolve_scenario
 
@@ -134,6 +134,7 @@ def _error_row(task: dict, exc: BaseException, workers_left: int | None = None, 
     row = {"index": task["index"], "folder": task["folder"], "parameters": task["point"]}
     if task.get("case") is not None:
         row["case"] = task["case"]
+<<<<<<< HEAD
     name = type(exc).__name__
     if status is not None:
         row.update(status=status, error=str(exc), metrics={})
@@ -145,6 +146,9 @@ def _error_row(task: dict, exc: BaseException, workers_left: int | None = None, 
                    metrics={})
     else:
         row.update(status="error", error=f"{name} on the Dask cluster: {exc}", metrics={})
+=======
+    row.update(status=PointStatus.ERROR, error=f"{type(exc).__name__} on the Dask cluster: {exc}", metrics={})
+>>>>>>> main
     return row
 
 
@@ -343,8 +347,10 @@ def run_point(task: dict) -> dict:
     """
     logging.basicConfig(level=task["log_level"], format="%(levelname)s: %(message)s")
     logging.getLogger("orchestrator.system").setLevel(logging.ERROR)    # shown once by the parent
+    from ..analysis.metrics import register_domain_metrics
     from ..master.runner import SimulationError, run
 
+    register_domain_metrics()
     row = {"index": task["index"], "folder": task["folder"], "parameters": task["point"]}
     if task.get("case") is not None:
         row["case"] = task["case"]
@@ -361,12 +367,12 @@ def run_point(task: dict) -> dict:
                                        f"{results.metrics['error']}")
             else:
                 results = run(system, out_dir=task["out_dir"])
-        row.update(status=RunStatus.COMPLETED, error=None, metrics=results.metrics)
+        row.update(status=PointStatus.COMPLETED, error=None, metrics=results.metrics)
     except SimulationError as exc:
         metrics = exc.results.metrics if exc.results is not None else {}
-        row.update(status=RunStatus.FAILED, error=str(exc), metrics=metrics, breakdown=breakdown(metrics))
+        row.update(status=PointStatus.FAILED, error=str(exc), metrics=metrics, breakdown=breakdown(metrics))
     except Exception as exc:        # a point that breaks must not take the sweep down
-        row.update(status="error", error=f"{type(exc).__name__}: {exc}", metrics={})
+        row.update(status=PointStatus.ERROR, error=f"{type(exc).__name__}: {exc}", metrics={})
     return row
 
 
