@@ -324,14 +324,10 @@ def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12
         "stop_time": exp.stop_time, "output_interval": interval,
     }
     results = Results(ref.time, [ref.columns[j] for j in keep], ref.data[:, keep], metrics)
-<<<<<<< HEAD
     interrupt = getattr(ref, "interrupt", None)
     if interrupt is not None:
         results.metrics["signal"] = getattr(interrupt, "signal_name", "SIGINT")
-    register_metrics_hook(domain_metrics)
-=======
     register_domain_metrics()
->>>>>>> main
     add_domain_metrics(results, system)
     if out_dir is not None:
         results.write(out_dir)

@@ -24,12 +24,8 @@ import logging
 import os
 import sys
 
-<<<<<<< HEAD
-from ..core import outlock, signals
-=======
 from ..analysis.metrics import register_domain_metrics
-from ..core import signals
->>>>>>> main
+from ..core import outlock, signals
 from ..system.preflight import OutputError, discard_created_folders, forget_created_folders
 from ..system import ConfigurationError
 from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, finish_output, print_error

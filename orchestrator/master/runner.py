@@ -72,14 +72,9 @@ from ..fmi.fmu_check import BrokenFmu
 from .kernel import KernelLoop
 from ..fmi.call_status import StatusCheck
 from .profiling import ProfiledCoupling, profile_summary
-<<<<<<< HEAD
-from ..analysis.metrics import domain_metrics
 from .nonfinite import FiniteCheck, NonFiniteOutput, describe_value
 from ..results.rowstream import RowStream
-from ..results.recorder import Recorder, Results, add_domain_metrics, register_metrics_hook
-=======
 from ..results.recorder import Recorder, Results, add_domain_metrics
->>>>>>> main
 from .run_metrics import run_metrics
 from .stuck import stuck_words
 from ..system import Schedule, plan_schedule

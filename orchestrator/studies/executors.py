@@ -134,21 +134,17 @@ def _error_row(task: dict, exc: BaseException, workers_left: int | None = None, 
     row = {"index": task["index"], "folder": task["folder"], "parameters": task["point"]}
     if task.get("case") is not None:
         row["case"] = task["case"]
-<<<<<<< HEAD
     name = type(exc).__name__
     if status is not None:
         row.update(status=status, error=str(exc), metrics={})
     elif name == "KilledWorker":
-        row.update(status="crashed", error=f"the worker died running it, also when run again ({name}: {exc})",
+        row.update(status=PointStatus.CRASHED, error=f"the worker died running it, also when run again ({name}: {exc})",
                    metrics={})
     elif workers_left == 0:
-        row.update(status="not run", error=f"all workers lost (the Dask cluster has no worker left; {name})",
+        row.update(status=PointStatus.NOT_RUN, error=f"all workers lost (the Dask cluster has no worker left; {name})",
                    metrics={})
     else:
-        row.update(status="error", error=f"{name} on the Dask cluster: {exc}", metrics={})
-=======
-    row.update(status=PointStatus.ERROR, error=f"{type(exc).__name__} on the Dask cluster: {exc}", metrics={})
->>>>>>> main
+        row.update(status=PointStatus.ERROR, error=f"{name} on the Dask cluster: {exc}", metrics={})
     return row
 
 
@@ -413,9 +409,9 @@ def _isolated_point(task: dict) -> dict:
     answer = run_tasks(run_point, [task], workers=1, retries=1, fork_server=True)[0]
     if isinstance(answer, Crash):
         again = " (also when run again)" if answer.attempts > 1 else ""
-        return _error_row(task, RuntimeError(f"{answer.description}{again}"), status="crashed")
+        return _error_row(task, RuntimeError(f"{answer.description}{again}"), status=PointStatus.CRASHED)
     if isinstance(answer, Raised):
-        status = RunStatus.INTERRUPTED if answer.kind == RunStatus.INTERRUPTED else "error"
+        status = PointStatus.INTERRUPTED if answer.kind == RunStatus.INTERRUPTED else PointStatus.ERROR
         return _error_row(task, RuntimeError(answer.message), status=status)
     return answer
 

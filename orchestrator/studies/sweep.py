@@ -33,13 +33,8 @@ from .executors import check_executor, run_on_dask, run_point
 from ..master.failure import breakdown
 from ..master.run_identity import experiment_identity
 from ..results.recorder import jsonable
-<<<<<<< HEAD
-from ..core.status import RunStatus
-from ..results.store import PARTIAL, check_format, read_results, results_file
-=======
 from ..core.status import PointStatus, RunStatus
-from ..results.store import check_format, results_file
->>>>>>> main
+from ..results.store import PARTIAL, check_format, read_results, results_file
 from .sweep_summary import (SEED_PARAMETER, STATISTICS_METRICS, describe_values, seed_statistics,  # noqa: F401
                             statistics_table, write_summary)
 from ..system import ConfigurationError, Problem, load_system, parse_assignment
@@ -469,18 +464,12 @@ def finished_row(task: dict, identity: Mapping[str, Any]) -> dict | None:
     if any(metrics.get(key) != value for key, value in identity.items()):
         log.warning("%s: holds a run of other parameters or experiment; running it again", task["folder"])
         return None
-<<<<<<< HEAD
     damage = _damaged(folder, metrics)
     if damage:
         log.warning("%s: %s; running it again", task["folder"], damage)
         return None
     if metrics["status"] in (RunStatus.COMPLETED, RunStatus.TERMINATED):
-        return _task_row(task, status=RunStatus.COMPLETED, error=None, metrics=metrics)
-    row = _task_row(task, status=RunStatus.FAILED, error=metrics.get("error"), metrics=metrics)
-=======
-    if metrics["status"] == RunStatus.COMPLETED:
         return _task_row(task, status=PointStatus.COMPLETED, error=None, metrics=metrics)
     row = _task_row(task, status=PointStatus.FAILED, error=metrics.get("error"), metrics=metrics)
->>>>>>> main
     row["breakdown"] = breakdown(metrics)
     return row
