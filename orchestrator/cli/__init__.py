@@ -9,7 +9,8 @@ still written.
 
 Exit status: 0 done (also when an FMU ended the simulation itself), 1 the simulation failed
 (or nothing to plot), 2 bad configuration or usage (an unusable output folder included),
-128 + the signal number when stopped by a signal: 130 SIGINT (Ctrl-C), 143 SIGTERM, 129 SIGHUP
+128 + the signal number when stopped by a signal: 130 SIGINT (Ctrl-C), 143 SIGTERM, 129 SIGHUP,
+131 SIGQUIT
 (see docs/reliability.md). ``--debug`` shows the traceback of an unexpected error, which is
 otherwise one line.
 
@@ -20,15 +21,26 @@ Modules: ``parser`` (the options of every command), ``common`` (what the command
 from __future__ import annotations
 
 import logging
+import os
+import sys
 
 from ..analysis.metrics import register_domain_metrics
-from ..core import signals
+from ..core import outlock, signals
 from ..system.preflight import OutputError, discard_created_folders, forget_created_folders
 from ..system import ConfigurationError
 from .common import EXIT_CONFIG, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, finish_output, print_error
 from .parser import build_parser
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_CONFIG", "EXIT_INTERRUPTED"]
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null, so that flushing it at exit raises no second BrokenPipeError."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -57,9 +69,13 @@ def main(argv: list[str] | None = None) -> int:
             finally:
                 finish_output(args)
         except (ConfigurationError, OutputError) as exc:
+            outlock.release()                # first: its .lock file would keep the folder
             discard_created_folders()        # no empty runs/<name>/ left by a refused command
             print_error(str(exc))
             return EXIT_CONFIG
+        except BrokenPipeError:               # the reader closed early (``list | head -1``): no failure
+            _quiet_stdout()
+            return EXIT_OK
         except KeyboardInterrupt as exc:     # SIGINT, SIGTERM, SIGHUP (signals.Interrupted)
             print_error(f"interrupted by {signals.signal_name(exc)}")
             return signals.exit_code(exc)
@@ -68,3 +84,5 @@ def main(argv: list[str] | None = None) -> int:
                 raise
             print_error(f"{args.command} failed: {type(exc).__name__}: {exc} (--debug shows the traceback)")
             return EXIT_FAILED
+        finally:
+            outlock.release()          # the output folders this command locked

@@ -7,7 +7,9 @@ Modules:
 ``status``        ``RunStatus``, how a run ended
 ``names``         the quadrotor system's instance and variable names and the paper's epsilons
 ``atomic``        files written whole or not at all (``open_atomic``, ``write_text``)
-``signals``       SIGINT/SIGTERM as ``Interrupted``, deferred around critical sections
+``signals``       SIGINT/SIGTERM/SIGHUP/SIGQUIT as ``Interrupted``, deferred around critical
+                  sections; the watchdog of a call that never returns (``last_words``)
+``outlock``       one owner per output folder (``lock``, ``release``, ``FolderBusy``)
 ``fmi_metadata``  unit exponents and generation times for modelDescription.xml files
 ``lazy``          the lazy re-exports of the packages' ``__init__`` modules
 
@@ -25,6 +27,7 @@ _MODULES = {
     "signals": ("HANDLED", "Interrupted", "signal_name", "exit_code", "raise_pending", "deferred", "handled"),
     "fmi_metadata": ("base_unit_exponents", "generation_time"),
     "lazy": ("lazy_exports",),
+    "outlock": ("FolderBusy", "lock", "release", "owner"),
 }
 _HOME = {name: module for module, names in _MODULES.items() for name in names}
 

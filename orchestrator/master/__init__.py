@@ -11,6 +11,8 @@ Modules:
 ``step_control``  the adaptive step-size control (``run_adaptive``) and the recording grid
 ``profiling``     the per-call timings (``ProfiledCoupling``)
 ``run_metrics``   the generic metrics of a run (status, steps, timings)
+``run_identity``  what makes two runs the same experiment (``experiment_identity``, for --resume)
+``nonfinite``     no silent NaN: the check of the output buffer (``FiniteCheck``, ``NonFiniteOutput``)
 ``failure``       what made a run fail, and its report (``describe_failure``, ``breakdown``)
 
 Public names (importable from ``orchestrator.master``, each loaded on first use): see ``__all__``.
@@ -26,6 +28,8 @@ _MODULES = {
     "buffers": ("OutputBuffer", "build_buffer"),
     "step_control": ("record_times", "run_adaptive", "step_size_metrics"),
     "profiling": ("ProfiledCoupling", "profile_summary"),
+    "run_identity": ("experiment_identity",),
+    "nonfinite": ("FiniteCheck", "NonFiniteOutput"),
     "failure": ("failure_reason", "failure_condition", "condition_of", "breakdown", "describe_failure",
                 "finite_or_none"),
 }

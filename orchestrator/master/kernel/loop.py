@@ -262,6 +262,10 @@ class KernelLoop:
             if code == QK_HOOK:
                 k = r.k
                 t = t0 + k * h
+                stream = getattr(master, "stream", None)      # the rows streamed to disk (results.rowstream)
+                if stream is not None and stream.due():
+                    rec = master.recorder
+                    stream.flush(rec.time, rec.data, rec.n)
                 if on_step is not None:
                     on_step(t, master)
                 if progress is not None and k % progress_every == 0:
