@@ -140,6 +140,9 @@ def _add_executor_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="join the running dask.distributed cluster of this scheduler, e.g. tcp://10.0.0.5:8786 "
                         "(implies --executor dask)")
+    p.add_argument("--dashboard", metavar="HOST:PORT", default=None,
+                   help="where the dashboard of the LocalCluster that --executor dask starts listens (default "
+                        "127.0.0.1:0, this machine only, any free port; ':8787' exposes it on every interface)")
 
 
 def _float_list(text: str) -> list[float]:
@@ -416,6 +419,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "paper's numbers)")
     p.group("output").add_argument("--out", type=Path, metavar="DIR",
                                    help="report folder (default: runs/paper/, runs/paper-quick/ with --quick)")
+    p.group("execution").add_argument("--resume", action="store_true",
+                                      help="complete an interrupted paper run in --out: the sweeps keep their "
+                                           "finished points (as sweep --resume); the robustness map runs again")
     p.group("execution").add_argument("--workers", type=int, metavar="N",
                                       help="worker processes (default: number of CPUs)")
     _add_executor_options(p)

@@ -23,6 +23,8 @@ import enum
 import logging
 import os
 import shutil
+import zipfile
+import zlib
 from collections import deque
 from ctypes import (byref, c_bool, c_char_p, c_double, c_float, c_int, c_int8, c_int16, c_int32, c_int64, c_uint,
                     c_uint8, c_uint16, c_uint32, c_uint64, c_void_p)
@@ -37,6 +39,7 @@ from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback
 
 from . import fmu_log as fmi_logging, fmu_check
 from ..core.errors import SimulationError
+from .extraction import extraction_folder, forget_resources
 from .typed_values import TypedValues
 
 log = logging.getLogger(__name__)
@@ -364,10 +367,24 @@ class Slave:
         self.typed_inputs.append(port)
 
     def load(self) -> None:
-        """Extract the FMU and load its shared library (raises what fmpy raises)."""
+        """Extract the FMU and load its shared library (raises what fmpy raises).
+
+        The archive is extracted into a fresh ``quadrotor-fmi-<pid>-*`` folder of the temp folder
+        (``extraction_folder``); a broken archive (a damaged member, an unsupported compression)
+        raises ``fmu_check.BrokenFmu`` and leaves no partial extraction.
+        """
         md = self.instance.model_description
         fmu_check.check_before_load(self.instance.fmu, md)      # GUID, binary, pythonfmu resources
-        self.unzipdir = fmpy.extract(str(self.instance.fmu))
+        folder = extraction_folder()
+        try:
+            fmpy.extract(str(self.instance.fmu), unzipdir=folder)
+        except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError, ValueError) as exc:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise fmu_check.BrokenFmu(f"{self.instance.fmu}: the archive cannot be extracted: {exc}") from None
+        except BaseException:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise
+        self.unzipdir = folder
         with fmu_check.kept_working_directory():                 # fmpy does not chdir back on failure
             self.fmu = self.api.slave_class(guid=md.guid, unzipDirectory=self.unzipdir,
                                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
@@ -554,6 +571,7 @@ class Slave:
             fmi_logging.release_environment(self.environment)
             self.environment = None
             if self.unzipdir is not None:
+                forget_resources(self.unzipdir)
                 shutil.rmtree(self.unzipdir, ignore_errors=True)
                 self.unzipdir = None
 

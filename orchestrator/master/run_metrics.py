@@ -15,6 +15,8 @@ from __future__ import annotations
 from .step_control import step_size_metrics
 from ..core.status import RunStatus
 
+from .run_identity import experiment_identity
+
 __all__ = ["run_metrics"]
 
 
@@ -63,6 +65,8 @@ def run_metrics(master, status: RunStatus, error: str | None = None) -> dict:
         "parameters": master.system.parameter_values,
         "instances": {name: _model_identifier(inst) for name, inst in master.system.instances.items()},
         "connections": [str(c) for c in master.system.connections],
+        "rows": master.recorder.n,
+        "experiment_identity": experiment_identity(master.system),
         "loop": {"kind": master.loop_used, "reason": master.loop_reason},
     }
     multipliers = {name: s.multiplier for name, s in master.slaves.items() if s.multiplier != 1}

@@ -47,6 +47,9 @@ Every FMI status is checked (``fmi_status.StatusCheck``): a warning is logged (w
 and time), discard/error/fatal stop the run with a SimulationError naming instance, call,
 simulation time, the FMU's log message and, when the FMU reports it, the violated condition;
 the results recorded up to then are kept (``SimulationError.results``) and written.
+
+No silent NaN: a NaN or infinite output stops the run naming the producer, its output and the time
+(``orchestrator.master.nonfinite``).
 """
 from __future__ import annotations
 
@@ -58,17 +61,22 @@ from typing import Callable
 
 import numpy as np
 
+from ..core import signals
 from ..fmi import fmu_log as fmi_logging
 from .step_control import AdaptiveStep, FixedStep, record_times
 from .algorithms import ALGORITHMS, PredictorCorrector
 from .coupling import Coupling
 from .buffers import build_buffer
-from ..core.errors import ConfigurationError, SimulationError
+from ..core.errors import ConfigurationError, Problem, SimulationError
+from ..fmi.fmu_check import BrokenFmu
 from .kernel import KernelLoop
 from ..fmi.call_status import StatusCheck
 from .profiling import ProfiledCoupling, profile_summary
+from .nonfinite import FiniteCheck, NonFiniteOutput, describe_value
+from ..results.rowstream import RowStream
 from ..results.recorder import Recorder, Results, add_domain_metrics
 from .run_metrics import run_metrics
+from .stuck import stuck_words
 from ..system import Schedule, plan_schedule
 from ..fmi.slaves import STATUS_NAMES, STATUS_NAMES_3, Slave, SlaveState, Termination  # noqa: F401 - re-exported
 from ..core.status import RunStatus
@@ -104,6 +112,8 @@ class Master:
         lean path changes nothing).
     on_step : callable, optional
         Called with ``(t, master)`` at every communication point, after recording.
+    stream_to : str or pathlib.Path, optional
+        A run folder to stream the recorded rows to as the flight goes (``rowstream``).
     loop : {"auto", "kernel", "python"}, default "auto"
         Which fixed-step loop steps the run: ``"auto"`` the compiled kernel
         (``orchestrator.master.kernel``) where it covers the run, else the Python loop; ``"kernel"``
@@ -138,7 +148,8 @@ class Master:
 
     def __init__(self, system: System, *, progress: Callable[[float], None] | None = None,
                  schedule: Schedule | None = None, profile: bool = False, read_all_outputs: bool = False,
-                 on_step: Callable[[float, "Master"], None] | None = None, loop: str = "auto"):
+                 on_step: Callable[[float, "Master"], None] | None = None,
+                 stream_to: str | Path | None = None, loop: str = "auto"):
         if loop not in LOOPS:
             raise ConfigurationError(f"loop must be one of {', '.join(LOOPS)}, got {loop!r}")
         self.system = system
@@ -177,6 +188,10 @@ class Master:
         self.recorder = Recorder(columns, self.y_np, [index[tuple(c.split(".", 1))] for c in columns],
                                  self._n_records() + 1,    # + the row of an FMU-requested end
                                  types={c: t for c, t in types.items() if t != "Real"})
+        self.stream: RowStream | None = None
+        if stream_to is not None:
+            self.stream = RowStream(stream_to, columns, [c for c in columns if types[c] not in ("Real", "Float32")])
+            self.recorder.stream_to(self.stream)
 
     def _n_records(self) -> int:
         exp = self.experiment
@@ -230,10 +245,14 @@ class Master:
         ------
         SimulationError
             If an FMU cannot be loaded or instantiated (the message names it).
+        ConfigurationError
+            If an FMU archive is broken (``fmu_check.BrokenFmu``).
         """
         for name, slave in self.slaves.items():
             try:
                 slave.load()
+            except BrokenFmu as exc:          # a broken archive is a configuration error (exit 2)
+                raise ConfigurationError(Problem(f"broken FMU archive: {exc}", slave.instance.fmu, name)) from None
             except Exception as exc:
                 raise SimulationError(name, "loading the shared library", None, "failed", str(exc)) from None
             try:
@@ -369,15 +388,24 @@ class Master:
                                   for s in self.slaves.values() if s.n_recorded]
         self._owner = {id(p): s for s in self.slaves.values() for p in s.typed_outputs}
         self._propagation = coupling.ops(self.schedule.propagation_order) * self.schedule.propagation_passes
+        self.finite = FiniteCheck(self.y_np, self.output_index, self.slaves, self.schedule.step_order)
         adaptive = getattr(exp, "tolerance", None) is not None
         kernel = self._choose_loop(None if adaptive else algorithm)     # compiles the kernel at first use
         self.controller = AdaptiveStep(exp, self.slaves, self.y_np, algorithm) if adaptive else FixedStep(exp)
         wall0 = _time.perf_counter()
         try:
-            if kernel:
-                self._kernel.run(self)
-            else:
-                self._run_loop(self.controller, algorithm)
+            try:
+                if kernel:
+                    self._kernel.run(self, on_nonfinite=self.finite)     # the same check, in C
+                else:
+                    self._run_loop(self.controller, algorithm)
+            except NonFiniteOutput:
+                raise
+            except SimulationError as exc:      # a NaN that reached this FMU first: name its producer
+                blamed = self.finite.error(self.time, consumer=exc)
+                if blamed is None:
+                    raise
+                raise blamed from None
         except Termination as end:
             self._end_requested(end)
         finally:
@@ -422,6 +450,7 @@ class Master:
                     self.status_check.check(status, slave, slave.api.get_real)
         if self._typed_records:
             self._read_typed_recorded()
+        self.finite(end.time)
         recorder = self.recorder
         if recorder.n == 0 or end.time > recorder.time[recorder.n - 1]:
             recorder.record(end.time)
@@ -438,6 +467,7 @@ class Master:
         record_time, done, step = controller.record_time, controller.done, controller.step
         fixed = controller.index is not None
         first = True
+        finite, finite_ok = self.finite, self.finite.ok
         while True:
             index = controller.index
             if fixed:
@@ -449,7 +479,11 @@ class Master:
             instant = record_time()
             if instant is not None:
                 read_recorded()
+                if not finite_ok():
+                    finite(t)
                 record(instant)
+            elif not finite_ok():
+                finite(t)
             if on_step is not None:
                 on_step(t, self)
             if progress is not None and controller.progress_due():
@@ -520,10 +554,11 @@ def run(system: System, *, out_dir: str | Path | None = None,
         On Ctrl-C (or SIGTERM / SIGHUP), after writing the results so far.
     """
     wall0 = _time.perf_counter()
-    master = Master(system, progress=progress, profile=profile, on_step=on_step, loop=loop)
+    master = Master(system, progress=progress, profile=profile, on_step=on_step, stream_to=out_dir, loop=loop)
     error: BaseException | None = None
+
     try:
-        with master:
+        with signals.last_words(stuck_words(master, system, out_dir, wall0)), master:
             results = master.run()
     except SimulationError as exc:
         error = exc
@@ -532,19 +567,29 @@ def run(system: System, *, out_dir: str | Path | None = None,
         results.metrics["failure"] = {"instance": exc.instance, "call": exc.call, "time_s": exc.time,
                                       "status": exc.status, "fmu_message": exc.fmu_message,
                                       "condition": exc.condition}
+        if isinstance(exc, NonFiniteOutput):
+            results.metrics["failure"].update(variable=exc.variable, value=describe_value(exc.value),
+                                              consumer=None if exc.consumer is None else str(exc.consumer))
     except KeyboardInterrupt as exc:     # Ctrl-C, or SIGTERM / SIGHUP as signals.Interrupted
         error = exc
         name = getattr(exc, "signal_name", "SIGINT")
         results = master.results(RunStatus.INTERRUPTED, f"interrupted by {name}")
         results.metrics["signal"] = name
+    except BaseException:           # a bug: the streamed rows stay, the file is closed
+        if master.stream is not None:
+            master.stream.close(remove=False)
+        raise
     results.metrics["wall_time_s"] = _time.perf_counter() - wall0
     add_domain_metrics(results, system)
     if out_dir is not None:
-        results.write(out_dir)
-        step_log = getattr(results, "step_log", None)
-        if step_log is not None:
-            np.savetxt(Path(out_dir) / "steps.csv", step_log, delimiter=",", fmt="%.17g",
-                       header="t_start,step,error_estimate", comments="")
+        try:
+            results.write(out_dir)
+            step_log = getattr(results, "step_log", None)
+            if step_log is not None:
+                np.savetxt(Path(out_dir) / "steps.csv", step_log, delimiter=",", fmt="%.17g",
+                           header="t_start,step,error_estimate", comments="")
+        finally:
+            master.stream.close()   # the complete file is there, or the write failed (disk full): no stray copy
     if isinstance(error, SimulationError):
         error.results = results
         raise error

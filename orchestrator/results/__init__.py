@@ -7,6 +7,7 @@ Modules:
               metrics hooks (``register_metrics_hook``)
 ``store``     the results file formats (CSV, Parquet): ``write_results``, ``read_results``,
               ``results_file``, ``use_format``
+``rowstream`` ``RowStream``: the recorded rows appended to results.partial.csv as the flight goes
 
 Public names (importable from ``orchestrator.results``, each loaded on first use): see ``__all__``.
 Imports only ``orchestrator.core``.
@@ -20,6 +21,7 @@ _MODULES = {
                  "add_domain_metrics"),
     "store": ("FORMATS", "check_format", "current_format", "use_format", "results_file", "write_results",
               "read_results", "write_table"),
+    "rowstream": ("RowStream",),
 }
 _HOME = {name: module for module, names in _MODULES.items() for name in names}
 
