@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from ..core import signals
+from ..core.outlock import LOCK_NAME
 from ..system.preflight import check_output_dir
 from ..core.status import RunStatus
 from ..system import ConfigurationError, load_system
@@ -153,7 +154,8 @@ def _details(m: dict, results, out: Path) -> str:
                        ("max_force", "largest rotor force"), ("min_thrust", "smallest thrust")):
         if isinstance(m.get(key), (int, float)):
             lines.append(f"  {label}: {m[key]:.4g} {'m' if 'position' in key else 'N'}")
-    files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
+    # the folder's lock (core.outlock) is held while the command runs: it is not a file the run wrote
+    files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file() and p.name != LOCK_NAME)
     lines.append(f"  files: {', '.join(files)}")
     return "\n".join(lines)
 
