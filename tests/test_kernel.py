@@ -195,7 +195,7 @@ def test_metrics_say_which_loop_ran_and_why(tmp_path, vdp, monkeypatch):
         run(load_system(path, tolerance=1e-3), loop="kernel")
     monkeypatch.setattr(kernel_build, "compiler", lambda: None)
     missing = run(load_system(path)).metrics["loop"]
-    assert missing == {"kind": "python", "reason": "no C compiler found (cc, gcc or $CC)"}
+    assert missing == {"kind": "python", "reason": "no C compiler found (cc, gcc or clang on the PATH, or $CC)"}
 
 
 def test_typed_connections_run_in_the_python_loop_and_say_so(tmp_path):

@@ -1,6 +1,7 @@
 """The stepping kernel's shared library: compiled from ``kernel.c`` at first use, loaded with ctypes.
 
-The library is built with the system C compiler (``$CC``, else ``cc``, else ``gcc``) into
+The library is built with the system C compiler (``orchestrator.fmubuild.native.find_compiler``:
+``$CC``, else ``cc``, ``gcc`` or ``clang``, the rule the native FMUs are built by) into
 the build folder next to the FMUs (``<checkout>/build/kernel`` in a source checkout, the user
 cache folder's ``kernel`` when installed, see ``orchestrator.fmubuild.locations``), under a
 name that carries the hash of the source, the compiler and its flags, so a changed source is
@@ -14,12 +15,12 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import shutil
 import subprocess
 import tempfile
 from pathlib import Path
 
 from ...fmubuild.locations import DEFAULT_OUT
+from ...fmubuild.native import NoCompilerError, find_compiler
 
 __all__ = ["SOURCE", "FLAGS", "KernelUnavailable", "compiler", "library_path", "load"]
 
@@ -37,32 +38,32 @@ class KernelUnavailable(RuntimeError):
     """There is no stepping kernel to load (the message says why)."""
 
 
-def compiler() -> str | None:
-    """The C compiler the kernel is built with.
+def compiler() -> list[str] | None:
+    """The C compiler command the kernel is built with.
 
     Returns
     -------
-    str or None
-        The path of ``$CC`` (if set), else of ``cc`` or ``gcc`` on the PATH; None if none is found.
+    list of str or None
+        ``orchestrator.fmubuild.native.find_compiler()`` (``$CC`` with its own arguments, else
+        cc, gcc or clang on the PATH); None if none is found.
     """
-    for name in ([os.environ["CC"]] if os.environ.get("CC") else []) + ["cc", "gcc"]:
-        found = shutil.which(name)
-        if found:
-            return found
-    return None
+    try:
+        return find_compiler()
+    except NoCompilerError:
+        return None
 
 
 def _build_dir() -> Path:
     return DEFAULT_OUT.parent / "kernel"
 
 
-def library_path(cc: str) -> Path:
+def library_path(cc: list[str]) -> Path:
     """Where the library compiled by ``cc`` from today's source lives.
 
     Parameters
     ----------
-    cc : str
-        The compiler.
+    cc : list of str
+        The compiler command.
 
     Returns
     -------
@@ -71,18 +72,18 @@ def library_path(cc: str) -> Path:
         the flags.
     """
     digest = hashlib.sha256(SOURCE.read_bytes())
-    digest.update("\0".join((cc,) + FLAGS).encode())
+    digest.update("\0".join((*cc, *FLAGS)).encode())
     return _build_dir() / f"qkernel-{digest.hexdigest()[:16]}.so"
 
 
-def _compile(cc: str, out: Path) -> None:
+def _compile(cc: list[str], out: Path) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".qkernel-", suffix=".so", dir=out.parent)
     os.close(fd)
     try:
-        done = subprocess.run([cc, *FLAGS, "-o", tmp, str(SOURCE), "-lm"], capture_output=True, text=True)
+        done = subprocess.run([*cc, *FLAGS, "-o", tmp, str(SOURCE), "-lm"], capture_output=True, text=True)
         if done.returncode != 0:
-            raise KernelUnavailable(f"{Path(cc).name} failed on {SOURCE.name}: "
+            raise KernelUnavailable(f"{Path(cc[0]).name} failed on {SOURCE.name}: "
                                     f"{(done.stderr or done.stdout).strip()[-400:]}")
         os.replace(tmp, out)
     except OSError as exc:
@@ -107,7 +108,7 @@ def load() -> ctypes.CDLL:
     """
     cc = compiler()
     if cc is None:
-        raise KernelUnavailable("no C compiler found (cc, gcc or $CC)")
+        raise KernelUnavailable("no C compiler found (cc, gcc or clang on the PATH, or $CC)")
     path = library_path(cc)
     if path in _loaded:
         return _loaded[path]
