@@ -24,6 +24,7 @@ from __future__ import annotations
 import logging
 import subprocess
 import sys
+import tempfile
 import time as _time
 from ctypes import c_double, c_uint
 from pathlib import Path
@@ -55,21 +56,26 @@ def build(out: Path) -> dict[str, Path]:
     RuntimeError
         If a build fails.
     """
-    out.mkdir(parents=True, exist_ok=True)
+    from orchestrator.core.atomic import build_lock
+
     # Both builds in child processes: once this process has run a pythonfmu FMU, ``import pythonfmu``
     # here may be the FMU's embedded copy (its resources/ were put on sys.path by pythonfmu's
-    # wrapper), which has no binaries to package.
-    commands = {
-        "pythonfmu": [sys.executable, "-m", "pythonfmu", "build", "-f", str(ECHO_SCRIPT), "-d", str(out),
-                      "--no-external-tool"],
-        "quadfmu": [sys.executable, "-c", "import sys, build_fmus; build_fmus.build_fmu(sys.argv[1], sys.argv[2], "
-                    "quadmodel=None)", str(BLOCK_SCRIPT), str(out)],
-    }
+    # wrapper), which has no binaries to package. Each builds into a private staging folder and the
+    # FMU is renamed into ``out`` complete, under the folder's build lock (concurrent builds are safe).
     fmus = {"pythonfmu": out / "BenchEcho.fmu", "quadfmu": out / "BenchBlock.fmu"}
-    for kind, command in commands.items():
-        done = subprocess.run(command, capture_output=True, text=True, cwd=HERE.parent)
-        if done.returncode != 0 or not fmus[kind].is_file():
-            raise RuntimeError(f"building the {kind} benchmark FMU failed: {(done.stderr or done.stdout).strip()}")
+    with build_lock(out), tempfile.TemporaryDirectory(prefix=".staging-", dir=out) as staging:
+        commands = {
+            "pythonfmu": [sys.executable, "-m", "pythonfmu", "build", "-f", str(ECHO_SCRIPT), "-d", staging,
+                          "--no-external-tool"],
+            "quadfmu": [sys.executable, "-c", "import sys, build_fmus; build_fmus.build_fmu(sys.argv[1], sys.argv[2], "
+                        "quadmodel=None)", str(BLOCK_SCRIPT), staging],
+        }
+        for kind, command in commands.items():
+            done = subprocess.run(command, capture_output=True, text=True, cwd=HERE.parent)
+            built = Path(staging) / fmus[kind].name
+            if done.returncode != 0 or not built.is_file():
+                raise RuntimeError(f"building the {kind} benchmark FMU failed: {(done.stderr or done.stdout).strip()}")
+            built.replace(fmus[kind])
     return fmus
 
 

@@ -85,20 +85,22 @@ def build(folder: Path) -> Path:
     """
     import fmpy
 
+    from orchestrator.core.atomic import build_lock, open_atomic, temporary_path
+
     cc = shutil.which(os.environ.get("CC") or "cc") or shutil.which("gcc")
     if cc is None:
         raise RuntimeError("no C compiler (cc or gcc) to build the trivial benchmark FMU")
-    folder.mkdir(parents=True, exist_ok=True)
-    library = folder / "VanDerPol.so"
+    library, fmu = folder / "VanDerPol.so", folder / "VanDerPol.fmu"
     headers = Path(fmpy.__file__).resolve().parent / "c-code"
-    done = subprocess.run([cc, "-std=c99", "-O2", "-fPIC", "-shared", f"-I{headers}", "-o", str(library),
-                           str(SOURCE), "-lm"], capture_output=True, text=True)
-    if done.returncode != 0:
-        raise RuntimeError(f"compiling {SOURCE.name} failed: {done.stderr.strip()[-500:]}")
-    fmu = folder / "VanDerPol.fmu"
-    with zipfile.ZipFile(fmu, "w") as archive:
-        archive.writestr("modelDescription.xml", _MODEL_DESCRIPTION)
-        archive.write(library, "binaries/linux64/VanDerPol.so")
+    with build_lock(folder):      # concurrent builds into one folder: one at a time, files complete or absent
+        with temporary_path(library) as tmp:
+            done = subprocess.run([cc, "-std=c99", "-O2", "-fPIC", "-shared", f"-I{headers}", "-o", str(tmp),
+                                   str(SOURCE), "-lm"], capture_output=True, text=True)
+            if done.returncode != 0:
+                raise RuntimeError(f"compiling {SOURCE.name} failed: {done.stderr.strip()[-500:]}")
+        with open_atomic(fmu, "wb") as f, zipfile.ZipFile(f, "w") as archive:
+            archive.writestr("modelDescription.xml", _MODEL_DESCRIPTION)
+            archive.write(library, "binaries/linux64/VanDerPol.so")
     return fmu
 
 

@@ -26,6 +26,8 @@ from pathlib import Path
 import fmpy
 import pytest
 
+from orchestrator.core.atomic import build_lock, open_atomic, temporary_path
+
 SOURCES = Path(__file__).resolve().parent / "c_fmus"
 HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
 GRAVITY = 9.81
@@ -181,18 +183,19 @@ def build(face: str, fmi: int, folder: Path, name: str | None = None, enumeratio
     name of the Passthrough's enumeration type."""
     assert face in ("Terminator", "Passthrough", "Bouncer"), face
     identifier = name or face
-    folder.mkdir(parents=True, exist_ok=True)
-    library = folder / f"{identifier}{fmi}.so"
-    compile_library(fmi, library)
     attributes = {**FLAGS, **flags}
     xml = (model_description2 if fmi == 2 else model_description3)(face, identifier, attributes)
     xml = xml.replace('name="Mode"', f'name="{enumeration}"').replace('declaredType="Mode"',
                                                                       f'declaredType="{enumeration}"')
     platform = "linux64" if fmi == 2 else "x86_64-linux"
     fmu = folder / f"{identifier}.fmu"
-    with zipfile.ZipFile(fmu, "w") as archive:
-        archive.writestr("modelDescription.xml", xml)
-        archive.write(library, f"binaries/{platform}/{identifier}.so")
+    with build_lock(folder):      # concurrent builds into one folder: one at a time, files complete or absent
+        library = folder / f"{identifier}{fmi}.so"
+        with temporary_path(library) as tmp:
+            compile_library(fmi, tmp)
+        with open_atomic(fmu, "wb") as f, zipfile.ZipFile(f, "w") as archive:
+            archive.writestr("modelDescription.xml", xml)
+            archive.write(library, f"binaries/{platform}/{identifier}.so")
     return fmu
 
 

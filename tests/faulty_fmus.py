@@ -19,6 +19,8 @@ from pathlib import Path
 import fmpy
 import pytest
 
+from orchestrator.core.atomic import build_lock, open_atomic, temporary_path
+
 SOURCE = Path(__file__).resolve().parent / "c_fmus" / "fmi2_faulty.c"
 HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
 FAULTS = {"none": 0, "hang": 1, "nan": 2, "+inf": 3, "-inf": 4, "segfault": 5, "strict": 6, "exit": 7}
@@ -50,15 +52,15 @@ def build(folder: Path) -> Path:
     gcc = shutil.which("gcc")
     if gcc is None:
         pytest.skip("gcc is not installed: the faulty test FMU cannot be compiled (apt-get install gcc)")
-    folder.mkdir(parents=True, exist_ok=True)
-    library = folder / "Faulty.so"
-    result = subprocess.run([gcc, "-std=c99", "-O2", "-Wall", "-Werror", "-fPIC", "-shared", f"-I{HEADERS}",
-                             "-o", str(library), str(SOURCE), "-lm"], capture_output=True, text=True)
-    assert result.returncode == 0, f"gcc failed:\n{result.stderr}"
-    fmu = folder / "Faulty.fmu"
-    with zipfile.ZipFile(fmu, "w") as archive:
-        archive.writestr("modelDescription.xml", MODEL_DESCRIPTION)
-        archive.write(library, "binaries/linux64/Faulty.so")
+    library, fmu = folder / "Faulty.so", folder / "Faulty.fmu"
+    with build_lock(folder):      # concurrent builds into one folder: one at a time, files complete or absent
+        with temporary_path(library) as tmp:
+            result = subprocess.run([gcc, "-std=c99", "-O2", "-Wall", "-Werror", "-fPIC", "-shared", f"-I{HEADERS}",
+                                     "-o", str(tmp), str(SOURCE), "-lm"], capture_output=True, text=True)
+            assert result.returncode == 0, f"gcc failed:\n{result.stderr}"
+        with open_atomic(fmu, "wb") as f, zipfile.ZipFile(f, "w") as archive:
+            archive.writestr("modelDescription.xml", MODEL_DESCRIPTION)
+            archive.write(library, "binaries/linux64/Faulty.so")
     return fmu
 
 

@@ -17,8 +17,8 @@ order.
 The library (``qref_rhs`` and ``qref_outputs``, one per trajectory kind) is compiled with the
 system C compiler (``$CC``, cc, gcc or clang, as the native FMUs) into
 ``<build>/reference/qref-<hash>.so`` (the hash over the generated source, the compiler and its
-flags; compiled to a temporary name and renamed into place, so concurrent sweep workers never
-load a half-written file). Without a compiler (or without CasADi) :func:`available` says why,
+flags; compiled once under the folder's build lock, to a temporary name renamed into place, so
+concurrent sweep workers compile it once and never load a half-written file). Without a compiler (or without CasADi) :func:`available` says why,
 and the reference keeps the Python right-hand side.
 """
 from __future__ import annotations
@@ -38,6 +38,8 @@ from quadmodel import rotation as qrotation
 from quadmodel import trajectory as qtrajectory
 from quadmodel.controller import GAIN_NAMES, Controller, thrust_error, thrust_is_singular, tilt_error, tilt_is_singular
 from quadmodel.plant import Plant
+
+from ..core.atomic import build_lock, temporary_path
 
 __all__ = ["RHS_PYTHON", "RHS_C", "FLAGS", "ReferenceCUnavailable", "parameter_layout", "generate_source",
            "library_path", "load", "available", "CompiledLoop"]
@@ -225,23 +227,24 @@ def library_path(source: str, compiler: list[str]) -> Path:
 
 
 def _compile(source: str, compiler: list[str], out: Path) -> None:
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, c_file = tempfile.mkstemp(prefix=".qref-", suffix=".c", dir=out.parent)
-    with os.fdopen(fd, "w") as handle:
-        handle.write(source)
-    tmp = c_file[:-2] + ".so"
     try:
-        done = subprocess.run([*compiler, *FLAGS, "-o", tmp, c_file, "-lm"], capture_output=True, text=True)
-        if done.returncode != 0:
-            raise ReferenceCUnavailable(f"{Path(compiler[0]).name} failed on the reference's generated C: "
-                                        f"{(done.stderr or done.stdout).strip()[-400:]}")
-        os.replace(tmp, out)
+        with build_lock(out.parent):
+            if out.is_file():         # another process compiled it while this one waited
+                return
+            fd, c_file = tempfile.mkstemp(prefix=".qref-", suffix=".c", dir=out.parent)
+            try:
+                with os.fdopen(fd, "w") as handle:
+                    handle.write(source)
+                with temporary_path(out) as tmp:
+                    done = subprocess.run([*compiler, *FLAGS, "-o", str(tmp), c_file, "-lm"], capture_output=True,
+                                          text=True)
+                    if done.returncode != 0:
+                        raise ReferenceCUnavailable(f"{Path(compiler[0]).name} failed on the reference's generated "
+                                                    f"C: {(done.stderr or done.stdout).strip()[-400:]}")
+            finally:
+                os.unlink(c_file)
     except OSError as exc:
         raise ReferenceCUnavailable(f"cannot build the reference's C into {out.parent}: {exc}") from None
-    finally:
-        for path in (c_file, tmp):
-            if os.path.exists(path):
-                os.unlink(path)
 
 
 def load(loop) -> ctypes.CDLL:

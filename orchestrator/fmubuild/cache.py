@@ -6,13 +6,13 @@ a ``.build.lock`` that keeps concurrent builds from interleaving.
 """
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from pathlib import Path
 
 from ..core import fmi_metadata
+from ..core.atomic import BUILD_LOCK_NAME, build_lock
 from ..core.errors import BuildError
 from . import locations
 from . import native as native_build
@@ -27,7 +27,7 @@ __all__ = ["MANIFEST_NAME", "README_NAME", "LOCK_NAME", "build", "ensure_built",
 
 MANIFEST_NAME = "manifest.json"
 README_NAME = "README.txt"
-LOCK_NAME = ".build.lock"
+LOCK_NAME = BUILD_LOCK_NAME
 
 
 def build(names: Iterable[str] | None = None, out: str | Path | None = None, fmi: int = 2,
@@ -210,8 +210,7 @@ def _build_many(names: Iterable[str] | None, out: str | Path | None, fmi: int, r
     compiler = native_build.find_compiler() if native else None
     tag = _compiler_tag(native, compiler)
     built: dict[str, Path] = {}
-    out.mkdir(parents=True, exist_ok=True)
-    with _locked(out):
+    with build_lock(out):           # check-then-build, once, however many processes start it
         manifest = _read_manifest(out)
         for name in present:
             script = locations.FMU_NAMES[name]
@@ -335,18 +334,3 @@ def _readme(fmus: dict, fmi: int = 2) -> str:
     lines += [f"  {entry['file']:<18} from {entry['script']}" for _, entry in sorted(fmus.items())]
     return "\n".join(lines) + "\n"
 
-
-@contextlib.contextmanager
-def _locked(out: Path) -> Iterator[None]:
-    """Hold an exclusive lock on ``out`` (no-op where fcntl does not exist)."""
-    try:
-        import fcntl
-    except ImportError:
-        yield
-        return
-    with open(out / LOCK_NAME, "a") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)

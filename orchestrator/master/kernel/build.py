@@ -5,8 +5,10 @@ The library is built with the system C compiler (``orchestrator.fmubuild.native.
 the build folder next to the FMUs (``<checkout>/build/kernel`` in a source checkout, the user
 cache folder's ``kernel`` when installed, see ``orchestrator.fmubuild.locations``), under a
 name that carries the hash of the source, the compiler and its flags, so a changed source is
-rebuilt and concurrent runs (a sweep's workers) never load a half-written file: it is compiled
-to a temporary name and renamed into place. ``load`` returns the library, or raises
+rebuilt. Concurrent runs (a sweep's workers, two runs on a fresh checkout) compile it once and
+never load a half-written file: the check-then-compile holds the folder's build lock
+(``orchestrator.core.atomic.build_lock``) and the library is compiled to a temporary name and
+renamed into place. ``load`` returns the library, or raises
 ``KernelUnavailable`` saying why there is none (no compiler, a failed compilation), which
 the master reports in metrics.json before running its Python loop.
 """
@@ -14,11 +16,10 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-import os
 import subprocess
-import tempfile
 from pathlib import Path
 
+from ...core.atomic import build_lock, temporary_path
 from ...fmubuild.locations import DEFAULT_OUT
 from ...fmubuild.native import NoCompilerError, find_compiler
 
@@ -77,20 +78,18 @@ def library_path(cc: list[str]) -> Path:
 
 
 def _compile(cc: list[str], out: Path) -> None:
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".qkernel-", suffix=".so", dir=out.parent)
-    os.close(fd)
     try:
-        done = subprocess.run([*cc, *FLAGS, "-o", tmp, str(SOURCE), "-lm"], capture_output=True, text=True)
-        if done.returncode != 0:
-            raise KernelUnavailable(f"{Path(cc[0]).name} failed on {SOURCE.name}: "
-                                    f"{(done.stderr or done.stdout).strip()[-400:]}")
-        os.replace(tmp, out)
+        with build_lock(out.parent):
+            if out.is_file():         # another process compiled it while this one waited
+                return
+            with temporary_path(out) as tmp:
+                done = subprocess.run([*cc, *FLAGS, "-o", str(tmp), str(SOURCE), "-lm"], capture_output=True,
+                                      text=True)
+                if done.returncode != 0:
+                    raise KernelUnavailable(f"{Path(cc[0]).name} failed on {SOURCE.name}: "
+                                            f"{(done.stderr or done.stdout).strip()[-400:]}")
     except OSError as exc:
         raise KernelUnavailable(f"cannot build the kernel into {out.parent}: {exc}") from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def load() -> ctypes.CDLL:
