@@ -10,7 +10,7 @@ Where the installed master has no ``profile`` argument, two fallbacks, each prin
 
 ctypes timers   after ``Master.__enter__``, each instance's ``fmi2SetReal``/``fmi2DoStep``/
                 ``fmi2GetReal`` (the shared library's ctypes functions, which ``Master.run``
-                fetches from ``slave.fmu.dll`` when it starts) are replaced by a wrapper that
+                fetches from ``unit.fmu.dll`` when it starts) are replaced by a wrapper that
                 adds its wall time to the instance; ``master_s`` is the rest of ``Master.run``.
                 This times the whole call (ctypes, pythonfmu's C wrapper, the FMU's Python code);
                 the wrappers' own cost (a fraction of a µs per call) lands in the master's share.
@@ -34,7 +34,7 @@ import time as _time
 
 FALLBACK_NOTE = ("orchestrator.master.runner.run has no profile=True yet: breakdown from timers wrapped around each "
                  "instance's ctypes FMI functions (their own cost, under 1 us per call, counts to the master)")
-CPROFILE_NOTE = ("cProfile fallback (no profile=True, and the master's calls bypass slave.fmu.dll): instance "
+CPROFILE_NOTE = ("cProfile fallback (no profile=True, and the master's calls bypass unit.fmu.dll): instance "
                  "times are the FMUs' Python entry points only; the C side of each call counts to the master, "
                  "and profiling overhead inflates everything")
 
@@ -109,8 +109,8 @@ def _ctypes_timers(system) -> dict | None:
 
     instances = {name: {"set_s": 0.0, "do_step_s": 0.0, "get_s": 0.0, "calls": 0} for name in system.instances}
     with Master(system) as m:
-        for name, slave in m.slaves.items():
-            dll, api = slave.fmu.dll, slave.api
+        for name, unit in m.units.items():
+            dll, api = unit.fmu.dll, unit.api
             for function, key in ((api.set_real, "set_s"), (api.do_step, "do_step_s"), (api.get_real, "get_s")):
                 setattr(dll, function, _timed(getattr(dll, function), instances[name], key, key == "do_step_s"))
         wall0 = _time.perf_counter()

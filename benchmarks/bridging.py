@@ -150,8 +150,8 @@ def measure(fmu: Path, n_calls: int, sim_time: float) -> dict:
     outputs = [inst.variables[v].value_reference for v in inst.real_outputs]
     result: dict = {"set_real_us": {}, "get_real_us": {}}
     with Master(system) as master:
-        slave = master.slaves["echo"]
-        fmu_object = slave.fmu
+        unit = master.units["echo"]
+        fmu_object = unit.fmu
         dll, c = fmu_object.dll, fmu_object.component
         do_step, set_real, get_real = dll.fmi2DoStep, dll.fmi2SetReal, dll.fmi2GetReal
         # doStep from the current point on, with advancing time, as the master calls it

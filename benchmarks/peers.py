@@ -147,11 +147,11 @@ def _run_libcosim(archive: str, sim_time: float, step: float, record: bool = Fal
     if record:
         observer = CosimObserver.create_time_series()
         execution.add_observer(observer)
-        for slave in execution.slave_infos():
-            for variable in execution.slave_variables(slave.index):
+        for info in execution.slave_infos():
+            for variable in execution.slave_variables(info.index):
                 if (variable.causality == CosimVariableCausality.OUTPUT.value
                         and variable.type == CosimVariableType.REAL.value):
-                    observer.start_time_series(slave.index, variable.reference, CosimVariableType.REAL)
+                    observer.start_time_series(info.index, variable.reference, CosimVariableType.REAL)
     if not execution.step(1):
         raise RuntimeError("the first step failed")
     stop_ns = round(sim_time * 1e9)

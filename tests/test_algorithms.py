@@ -68,10 +68,10 @@ def test_lean_path_reads_diagnostics_only_at_recording_instants(monkeypatch):
     """The controller's 15 diagnostics are not connected: after a step only f1..f4 are read."""
     system = load_system("paper-ideal", stop_time=0.02)
     with Master(system) as master:
-        controller = master.slaves["controller"]
+        controller = master.units["controller"]
         assert controller.n_connected == 4 and controller.n_recorded == 15
         assert controller.output_names[:4] == ["f1", "f2", "f3", "f4"]
-        assert master.slaves["plant"].n_connected == 12
+        assert master.units["plant"].n_connected == 12
 
 
 # --------------------------------------------------------------------------- multi-rate

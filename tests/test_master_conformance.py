@@ -176,8 +176,8 @@ def test_every_scalar_type_passes_through_a_chain_exactly(tmp_path, fmus, fmi, a
         results = master.run()
         # what b's FMU returned, and what the master set into c, in their C types
         at_b = {port.kind: (port.strings if port.string else list(port.values))
-                for port in master.slaves["b"].typed_outputs}
-        into_c = {port.kind: list(port.values) for port in master.slaves["c"].typed_inputs}
+                for port in master.units["b"].typed_outputs}
+        into_c = {port.kind: list(port.values) for port in master.units["c"].typed_inputs}
     real = "Real" if fmi == 2 else "Float64"
     for kind, value in EDGES[fmi].items():
         expected = value.encode() if kind == "String" else value
@@ -337,7 +337,7 @@ def test_a_real_only_system_steps_with_the_dlls_own_functions(tmp_path, fmus, re
     with Master(system) as master:
         algorithm = master.make_algorithm()
         for op in algorithm.step_ops:
-            s = op.slave
+            s = op.unit
             assert op.set_real is getattr(s.fmu.dll, s.api.set_real) and not s.typed_inputs
             assert op.get_real is getattr(s.fmu.dll, s.api.get_real) and not s.typed_outputs
     path = scenario(tmp_path, {"pass": (fmus("Passthrough", 2), {}), "ball": (fmus("Bouncer", 2), {}),
@@ -345,10 +345,10 @@ def test_a_real_only_system_steps_with_the_dlls_own_functions(tmp_path, fmus, re
                     ["ball.h -> pass.Real_in", "ball.bounces -> pass.Integer_in", "pass.Real_out -> end.Real_in"],
                     "stop_time = 0.2\nstep = 0.1\n" + 'record = ["end.Real_out"]')
     with Master(load_system(path)) as master:
-        ops = {op.slave.name: op for op in master.make_algorithm().step_ops}
-        assert ops["end"].set_real is getattr(ops["end"].slave.fmu.dll, "fmi2SetReal")      # Real only
-        assert ops["pass"].set_real is not getattr(ops["pass"].slave.fmu.dll, "fmi2SetReal")  # Integer in
-        assert ops["ball"].get_real is not getattr(ops["ball"].slave.fmu.dll, "fmi2GetReal")  # Integer out
+        ops = {op.unit.name: op for op in master.make_algorithm().step_ops}
+        assert ops["end"].set_real is getattr(ops["end"].unit.fmu.dll, "fmi2SetReal")      # Real only
+        assert ops["pass"].set_real is not getattr(ops["pass"].unit.fmu.dll, "fmi2SetReal")  # Integer in
+        assert ops["ball"].get_real is not getattr(ops["ball"].unit.fmu.dll, "fmi2GetReal")  # Integer out
 
 
 def test_typed_values_are_saved_and_restored_for_a_rejected_step(tmp_path, fmus):
@@ -358,7 +358,7 @@ def test_typed_values_are_saved_and_restored_for_a_rejected_step(tmp_path, fmus)
     system = load_system(passthrough_chain(tmp_path, fmus, 3))
     with Master(system) as master:
         master.run()
-        ports = master.slaves["b"].typed_outputs
+        ports = master.units["b"].typed_outputs
         saved = [p.snapshot() for p in ports]
         for p in ports:
             if p.string:

@@ -14,7 +14,7 @@ import pytest
 
 import build_fmus
 from orchestrator import cli
-from orchestrator.fmi import slaves as master_module  # the slave layer: fmpy, FMU2Slave
+from orchestrator.fmi import slaves as master_module  # the FMI layer: fmpy, FMU2Slave
 from orchestrator.master.runner import Master, SimulationError, run
 from orchestrator.results.recorder import Results
 from orchestrator.system import Variable, convert_value, load_system, read_interface
@@ -184,17 +184,17 @@ def test_terminate_simulation_flag_ends_the_run_or_fails_with_an_error_status(fm
 
     system = load_system("paper-ideal", stop_time=0.1, fmu_dirs=[fmi3_dir])
     with Master(system) as master:
-        slave = master.slaves["plant"]
-        slave.terminate_requested.value = True
-        slave.last_successful_time.value = 0.042
+        unit = master.units["plant"]
+        unit.terminate_requested.value = True
+        unit.last_successful_time.value = 0.042
         with pytest.raises(Termination) as ended:
-            master.status_check.check_step(0, slave)
-        assert (ended.value.instance, ended.value.time) == ("plant", 0.042) and slave.state == "initialized"
+            master.status_check.check_step(0, unit)
+        assert (ended.value.instance, ended.value.time) == ("plant", 0.042) and unit.state == "initialized"
         with pytest.raises(SimulationError) as excinfo:
-            master.status_check.check_step(3, slave)
+            master.status_check.check_step(3, unit)
         assert excinfo.value.status == "fmi3Error with terminateSimulation = true"
-        assert excinfo.value.instance == "plant" and slave.state == "error"
-    assert all(s.fmu is None for s in master.slaves.values())
+        assert excinfo.value.instance == "plant" and unit.state == "error"
+    assert all(s.fmu is None for s in master.units.values())
     assert not any(folder.exists() for folder in extracted)
 
 

@@ -7,14 +7,18 @@
   packages, ``benchmarks``): a package finds its modules by being installed (or, for
   ``benchmarks``, by being run as ``python3 -m benchmarks.run`` from the checkout root), not
   by patching the path (``sys.path.remove`` is allowed: it adds no way to find a module, and
-  the slave layer uses it to take pythonfmu's ``resources/`` entries off again);
+  the FMI layer uses it to take pythonfmu's ``resources/`` entries off again);
 - no private name imported across modules (``from .x import _y``);
 - the orchestrator's packages in layers (``LAYERS``): a module imports only modules of its own
   package and of the layers below it, never one above (``fmubuild`` sits beside them, on
   ``core`` alone); every package of ``orchestrator/`` is placed in a layer;
 - statuses are enums, never string literals: no ``x.state = "..."``, no ``status="..."``, no
   ``{"status": "..."}``, no comparison of a ``status`` or ``state`` with a string literal
-  (``RunStatus``, ``PointStatus``, ``SlaveState`` name them).
+  (``RunStatus``, ``PointStatus``, ``SlaveState`` name them);
+- "slave" only in the FMI layer (``orchestrator/fmi/``): everywhere else in the orchestrator and
+  in ``benchmarks/`` (code, comments, docstrings, C) the master's word for an FMU instance it
+  steps is *unit* (``Master.units``, ``Op.unit``); the word appears elsewhere only in the FMI
+  layer's own names and in other projects' names (``SLAVE_WORDS_ALLOWED``).
 
 Each rule reports every offender at once, with file and line.
 """
@@ -173,7 +177,7 @@ def _sys_path_edits(tree: ast.AST) -> list[tuple[int, str]]:
             owner = node.func.value
             if (isinstance(owner, ast.Attribute) and owner.attr == "path" and isinstance(owner.value, ast.Name)
                     and owner.value.id == "sys" and node.func.attr not in ("index", "count", "copy", "remove")):
-                # remove: taking an entry off finds no module; the slave layer undoes pythonfmu's additions
+                # remove: taking an entry off finds no module; the FMI layer undoes pythonfmu's additions
                 edits.append((node.lineno, f"sys.path.{node.func.attr}(...)"))
         if isinstance(node, (ast.Assign, ast.AugAssign)):
             targets = node.targets if isinstance(node, ast.Assign) else [node.target]
@@ -349,3 +353,84 @@ def test_statuses_are_enums_not_string_literals():
 def test_the_status_check_sees_literals(snippet, expected):
     """The checker itself: each way of writing a status as a literal is found, enum members are not."""
     assert len(_status_literals(ast.parse(snippet))) == expected
+
+
+# "slave" outside the FMI layer. Scope: every text file of the orchestrator but orchestrator/fmi/,
+# and of benchmarks/ but its FMU scripts (benchmarks/fmus/: FMUs, where "slave" is FMI's word for
+# the FMU itself, as in fmus/). Tests are not scanned: they drive the FMI layer and fmpy directly.
+SLAVE_SCOPE = (("orchestrator", ("orchestrator/fmi",)), ("benchmarks", ("benchmarks/fmus", "benchmarks/results")))
+SLAVE_SUFFIXES = (".py", ".c", ".h", ".md", ".toml", ".txt")
+# Words containing "slave" that may appear in that scope, each a name that is not the master's:
+SLAVE_WORDS_ALLOWED = {
+    # the FMI layer's own names, used by the master: its class of one FMU instance, the
+    # enum of that object's life-cycle state (Slave.state)
+    "Slave", "SlaveState",
+    # pythonfmu / pythonfmu3: the base classes of an FMU script's model class, and the resource
+    # file naming the script's module (orchestrator/fmubuild writes it)
+    "Fmi2Slave", "Fmi3Slave", "slavemodule",
+    # the project's FMU-side base class (fmus/fmu_support.py, derived from Fmi2Slave), which
+    # orchestrator/fmubuild looks for in an FMU script: the FMU side, not the master
+    "QuadFmuSlave",
+    # fmpy: its co-simulation FMU class (studies/interop/replica.py drives fmpy directly)
+    "FMU2Slave", "FMU3Slave",
+    # libcosim's Python API (libcosimpy's CosimExecution; studies/interop, benchmarks/peers)
+    "slave_index_from_instance_name", "slave_variables", "slave_infos",
+}
+
+
+def _slave_words(text: str) -> list[tuple[int, str]]:
+    """(line, word) of every word containing "slave" (any case) that is not allowed.
+
+    A word is a dotted name (``orchestrator.fmi.slaves.Slave``); each of its parts that contains
+    "slave" must be in ``SLAVE_WORDS_ALLOWED`` or be the FMI layer's module, ``slaves`` right
+    after ``fmi`` (``from ..fmi.slaves import``, ``fmi.slaves.TypedValues``).
+    """
+    found = []
+    for number, line in enumerate(text.splitlines(), 1):
+        for match in re.finditer(r"[\w.]*slave[\w.]*", line, re.IGNORECASE):
+            parts = match.group().strip(".").split(".")
+            bad = [p for i, p in enumerate(parts) if "slave" in p.lower() and p not in SLAVE_WORDS_ALLOWED
+                   and not (p == "slaves" and i > 0 and parts[i - 1] == "fmi")]
+            if bad:
+                found.append((number, match.group()))
+    return found
+
+
+def _slave_scope_files(root: Path = ROOT) -> list[Path]:
+    files = []
+    for folder, excluded in SLAVE_SCOPE:
+        files += [p for p in sorted((root / folder).rglob("*"))
+                  if p.suffix in SLAVE_SUFFIXES and p.is_file() and "__pycache__" not in p.parts
+                  and not any(p.is_relative_to(root / e) for e in excluded)]
+    return files
+
+
+def test_slave_is_said_only_in_the_fmi_layer():
+    found = [f"{path.relative_to(ROOT)}:{line}: {word}" for path in _slave_scope_files()
+             for line, word in _slave_words(path.read_text(errors="replace"))]
+    assert not found, ('"slave" outside orchestrator/fmi/ (the master says "unit"; other projects\' '
+                       "names go into SLAVE_WORDS_ALLOWED with a comment):\n" + "\n".join(found))
+
+
+def test_the_slave_scope_covers_the_master_and_leaves_out_the_fmi_layer():
+    files = {p.relative_to(ROOT).as_posix() for p in _slave_scope_files()}
+    assert {"orchestrator/master/runner.py", "orchestrator/master/kernel/kernel.c",
+            "orchestrator/studies/interop/runners.py", "benchmarks/peers.py"} <= files
+    assert not any(f.startswith(("orchestrator/fmi/", "benchmarks/fmus/")) for f in files)
+
+
+@pytest.mark.parametrize("snippet, expected", [
+    ("for name, slave in master.slaves.items():\n", ["slave", "master.slaves.items"]),
+    ("x = 1  # the slave layer steps it\n", ["slave"]),
+    ('"""One SLAVE per instance."""\nN_SLAVES = 3\n', ["SLAVE", "N_SLAVES"]),
+    ("see ``slaves.TypedValues``\nop.slave.name\n", ["slaves.TypedValues", "op.slave.name"]),
+    ("from ..fmi.slaves import Slave, SlaveState\nunit = Slave(n)\nunit.state = SlaveState.FATAL\n", []),
+    ("fmu = FMU2Slave(guid=g)  # fmpy\nclass B(_Block, Fmi3Slave):\n    pass\n", []),
+    ("i = execution.slave_index_from_instance_name(n)  # ``orchestrator.fmi.slaves.Slave.bind``\n", []),
+    ('resources["slavemodule.txt"] = name\n', []),
+    ("s = other.slaves\n", ["other.slaves"]),
+])
+def test_the_slave_check_sees_the_word(snippet, expected):
+    """The checker itself: the master's own uses are found (code, comments, docstrings, any case),
+    the FMI layer's names and other projects' names are not."""
+    assert [word for _, word in _slave_words(snippet)] == expected

@@ -1,6 +1,6 @@
 """The errors the project raises on purpose, under one base ``OrchestratorError``.
 
-The lowest layer: the system readers, the FMI slave layer, the cross-tool runners and the
+The lowest layer: the system readers, the FMI layer, the cross-tool runners and the
 FMU build all raise these, and the command line turns any of them into a one-line message
 (exit status 2 for a configuration, 1 for the rest) instead of a traceback.
 
@@ -128,7 +128,7 @@ class SimulationError(OrchestratorError):
         What was recorded up to the failure (it is kept, and written by the caller).
     condition : str, optional
         The short name of the violated condition (e.g. ``"mu1 <= 0"``) when the FMU reported it
-        explicitly (the FMI log category of its error message, ``slaves.condition_of_category``);
+        explicitly (the FMI log category of its error message, ``fmi.slaves.condition_of_category``);
         None for an FMU that does not.
     """
 

@@ -351,5 +351,5 @@ def _fmi3_entry(script_module: str, class_name: str, model_name: str) -> bytes:
             "from pythonfmu3 import Fmi3Slave\n\n"
             f"from {script_module} import {class_name} as _Block\n\n\n"
             f"class {model_name}(_Block, Fmi3Slave):\n"
-            f'    """{model_name} as an FMI 3.0 co-simulation slave (the class of the block script).'
+            f'    """{model_name} as an FMI 3.0 co-simulation FMU (the class of the block script).'
             '"""\n').encode()

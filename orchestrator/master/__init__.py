@@ -15,6 +15,10 @@ Modules:
 ``nonfinite``     no silent NaN: the check of the output buffer (``FiniteCheck``, ``NonFiniteOutput``)
 ``failure``       what made a run fail, and its report (``describe_failure``, ``breakdown``)
 
+Words: a *unit* (``Master.units``, ``Op.unit``) is one FMU instance as the master drives it, the
+FMI layer's ``fmi.slaves.Slave`` (FMI 2.0's own word for it is used in ``orchestrator.fmi`` only).
+An *instance* is the system description's ``system.Instance`` (its FMU, parameters, wiring).
+
 Public names (importable from ``orchestrator.master``, each loaded on first use): see ``__all__``.
 """
 from __future__ import annotations

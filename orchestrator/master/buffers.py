@@ -6,7 +6,7 @@ recorded (``Slave.n_recorded``, read at the recording instants), then the rest (
 initialization only). Each ``Slave`` reads its outputs straight into its slice of the buffer
 and takes its Real inputs from their sources' slots. Outputs of the other FMI types (Integer,
 Boolean, String, Enumeration, FMI 3.0 Float32 and Int8 .. UInt64) that are connected or
-recorded move in their own C types (``slaves.TypedValues``, one per instance and type); the
+recorded move in their own C types (``fmi.slaves.TypedValues``, one per instance and type); the
 recorded ones are copied into float64 slots after the Real outputs at the recording instants
 (``typed_records``).
 """
@@ -32,7 +32,7 @@ class OutputBuffer:
         The buffer.
     y_np : numpy.ndarray
         A numpy view of ``y``.
-    slaves : dict of str to Slave
+    units : dict of str to Slave
         The instances, by name, wired to ``y``.
     index : dict
         ``{(instance, output): slot in y}`` of every Real and recorded output.
@@ -43,7 +43,7 @@ class OutputBuffer:
 
     y: object
     y_np: np.ndarray
-    slaves: dict
+    units: dict
     index: dict
     typed_records: list
 
@@ -71,7 +71,7 @@ def build_buffer(system) -> OutputBuffer:
                       if system.instances[n].variables[o].type != "Real"]
     y = (c_double * max(1, n_total + len(typed_recorded)))()
     y_np = np.frombuffer(y, dtype=np.float64)
-    slaves: dict[str, Slave] = {}
+    units: dict[str, Slave] = {}
     index: dict[tuple[str, str], int] = {}
     offset = 0
     for n in names:
@@ -80,16 +80,16 @@ def build_buffer(system) -> OutputBuffer:
         conn = [o for o in outs if (n, o) in connected]
         rec = [o for o in outs if (n, o) not in connected and (n, o) in recorded]
         rest = [o for o in outs if (n, o) not in connected and (n, o) not in recorded]
-        slave = Slave(n, inst, y, offset, conn + rec + rest, len(conn), len(rec),
+        unit = Slave(n, inst, y, offset, conn + rec + rest, len(conn), len(rec),
                       getattr(inst, "multiplier", 1))
-        for j, o in enumerate(slave.output_names):
+        for j, o in enumerate(unit.output_names):
             index[(n, o)] = offset + j
-        offset += slave.n_out
-        slaves[n] = slave
-    typed = _typed_connections(system, slaves, connected, recorded)
-    for n, slave in slaves.items():
+        offset += unit.n_out
+        units[n] = unit
+    typed = _typed_connections(system, units, connected, recorded)
+    for n, unit in units.items():
         conns = [c for c in system.connections if c.target == n and c not in typed]
-        slave.connect_inputs([c.target_variable for c in conns],
+        unit.connect_inputs([c.target_variable for c in conns],
                              [index[(c.source, c.source_variable)] for c in conns])
     records: list = []    # (TypedValues, positions in it, slots in y) per recorded type group
     for j, (n, o) in enumerate(typed_recorded):
@@ -101,27 +101,27 @@ def build_buffer(system) -> OutputBuffer:
         records[-1][2].append(n_total + j)
     records = [(port, np.array(pos, dtype=np.intp), np.array(slots, dtype=np.intp))
                for port, pos, slots in records]
-    return OutputBuffer(y, y_np, slaves, index, records)
+    return OutputBuffer(y, y_np, units, index, records)
 
 
-def _typed_connections(system, slaves: dict, connected: set, recorded: set) -> dict:
-    """Set up the non-Real outputs that are connected or recorded (``slaves.TypedValues``, one per
+def _typed_connections(system, units: dict, connected: set, recorded: set) -> dict:
+    """Set up the non-Real outputs that are connected or recorded (``fmi.slaves.TypedValues``, one per
     instance and type) and the non-Real inputs with their sources.
 
     Returns {(instance, output): (TypedValues, position)} plus {connection: None} for the
     typed connections.
     """
     where: dict = {}
-    for n, slave in slaves.items():
+    for n, unit in units.items():
         by_type: dict[str, list[str]] = {}
         for o in system.instances[n].outputs:
             kind = system.instances[n].variables[o].type
             if kind != "Real" and ((n, o) in connected or (n, o) in recorded):
                 by_type.setdefault(kind, []).append(o)
         feeds = any((n, o) in connected for names in by_type.values() for o in names)
-        for o, port in slave.add_typed_outputs(by_type, feeds).items():
+        for o, port in unit.add_typed_outputs(by_type, feeds).items():
             where[(n, o)] = port
-    for n, slave in slaves.items():
+    for n, unit in units.items():
         by_type: dict[str, list] = {}
         for c in system.connections:
             if c.target == n and (c.source, c.source_variable) in where:
@@ -129,7 +129,7 @@ def _typed_connections(system, slaves: dict, connected: set, recorded: set) -> d
                 by_type.setdefault(kind, []).append(c)
                 where[c] = None
         for kind, conns in by_type.items():
-            slave.connect_typed_inputs(kind, [c.target_variable for c in conns],
+            unit.connect_typed_inputs(kind, [c.target_variable for c in conns],
                                        [where[(c.source, c.source_variable)] for c in conns])
     return where
 

@@ -21,7 +21,7 @@ class Op(NamedTuple):
 
     Attributes
     ----------
-    slave : Slave
+    unit : Slave
         The instance.
     set_real, get_real, do_step : callable
         The dll's setReal / getReal (FMI 3.0: setFloat64 / getFloat64) and doStep, or, for an
@@ -43,7 +43,7 @@ class Op(NamedTuple):
         Stepped every ``multiplier`` master steps.
     """
 
-    slave: Any
+    unit: Any
     set_real: Callable
     set_args: tuple
     get_real: Callable
@@ -71,14 +71,14 @@ class Coupling:
 
     Parameters
     ----------
-    slaves : dict of str to Slave
+    units : dict of str to Slave
         The instances, by name.
     y : numpy.ndarray
         The system-wide output buffer.
     check : callable
-        ``check(status, slave, call)``: handles a non-OK status (``fmi_status.StatusCheck.check``).
+        ``check(status, unit, call)``: handles a non-OK status (``fmi_status.StatusCheck.check``).
     check_step : callable
-        ``check_step(status, slave)``: the same after a doStep (``StatusCheck.check_step``).
+        ``check_step(status, unit)``: the same after a doStep (``StatusCheck.check_step``).
     schedule : Schedule
         The calling order.
     t0 : float
@@ -87,9 +87,9 @@ class Coupling:
         Read every output after every step.
     """
 
-    def __init__(self, slaves: dict, y: np.ndarray, check, check_step, schedule, t0: float,
+    def __init__(self, units: dict, y: np.ndarray, check, check_step, schedule, t0: float,
                  read_all_outputs: bool = False):
-        self.slaves = slaves
+        self.units = units
         self.read_all_outputs = read_all_outputs
         self.y = y
         self.check = check
@@ -113,7 +113,7 @@ class Coupling:
         """
         ops = []
         for n in names:
-            s = self.slaves[n]
+            s = self.units[n]
             dll, api = s.fmu.dll, s.api
             every = self.read_all_outputs
             set_real, get_real = getattr(dll, api.set_real), getattr(dll, api.get_real)
@@ -216,7 +216,7 @@ class Coupling:
         """
         check, known = self.check, self._state_calls
         for op in ops:
-            s = op.slave
+            s = op.unit
             calls = known.get(s.name) or known.setdefault(s.name, s.state_functions())
             if s.fmu_state:
                 calls.free(op.component, byref(s.fmu_state))
@@ -234,7 +234,7 @@ class Coupling:
         """
         check, known = self.check, self._state_calls
         for op in ops:
-            s = op.slave
+            s = op.unit
             calls = known.get(s.name) or known.setdefault(s.name, s.state_functions())
             status = calls.set(op.component, s.fmu_state)
             if status:
@@ -243,7 +243,7 @@ class Coupling:
 
 def with_typed_inputs(s, set_real, n_real: int, check):
     """``set_real`` of an instance with non-Real inputs: first each type's inputs from their sources'
-    latest values (``slaves.TypedValues.write``), then the Real ones. Every algorithm sets them where it
+    latest values (``fmi.slaves.TypedValues.write``), then the Real ones. Every algorithm sets them where it
     sets the Real inputs; the predictor-corrector holds them at their latest (end) values, no mean.
 
     Parameters
@@ -255,7 +255,7 @@ def with_typed_inputs(s, set_real, n_real: int, check):
     n_real : int
         How many Real inputs it has (none: only the typed ones are set).
     check : callable
-        ``check(status, slave, call)`` for a non-OK status of a typed setter.
+        ``check(status, unit, call)`` for a non-OK status of a typed setter.
 
     Returns
     -------
@@ -275,7 +275,7 @@ def with_typed_inputs(s, set_real, n_real: int, check):
 
 def with_typed_outputs(s, get_real, n_real: int, check):
     """``get_real`` of an instance with non-Real outputs that feed inputs: the Real ones, then each type's
-    (``slaves.TypedValues.read``).
+    (``fmi.slaves.TypedValues.read``).
 
     Parameters
     ----------
@@ -286,7 +286,7 @@ def with_typed_outputs(s, get_real, n_real: int, check):
     n_real : int
         How many Real outputs it reads (none: only the typed ones are read).
     check : callable
-        ``check(status, slave, call)`` for a non-OK status of a typed getter.
+        ``check(status, unit, call)`` for a non-OK status of a typed getter.
 
     Returns
     -------

@@ -6,7 +6,7 @@ time_s, status, fmu_message, condition; see ``master.run``). The condition is th
 of the violated condition, e.g. ``"mu1 <= 0"`` where the control law is singular (mu1 =
 m xi_13 must stay positive, eq. (32) of the paper) or ``"tilt beyond 1.5 rad"`` where B(eta)
 and W(eta) are singular. The project's FMUs report it explicitly: the FMI log category of their
-error message carries it (``fmus/fmu_block.py``, ``slaves.condition_of_category``), and nothing
+error message carries it (``fmus/fmu_block.py``, ``fmi.slaves.condition_of_category``), and nothing
 here parses it out of the message. This module turns that into:
 
 * ``condition_of(failure)``: the condition of a failure, the reported one, else (an FMU that

@@ -108,17 +108,17 @@ class FiniteCheck:
         The output buffer.
     index : dict
         ``{(instance, output): slot}`` of the buffer.
-    slaves : dict of str to Slave
+    units : dict of str to Slave
         The instances (for their getter names and inputs).
     order : list of str
         The step order (the first producer in it is named).
     """
 
-    def __init__(self, y: np.ndarray, index: dict, slaves: dict, order: list[str]):
+    def __init__(self, y: np.ndarray, index: dict, units: dict, order: list[str]):
         self.y = y
         self.zeros = np.zeros_like(y)
-        self.slaves = slaves
-        self.order = list(order) + [n for n in slaves if n not in order]
+        self.units = units
+        self.order = list(order) + [n for n in units if n not in order]
         self.names = [("", "")] * len(y)
         for key, slot in index.items():
             self.names[slot] = key
@@ -164,18 +164,18 @@ class FiniteCheck:
         NonFiniteOutput or None
             The error.
         """
-        found = producer_of(self.y, self.names, self.slaves, self.order)
+        found = producer_of(self.y, self.names, self.units, self.order)
         if found is None:
             return None
         instance, variable, value = found
         if consumer is not None and consumer.instance == instance:
             return None               # the failing instance's own output: its own failure says it
-        slave = self.slaves.get(instance)
-        call = slave.api.get_real if slave is not None else "get"
+        unit = self.units.get(instance)
+        call = unit.api.get_real if unit is not None else "get"
         return NonFiniteOutput(instance, variable, value, t, call, consumer)
 
 
-def producer_of(y: np.ndarray, names: list, slaves: dict, order: list[str]) -> tuple[str, str, float] | None:
+def producer_of(y: np.ndarray, names: list, units: dict, order: list[str]) -> tuple[str, str, float] | None:
     """The non-finite output to blame: (instance, output, value), None if ``y`` is finite.
 
     Of the instances with a non-finite slot, the first in ``order`` whose own inputs (the values
@@ -187,7 +187,7 @@ def producer_of(y: np.ndarray, names: list, slaves: dict, order: list[str]) -> t
         The output buffer.
     names : list of tuple
         ``(instance, output)`` of every slot.
-    slaves : dict of str to Slave
+    units : dict of str to Slave
         The instances (``in_np``: their Real inputs as last set).
     order : list of str
         The instances in step order.
@@ -205,7 +205,7 @@ def producer_of(y: np.ndarray, names: list, slaves: dict, order: list[str]) -> t
         first.setdefault(names[slot][0], slot)
     candidates = [n for n in order if n in first]
     for name in candidates:
-        inputs = getattr(slaves.get(name), "in_np", None)
+        inputs = getattr(units.get(name), "in_np", None)
         if inputs is None or np.isfinite(inputs).all():
             slot = first[name]
             return name, names[slot][1], float(y[slot])

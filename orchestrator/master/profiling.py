@@ -41,9 +41,9 @@ class ProfiledCoupling(Coupling):
     """
 
     def __init__(self, coupling: Coupling):
-        super().__init__(coupling.slaves, coupling.y, coupling.check, coupling.check_step,
+        super().__init__(coupling.units, coupling.y, coupling.check, coupling.check_step,
                          coupling.schedule, coupling.t0, coupling.read_all_outputs)
-        self.cells = {name: [0.0, 0.0, 0.0, 0] for name in coupling.slaves}
+        self.cells = {name: [0.0, 0.0, 0.0, 0] for name in coupling.units}
         self._ops_of: dict = {}
 
     def ops(self, names) -> list:
@@ -61,7 +61,7 @@ class ProfiledCoupling(Coupling):
         """
         ops = []
         for op in super().ops(names):
-            name = op.slave.name
+            name = op.unit.name
             if name not in self._ops_of:
                 cell = self.cells[name]
                 self._ops_of[name] = (_timed(op.set_real, cell, 0), _timed(op.do_step, cell, 1),

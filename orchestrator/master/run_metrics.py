@@ -61,7 +61,7 @@ def run_metrics(master, status: RunStatus, error: str | None = None) -> dict:
         "sim_seconds_per_wall_second": simulated / wall if wall > 0 else None,
         "fmu_warnings": master.warning_count,
         "step_order": master.schedule.step_order,
-        "fmi_versions": {name: f"{slave.api.fmi}.0" for name, slave in master.slaves.items()},
+        "fmi_versions": {name: f"{unit.api.fmi}.0" for name, unit in master.units.items()},
         "parameters": master.system.parameter_values,
         "instances": {name: _model_identifier(inst) for name, inst in master.system.instances.items()},
         "connections": [str(c) for c in master.system.connections],
@@ -69,7 +69,7 @@ def run_metrics(master, status: RunStatus, error: str | None = None) -> dict:
         "experiment_identity": experiment_identity(master.system),
         "loop": {"kind": master.loop_used, "reason": master.loop_reason},
     }
-    multipliers = {name: s.multiplier for name, s in master.slaves.items() if s.multiplier != 1}
+    multipliers = {name: s.multiplier for name, s in master.units.items() if s.multiplier != 1}
     if multipliers:
         metrics["step_multipliers"] = multipliers
     if master.algorithm is not None:

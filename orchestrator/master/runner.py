@@ -5,7 +5,7 @@ set parameters and input start values, exitInitializationMode, read outputs; the
 stepping loop; then terminate, freeInstance and removal of the extracted folder, on every
 exit path (normal end, FMU error, Python exception, Ctrl-C).
 
-Layers, lowest first: ``orchestrator.fmi.slaves`` (the FMI slave layer: one FMU instance, its
+Layers, lowest first: ``orchestrator.fmi.slaves`` (the FMI layer: one FMU instance, its
 ctypes FMI calls, buffers, FMU states, clean-up), ``orchestrator.fmi.call_status`` (the status of
 every call and the FMUs' log messages), ``orchestrator.system.graph`` (the calling order),
 ``orchestrator.master.buffers`` (the output buffer and the wiring of the instances to it),
@@ -16,7 +16,7 @@ cycle, recording, the fixed-step loop).
 
 FMI 2.0 and FMI 3.0 instances can be mixed; each instance's version comes from its
 modelDescription (``fmiVersion``) and fixes, at load time, which C functions and argument
-packs it is driven with (``slaves.Slave.bind``), so the stepping loop is the same for both.
+packs it is driven with (``fmi.slaves.Slave.bind``), so the stepping loop is the same for both.
 FMI 3.0 differences handled here: the start and stop time go to fmi3EnterInitializationMode
 (there is no setupExperiment); instances are created with eventModeUsed and
 earlyReturnAllowed false; Integer parameters are Int32 and Enumerations Int64. pythonfmu3
@@ -36,7 +36,7 @@ laid out by ``orchestrator.master.buffers``; docs/fmi-support.md lists the FMI t
 
 FMU-requested termination (FMI 2.0: fmi2DoStep returns fmi2Discard and
 fmi2GetBooleanStatus(fmi2Terminated) is true; FMI 3.0: fmi3DoStep sets terminateSimulation)
-ends the run normally, not as a failure (``slaves.Slave.requested_termination``): every
+ends the run normally, not as a failure (``fmi.slaves.Slave.requested_termination``): every
 output is read once more, a last row is recorded at the FMU's last successful time (each
 instance's latest outputs: under Gauss-Seidel the instances stepped before it stand at
 t_k+1, the later ones at t_k), every instance is terminated, and the results have status
@@ -121,8 +121,9 @@ class Master:
 
     Attributes
     ----------
-    slaves : dict of str to Slave
-        The instances, by name, in the system's order.
+    units : dict of str to Slave
+        The simulation units, by instance name, in the system's order: one per instance, the
+        FMI layer's object (``fmi.slaves.Slave``) that the master instantiates, steps and frees.
     y, y_np : ctypes array, numpy.ndarray
         The system-wide output buffer (one slot per Real output, then the recorded non-Real
         ones), and a numpy view of it.
@@ -178,9 +179,9 @@ class Master:
         # system-wide output buffer, one slot per Real output; per instance the connected outputs
         # first, then those only recorded, then the rest (orchestrator.master.buffers)
         buffer = build_buffer(system)
-        self.y, self.y_np, self.slaves, self.output_index = buffer.y, buffer.y_np, buffer.slaves, buffer.index
+        self.y, self.y_np, self.units, self.output_index = buffer.y, buffer.y_np, buffer.units, buffer.index
         self._typed_records = buffer.typed_records
-        self.status_check = StatusCheck(self.slaves, lambda: self.time)
+        self.status_check = StatusCheck(self.units, lambda: self.time)
         index = self.output_index
         columns = system.recorded
         types = {c: system.instances[n].variables[o].type for c, (n, o) in
@@ -248,21 +249,21 @@ class Master:
         ConfigurationError
             If an FMU archive is broken (``fmu_check.BrokenFmu``).
         """
-        for name, slave in self.slaves.items():
+        for name, unit in self.units.items():
             try:
-                slave.load()
+                unit.load()
             except BrokenFmu as exc:          # a broken archive is a configuration error (exit 2)
-                raise ConfigurationError(Problem(f"broken FMU archive: {exc}", slave.instance.fmu, name)) from None
+                raise ConfigurationError(Problem(f"broken FMU archive: {exc}", unit.instance.fmu, name)) from None
             except Exception as exc:
                 raise SimulationError(name, "loading the shared library", None, "failed", str(exc)) from None
             try:
                 fmi_logging.add_handler(name, self.status_check.log_message)
-                slave.instantiate()
+                unit.instantiate()
             except Exception:
-                raise SimulationError(name, slave.api.instantiate, None, "NULL",
-                                      " | ".join(slave.errors or slave.messages)) from None
-            slave.state = SlaveState.INSTANTIATED
-            slave.bind()
+                raise SimulationError(name, unit.api.instantiate, None, "NULL",
+                                      " | ".join(unit.errors or unit.messages)) from None
+            unit.state = SlaveState.INSTANTIATED
+            unit.bind()
 
     def initialize(self) -> None:
         """setupExperiment, initialization mode with parameters and start values, exit; read outputs.
@@ -273,27 +274,27 @@ class Master:
             If an FMU refuses a call.
         """
         exp = self.experiment
-        for slave in self.slaves.values():
-            for name, function, args in slave.initialization_calls(exp.start_time, exp.stop_time):
-                self.status_check.call(slave, name, function, *args)
-            values = dict(slave.instance.start_values)
-            values.update(slave.instance.parameters)
-            self._set_values(slave, values)
-        for slave in self.slaves.values():
-            api = slave.api
-            self.status_check.call(slave, api.exit_initialization, getattr(slave.fmu, api.exit_initialization),
-                       slave.fmu.component)
-            slave.state = SlaveState.INITIALIZED
-        for slave in self.slaves.values():
-            if slave.n_out:
-                self.status_check.call(slave, slave.api.get_real, getattr(slave.fmu, slave.api.get_real), *slave.get_args)
+        for unit in self.units.values():
+            for name, function, args in unit.initialization_calls(exp.start_time, exp.stop_time):
+                self.status_check.call(unit, name, function, *args)
+            values = dict(unit.instance.start_values)
+            values.update(unit.instance.parameters)
+            self._set_values(unit, values)
+        for unit in self.units.values():
+            api = unit.api
+            self.status_check.call(unit, api.exit_initialization, getattr(unit.fmu, api.exit_initialization),
+                       unit.fmu.component)
+            unit.state = SlaveState.INITIALIZED
+        for unit in self.units.values():
+            if unit.n_out:
+                self.status_check.call(unit, unit.api.get_real, getattr(unit.fmu, unit.api.get_real), *unit.get_args)
 
-    def _set_values(self, slave: Slave, values: dict) -> None:
+    def _set_values(self, unit: Slave, values: dict) -> None:
         """Set parameters and start values (validated by load_system), one call per type."""
-        fmu, api = slave.fmu, slave.api
+        fmu, api = unit.fmu, unit.api
         by_type: dict[str, list] = {}
         for name, value in values.items():
-            var = slave.instance.variables[name]
+            var = unit.instance.variables[name]
             by_type.setdefault(var.type, []).append((var.value_reference, value))
         for kind, pairs in by_type.items():
             n = len(pairs)
@@ -307,12 +308,12 @@ class Master:
             else:
                 items = [int(p[1]) for p in pairs]
             args = (fmu.component, (c_uint * n)(*[p[0] for p in pairs]), n, (ctype * n)(*items))
-            self.status_check.call(slave, setter, getattr(fmu, setter), *(args + (n,) if api.with_counts else args))
+            self.status_check.call(unit, setter, getattr(fmu, setter), *(args + (n,) if api.with_counts else args))
 
     def close(self) -> None:
         """terminate + freeInstance + remove the extracted folder of every instance (never raises)."""
-        for name, slave in self.slaves.items():
-            slave.close()
+        for name, unit in self.units.items():
+            unit.close()
             fmi_logging.remove_handler(name, self.status_check.log_message)
 
     # ------------------------------------------------------------------ stepping
@@ -328,7 +329,7 @@ class Master:
         exp = self.experiment
         name = self.schedule.algorithm
         check = self.status_check
-        coupling = Coupling(self.slaves, self.y_np, check.check, check.check_step, self.schedule, exp.start_time,
+        coupling = Coupling(self.units, self.y_np, check.check, check.check_step, self.schedule, exp.start_time,
                             read_all_outputs=self.read_all_outputs)
         if self.profile:
             coupling = ProfiledCoupling(coupling)
@@ -385,13 +386,13 @@ class Master:
         self.algorithm = algorithm = self.make_algorithm()
         coupling = algorithm.coupling
         self._recorded_readers = [(s, getattr(s.fmu.dll, s.api.get_real), s.get_recorded_args)
-                                  for s in self.slaves.values() if s.n_recorded]
-        self._owner = {id(p): s for s in self.slaves.values() for p in s.typed_outputs}
+                                  for s in self.units.values() if s.n_recorded]
+        self._owner = {id(p): s for s in self.units.values() for p in s.typed_outputs}
         self._propagation = coupling.ops(self.schedule.propagation_order) * self.schedule.propagation_passes
-        self.finite = FiniteCheck(self.y_np, self.output_index, self.slaves, self.schedule.step_order)
+        self.finite = FiniteCheck(self.y_np, self.output_index, self.units, self.schedule.step_order)
         adaptive = getattr(exp, "tolerance", None) is not None
         kernel = self._choose_loop(None if adaptive else algorithm)     # compiles the kernel at first use
-        self.controller = AdaptiveStep(exp, self.slaves, self.y_np, algorithm) if adaptive else FixedStep(exp)
+        self.controller = AdaptiveStep(exp, self.units, self.y_np, algorithm) if adaptive else FixedStep(exp)
         wall0 = _time.perf_counter()
         try:
             try:
@@ -415,10 +416,10 @@ class Master:
         end = self.termination
         if self.progress is not None:
             self.progress(exp.stop_time if end is None else end.time)
-        for slave in self.slaves.values():
-            fmu, api = slave.fmu, slave.api
-            self.status_check.call(slave, api.terminate, getattr(fmu, api.terminate), fmu.component)
-            slave.state = SlaveState.TERMINATED
+        for unit in self.units.values():
+            fmu, api = unit.fmu, unit.api
+            self.status_check.call(unit, api.terminate, getattr(fmu, api.terminate), fmu.component)
+            unit.state = SlaveState.TERMINATED
         self.status_check.report_logged_errors()
         return self.results(RunStatus.COMPLETED if end is None else RunStatus.TERMINATED)
 
@@ -443,11 +444,11 @@ class Master:
         the row at its last successful time, note it."""
         self.termination = end
         log.info("%s", end)
-        for slave in self.slaves.values():
-            if slave.n_out:
-                status = getattr(slave.fmu.dll, slave.api.get_real)(*slave.get_args)
+        for unit in self.units.values():
+            if unit.n_out:
+                status = getattr(unit.fmu.dll, unit.api.get_real)(*unit.get_args)
                 if status:
-                    self.status_check.check(status, slave, slave.api.get_real)
+                    self.status_check.check(status, unit, unit.api.get_real)
         if self._typed_records:
             self._read_typed_recorded()
         self.finite(end.time)

@@ -52,12 +52,12 @@ def record_times(experiment) -> np.ndarray:
     return np.array(times)
 
 
-def _events(experiment, slaves: dict, times: np.ndarray) -> np.ndarray:
+def _events(experiment, units: dict, times: np.ndarray) -> np.ndarray:
     """Instants every step must land on: the recording instants and each instance's own grid."""
     exp = experiment
     t0, t_end = exp.start_time, exp.stop_time
     events = set(times.tolist())
-    for s in slaves.values():
+    for s in units.values():
         if s.multiplier != 1:
             period = s.multiplier * exp.step
             n = int(math.floor((t_end - t0) / period + 1e-9))
@@ -172,7 +172,7 @@ class AdaptiveStep:
     ----------
     experiment : Experiment
         With ``tolerance`` (and optionally ``min_step``, ``max_step``).
-    slaves : dict of str to Slave
+    units : dict of str to Slave
         The instances (their step multipliers and FMU-state capability).
     y : numpy.ndarray
         The output buffer (saved and restored on a rejection).
@@ -194,7 +194,7 @@ class AdaptiveStep:
 
     index = None       # every instance steps every step
 
-    def __init__(self, experiment, slaves: dict, y: np.ndarray, algorithm):
+    def __init__(self, experiment, units: dict, y: np.ndarray, algorithm):
         exp = experiment
         if not getattr(algorithm, "estimates_error", False):
             raise ValueError("step-size control needs an error estimate: the predictor-corrector with "
@@ -205,16 +205,16 @@ class AdaptiveStep:
         self.h_max = exp.max_step if getattr(exp, "max_step", None) else (exp.output_interval or exp.step)
         self.t0 = exp.start_time
         self.times = record_times(exp)
-        self.events = _events(exp, slaves, self.times)
+        self.events = _events(exp, units, self.times)
         self.coupling = algorithm.coupling
-        self.every_op = self.coupling.ops(list(slaves))
-        self.rollback = all(s.can_get_and_set_state for s in slaves.values())
+        self.every_op = self.coupling.ops(list(units))
+        self.rollback = all(s.can_get_and_set_state for s in units.values())
         if not self.rollback:
             log.warning("step-size control: %s cannot get and set its FMU state (canGetAndSetFMUstate), so no "
                         "step can be rejected; the step only adapts for the next one",
-                        ", ".join(n for n, s in slaves.items() if not s.can_get_and_set_state))
+                        ", ".join(n for n, s in units.items() if not s.can_get_and_set_state))
         self.y, self.y_saved = y, np.empty_like(y)
-        self.typed_ports = [p for s in slaves.values() for p in s.typed_outputs]
+        self.typed_ports = [p for s in units.values() for p in s.typed_outputs]
         self.time = self.t0
         self.h = min(exp.step, self.h_max)
         self.next_record, self.next_event = 0, 1

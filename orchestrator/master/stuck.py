@@ -19,7 +19,7 @@ def stuck_words(master, system, out_dir, wall0: float):
     Parameters
     ----------
     master : Master
-        The run's master (its recorder, slaves and stream).
+        The run's master (its recorder, units and stream).
     system : System
         The system (for the domain metrics).
     out_dir : str or pathlib.Path or None
@@ -39,9 +39,9 @@ def stuck_words(master, system, out_dir, wall0: float):
         partial.metrics.update(signal=name, wall_time_s=_time.perf_counter() - wall0,
                                stuck_call=f"an FMU call did not return within {signals.HANG_GRACE_S:g} s")
         add_domain_metrics(partial, system)
-        for slave in master.slaves.values():       # never call a stuck FMU: only remove its folder
-            if slave.unzipdir is not None:
-                shutil.rmtree(slave.unzipdir, ignore_errors=True)
+        for unit in master.units.values():       # never call a stuck FMU: only remove its folder
+            if unit.unzipdir is not None:
+                shutil.rmtree(unit.unzipdir, ignore_errors=True)
         if out_dir is None:
             return f"{len(partial)} rows recorded up to t = {partial.time[-1]:g} s are lost (no output folder)" \
                 if len(partial) else ""

@@ -1,6 +1,6 @@
 """Master algorithms: how one communication step t_k -> t_k+1 advances the instances.
 
-Each algorithm is one class over the same slave layer (``orchestrator.fmi.slaves``), driven by
+Each algorithm is one class over the same FMI layer (``orchestrator.fmi.slaves``), driven by
 ``orchestrator.master.runner.Master``, which owns the life cycle, the status handling, the
 recording and the loop over the steps. An algorithm sees the instances as *ops*: tuples,
 resolved once, of the dll's own FMI functions and their argument packs

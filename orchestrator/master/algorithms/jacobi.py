@@ -26,8 +26,8 @@ class Jacobi:
         step_ops = coupling.ops(sched.step_order)
         self.step_ops = step_ops
         # feedthrough instances get their inputs in the propagation
-        self.set_before = [op for op in step_ops if op.slave.name not in sched.propagation_order and op.n_in]
-        self.read_after = [op for op in step_ops if op.slave.name in sched.read_after_step and op.n_out]
+        self.set_before = [op for op in step_ops if op.unit.name not in sched.propagation_order and op.n_in]
+        self.read_after = [op for op in step_ops if op.unit.name in sched.read_after_step and op.n_out]
 
     def step(self, t: float, h: float, k: int | None, states_saved: bool = False) -> None:
         """Advance every instance from t to t + h with the inputs at t.

@@ -71,20 +71,20 @@ class PredictorCorrector(GaussSeidel):
         self.predictor = predictor
         #: local error order of the predictor, O(h^(order+1)): the step-size control's exponent
         self.order = 2 if predictor == "extrapolated" else 1
-        slaves = coupling.slaves
+        units = coupling.units
         held = [op for op in self.step_ops if op.n_in and op.multiplier == 1]
-        self.corrected = [op for op in held if op.slave.can_get_and_set_state] if iterations else []
-        corrected = {op.slave.name for op in self.corrected}
-        self.uncorrected = [op.slave.name for op in self.step_ops if op.n_in and op.slave.name not in corrected]
+        self.corrected = [op for op in held if op.unit.can_get_and_set_state] if iterations else []
+        corrected = {op.unit.name for op in self.corrected}
+        self.uncorrected = [op.unit.name for op in self.step_ops if op.n_in and op.unit.name not in corrected]
         for name in self.uncorrected if iterations else ():
-            s = slaves[name]
+            s = units[name]
             why = ("its FMU cannot get and set its state (canGetAndSetFMUstate is not true)"
                    if not s.can_get_and_set_state else f"it has a step multiplier of {s.multiplier}")
             log.warning("predictor-corrector: %s is stepped once, not corrected, because %s", name, why)
-        self.state_calls = {op.slave.name: op.slave.state_functions() for op in self.corrected}
+        self.state_calls = {op.unit.name: op.unit.state_functions() for op in self.corrected}
 
         def entry(op, kind):
-            s = op.slave
+            s = op.unit
             return op, kind, s.instance.feedthrough, slice(s.offset, s.offset + s.n_connected)
 
         # the sweeps, resolved once: (op, kind, feedthrough, slice of its connected outputs in y), kind
@@ -92,9 +92,9 @@ class PredictorCorrector(GaussSeidel):
         # (Gauss-Seidel: end values), "refresh" (no step: end values in, outputs out)
         held_ids = {id(op) for op in held}
         self.predictor_plan = [entry(op, "held" if id(op) in held_ids else "plain") for op in self.step_ops]
-        self.corrector_plan = [entry(op, "restored" if op.slave.name in corrected else "refresh")
+        self.corrector_plan = [entry(op, "restored" if op.unit.name in corrected else "refresh")
                                for op in self.step_ops
-                               if op.slave.name in corrected or (op.n_in and op.slave.instance.feedthrough)]
+                               if op.unit.name in corrected or (op.n_in and op.unit.instance.feedthrough)]
         self.predictor_plan = _without_unread_means(self.predictor_plan)
         self.corrector_plan = _without_unread_means(self.corrector_plan)
         y = coupling.y
@@ -103,8 +103,8 @@ class PredictorCorrector(GaussSeidel):
         self.h_previous: float | None = None     # t_k - t_k-1; None before the first accepted step
         self._h_pending = None
         # the error estimate: |y^c - y^p| / (1 + |y^c|) at every connected output, max per instance
-        self.names = [n for n, s in slaves.items() if s.n_connected]
-        positions = [np.arange(s.offset, s.offset + s.n_connected) for s in slaves.values() if s.n_connected]
+        self.names = [n for n, s in units.items() if s.n_connected]
+        positions = [np.arange(s.offset, s.offset + s.n_connected) for s in units.values() if s.n_connected]
         self.connected = np.concatenate(positions) if positions else np.zeros(0, dtype=np.intp)
         self.starts = np.cumsum([0] + [len(q) for q in positions[:-1]]).astype(np.intp)
         self._yc = np.empty(len(self.connected))
@@ -182,7 +182,7 @@ class PredictorCorrector(GaussSeidel):
         """
         return {"predictor_corrector": {
             "corrector_iterations": self.iterations,
-            "corrected": [op.slave.name for op in self.corrected],
+            "corrected": [op.unit.name for op in self.corrected],
             "not_corrected": self.uncorrected,
             "error_estimate": self.error_metrics(),
             "error_norm": "max over connected outputs of |y_corrected - y_predicted| / (1 + |y_corrected|)",
@@ -207,7 +207,7 @@ class PredictorCorrector(GaussSeidel):
                 refresh(op, y)
             else:
                 if kind == "restored":
-                    s = op.slave
+                    s = op.unit
                     status = self.state_calls[s.name].set(op.component, s.fmu_state)
                     if status:
                         check(status, s, s.api.state_names.set)

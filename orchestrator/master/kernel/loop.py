@@ -104,7 +104,7 @@ class KernelLoop:
             return "profiling times every FMI call in Python"
         if getattr(algorithm, "name", None) not in ALGORITHM_CODES:
             return f"the kernel does not know the algorithm {getattr(algorithm, 'name', algorithm)!r}"
-        for name, s in master.slaves.items():
+        for name, s in master.units.items():
             if s.typed_inputs or s.typed_connected:
                 return f"{name} has connections of a type other than Real"
         return None
@@ -133,15 +133,15 @@ class KernelLoop:
     def _layout(self, master, algorithm) -> None:
         exp = master.experiment
         coupling = algorithm.coupling
-        names = list(master.slaves)
-        self.slaves = [master.slaves[n] for n in names]
+        names = list(master.units)
+        self.units = [master.units[n] for n in names]
         position = {n: j for j, n in enumerate(names)}
-        get_args = {op.slave.name: op.get_args for op in coupling.ops(names)}
-        ops = (QkOp * len(names))(*[self._op(master.slaves[n], get_args[n]) for n in names])
+        get_args = {op.unit.name: op.get_args for op in coupling.ops(names)}
+        ops = (QkOp * len(names))(*[self._op(master.units[n], get_args[n]) for n in names])
         self._keep.append(ops)
 
         def indices(op_list) -> np.ndarray:
-            array = _int64([position[op.slave.name] for op in op_list])
+            array = _int64([position[op.unit.name] for op in op_list])
             self._keep.append(array)
             return array
 
@@ -161,7 +161,7 @@ class KernelLoop:
             array = indices(op_list)
             setattr(r, field, _pointer(array))
             setattr(r, "n_" + field, len(array))
-        readers = _int64([position[s.name] for s in self.slaves if s.n_recorded])
+        readers = _int64([position[s.name] for s in self.units if s.n_recorded])
         self._keep.append(readers)
         r.readers, r.n_readers = _pointer(readers), len(readers)
         rec = master.recorder
@@ -191,14 +191,14 @@ class KernelLoop:
             rows = []
             for op, kind, feedthrough, segment in plan:
                 start, stop = (segment.start, segment.stop) if segment is not None else (-1, -1)
-                rows.append(QkEntry(position[op.slave.name], KIND_CODES[kind], int(bool(feedthrough)), start, stop))
+                rows.append(QkEntry(position[op.unit.name], KIND_CODES[kind], int(bool(feedthrough)), start, stop))
             array = (QkEntry * max(1, len(rows)))(*rows)
             self._keep.append(array)
             return addressof(array), len(rows)
 
         r.predictor, r.n_predictor = entries(algorithm.predictor_plan)
         r.corrector, r.n_corrector = entries(algorithm.corrector_plan)
-        corrected = _int64([position[op.slave.name] for op in algorithm.corrected])
+        corrected = _int64([position[op.unit.name] for op in algorithm.corrected])
         self._keep.append(corrected)
         r.corrected, r.n_corrected = _pointer(corrected), len(corrected)
         for field in ("y0", "yp", "mean", "y_previous"):
@@ -273,7 +273,7 @@ class KernelLoop:
                 if k == n_steps:
                     return
             elif code == QK_STATUS:
-                s = self.slaves[r.stop_op]
+                s = self.units[r.stop_op]
                 call, status = r.stop_call, r.stop_status
                 if call == CALL_DO_STEP:
                     coupling.check_step(status, s)

@@ -71,7 +71,7 @@ def plain_jacobi(system, columns: list[str], *, initial_inputs: str = "propagate
         for o in inst.real_outputs:
             index[(inst.name, o)] = len(index)
     y = np.zeros(len(index))
-    slaves = []
+    units = []
     wall0 = _time.perf_counter()
     try:
         for name in names:
@@ -80,7 +80,7 @@ def plain_jacobi(system, columns: list[str], *, initial_inputs: str = "propagate
             unzipdir = extract(str(inst.fmu))
             fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
                             instanceName=name)
-            slaves.append((name, fmu, unzipdir))
+            units.append((name, fmu, unzipdir))
             fmu.instantiate()
             fmu.setupExperiment(startTime=t0, stopTime=exp.stop_time)
             fmu.enterInitializationMode()
@@ -90,7 +90,7 @@ def plain_jacobi(system, columns: list[str], *, initial_inputs: str = "propagate
                 setter([var.value_reference], [value])
             fmu.exitInitializationMode()
         wiring = []
-        for (name, fmu, _) in slaves:
+        for (name, fmu, _) in units:
             inst = system.instances[name]
             conns = [c for c in system.connections if c.target == name]
             in_vr = [inst.variables[c.target_variable].value_reference for c in conns]
@@ -107,7 +107,7 @@ def plain_jacobi(system, columns: list[str], *, initial_inputs: str = "propagate
 
         read_outputs(y)
         if initial_inputs == "propagated":
-            for _ in range(len(slaves)):       # enough passes for any acyclic feedthrough chain
+            for _ in range(len(units)):       # enough passes for any acyclic feedthrough chain
                 for fmu, in_vr, src, _, out_vr, dst in wiring:
                     if in_vr:
                         fmu.setReal(in_vr, list(y[src]))
@@ -149,10 +149,10 @@ def plain_jacobi(system, columns: list[str], *, initial_inputs: str = "propagate
                 data[k] = y[col]
             if time == "accumulated":
                 t += h
-        for _, fmu, _ in slaves:
+        for _, fmu, _ in units:
             fmu.terminate()
     finally:
-        for _, fmu, unzipdir in slaves:
+        for _, fmu, unzipdir in units:
             try:
                 fmu.fmi2FreeInstance(fmu.component)
                 release_pythonfmu(fmu.dll)

@@ -64,13 +64,13 @@ def run_libcosim(ssp_path: str | Path, system, columns: list[str]) -> Results:
         raise ToolError(f"libcosim cannot load {ssp_path}: {get_last_error_message()}") from None
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
-    slaves = {}
+    cosim_ids = {}   # per instance: libcosim's index of it and its variables' value references
     for inst in system.instances.values():
         index = execution.slave_index_from_instance_name(inst.name)
         references = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
-        slaves[inst.name] = (index, references)
-    picks = []   # per instance with recorded columns: (slave index, value references, column positions)
-    for name, (index, references) in slaves.items():
+        cosim_ids[inst.name] = (index, references)
+    picks = []   # per instance with recorded columns: (libcosim index, value references, column positions)
+    for name, (index, references) in cosim_ids.items():
         wanted = [(j, c.split(".", 1)[1]) for j, c in enumerate(columns) if c.split(".", 1)[0] == name]
         if wanted:
             picks.append((index, [references[v] for _, v in wanted], [j for j, _ in wanted]))
@@ -84,7 +84,7 @@ def run_libcosim(ssp_path: str | Path, system, columns: list[str]) -> Results:
         if k == 0:
             read_back = {}
             for inst, var, value in parameter_items(system):
-                index, references = slaves[inst.name]
+                index, references = cosim_ids[inst.name]
                 get = observer.last_real_values if var.type == "Real" else observer.last_integer_values
                 if var.type in ("Real", "Integer", "Enumeration"):
                     read_back[f"{inst.name}.{var.name}"] = get(index, [references[var.name]])[0]
