@@ -50,11 +50,8 @@ def _parameters_in_xml(fmu: Path) -> dict:
 
 
 @pytest.fixture(scope="module")
-def fmi3_fmus(tmp_path_factory):
-    import build_fmus
-
-    names = [name for name, present in build_fmus.available().items() if present]
-    return dict(zip(names, build_fmus.build(names, tmp_path_factory.mktemp("fmus3"), fmi=3)))
+def fmi3_fmus(real_fmus3):
+    return real_fmus3
 
 
 @pytest.mark.parametrize("fmi", [2, 3])

@@ -25,11 +25,9 @@ FMI3_DISCARD = 2
 
 
 @pytest.fixture(scope="module")
-def fmi3_fmus(tmp_path_factory) -> dict:
-    """Every available FMU built as FMI 3.0 into a temporary folder: {name: Path}."""
-    out = tmp_path_factory.mktemp("fmus3")
-    names = [name for name, present in build_fmus.available().items() if present]
-    return dict(zip(names, build_fmus.build(names, out, fmi=3)))
+def fmi3_fmus(real_fmus3) -> dict:
+    """Every available FMU built as FMI 3.0 (build/fmus3, conftest.project_fmus): {name: Path}."""
+    return real_fmus3
 
 
 def test_the_same_blocks_are_built(fmi3_fmus, real_fmus):

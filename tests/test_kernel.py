@@ -223,16 +223,11 @@ def test_a_full_recorder_grows_and_keeps_its_rows(tmp_path, vdp):
 
 
 @pytest.fixture(scope="module")
-def native_fmus(tmp_path_factory):
-    """The project's native FMUs (C, fmus/native), FMI 2.0 and 3.0, built once: {fmi: folder}."""
+def native_fmus(built_fmus):
+    """The project's native FMUs (C, fmus/native), FMI 2.0 and 3.0 (build/fmus-native, build/fmus3-native:
+    conftest.project_fmus): {fmi: folder}."""
     pytest.importorskip("casadi")
-    import build_fmus
-
-    out = tmp_path_factory.mktemp("native")
-    names = [name for name, present in build_fmus.available().items() if present]
-    for fmi in (2, 3):
-        build_fmus.build(names, out / f"fmi{fmi}", fmi, native=True)
-    return {fmi: out / f"fmi{fmi}" for fmi in (2, 3)}
+    return {fmi: next(iter(built_fmus(fmi, native=True).values())).parent for fmi in (2, 3)}
 
 
 @pytest.mark.parametrize("fmi", [2, 3])

@@ -24,11 +24,9 @@ STOP = 5.0                                           # s, at the scenario's 1 ms
 
 
 @pytest.fixture(scope="module")
-def fmi3_dir(tmp_path_factory) -> Path:
-    """The ideal loop's FMUs built as FMI 3.0 into a temporary folder."""
-    out = tmp_path_factory.mktemp("fmus3")
-    build_fmus.build(list(LOOP), out, fmi=3)
-    return out
+def fmi3_dir(built_fmus) -> Path:
+    """The folder of the ideal loop's FMUs built as FMI 3.0 (build/fmus3, conftest.project_fmus)."""
+    return built_fmus(3, names=LOOP)["Controller"].parent
 
 
 @pytest.fixture(scope="module")

@@ -42,21 +42,15 @@ def _compiler():
 
 
 @pytest.fixture(scope="module")
-def native_fmus(tmp_path_factory) -> dict:
-    """{(name, fmi): native FMU}, built once."""
+def native_fmus(built_fmus) -> dict:
+    """{(name, fmi): native FMU} (build/fmus-native, build/fmus3-native: conftest.project_fmus)."""
     _compiler()
-    out = tmp_path_factory.mktemp("native")
-    fmus = {}
-    for fmi in (2, 3):
-        for path in build_fmus.build(NAMES, out / f"fmi{fmi}", fmi, native=True):
-            fmus[path.stem, fmi] = path
-    return fmus
+    return {(path.stem, fmi): path for fmi in (2, 3) for path in built_fmus(fmi, native=True, names=NAMES).values()}
 
 
 @pytest.fixture(scope="module")
-def python_fmus3(tmp_path_factory) -> dict:
-    out = tmp_path_factory.mktemp("python3")
-    return {path.stem: path for path in build_fmus.build(NAMES, out, 3)}
+def python_fmus3(built_fmus) -> dict:
+    return {path.stem: path for path in built_fmus(3, names=NAMES).values()}
 
 
 def _description(fmu: Path) -> ET.Element:
