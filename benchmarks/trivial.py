@@ -213,7 +213,7 @@ def _child(path: str, sim_time: float, loop: str) -> None:
 
     run(load_system(path, stop_time=0.05), loop=loop)          # warm-up: imports, extraction, the kernel
     metrics = run(load_system(path, stop_time=sim_time), loop=loop).metrics
-    if metrics["status"] != "completed" or metrics["loop"]["kind"] != loop:
+    if metrics["status"] != "completed" or metrics["loop"]["used"] != loop:
         raise SystemExit(f"the run {metrics['status']} with the {metrics['loop']} loop")
     print(json.dumps({"simulated_s": metrics["simulated_time_s"], "wall_s": metrics["stepping_wall_time_s"]}))
 

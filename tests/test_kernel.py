@@ -44,7 +44,7 @@ def assert_identical(out):
     (_, a), (_, b) = out["python"], out["kernel"]
     assert (a / "results.csv").read_bytes() == (b / "results.csv").read_bytes()
     ma, mb = (json.loads((f / "metrics.json").read_text()) for f in (a, b))
-    assert ma["loop"]["kind"] == "python" and mb["loop"] == {"kind": "kernel", "reason": None}
+    assert ma["loop"]["used"] == "python" and mb["loop"] == {"used": "kernel", "reason": None}
     for m in (ma, mb):
         for key in ("loop", "wall_time_s", "stepping_wall_time_s", "sim_seconds_per_wall_second"):
             m.pop(key, None)
@@ -81,7 +81,7 @@ def test_a_coupled_ring_equals_gauss_seidel_computed_independently(tmp_path, vdp
     system = load_system(path)
     assert system.experiment.algorithm == "gauss-seidel"
     results = run(system, loop="kernel")
-    assert results.metrics["loop"]["kind"] == "kernel"
+    assert results.metrics["loop"]["used"] == "kernel"
     expected = euler_ring([0.5, 0.75, 1.0], 0.5, [2.0, 1.5, 1.0], 1e-3, 500, 10)
     got = np.column_stack([results[f"vdp{j}.x"] for j in (1, 2, 3)])
     # the order of the schedule decides who sees whose new value; the oracle assumes vdp1, vdp2, vdp3
@@ -186,16 +186,16 @@ def test_the_project_fmus_give_the_python_loops_results(tmp_path, real_fmus, sce
 def test_metrics_say_which_loop_ran_and_why(tmp_path, vdp, monkeypatch):
     path = native.scenario(tmp_path, vdp, coupled=True, stop_time=0.02, name="why", algorithm="predictor-corrector",
                            corrector_iterations=1)
-    assert run(load_system(path)).metrics["loop"] == {"kind": "kernel", "reason": None}
-    assert run(load_system(path), loop="python").metrics["loop"] == {"kind": "python",
+    assert run(load_system(path)).metrics["loop"] == {"used": "kernel", "reason": None}
+    assert run(load_system(path), loop="python").metrics["loop"] == {"used": "python",
                                                                      "reason": "asked for (loop = python)"}
     adaptive = run(load_system(path, tolerance=1e-3)).metrics["loop"]
-    assert adaptive["kind"] == "python" and "step-size control" in adaptive["reason"]
+    assert adaptive["used"] == "python" and "step-size control" in adaptive["reason"]
     with pytest.raises(ConfigurationError, match="step-size control"):
         run(load_system(path, tolerance=1e-3), loop="kernel")
     monkeypatch.setattr(kernel_build, "compiler", lambda: None)
     missing = run(load_system(path)).metrics["loop"]
-    assert missing == {"kind": "python", "reason": "no C compiler found (cc, gcc or clang on the PATH, or $CC)"}
+    assert missing == {"used": "python", "reason": "no C compiler found (cc, gcc or clang on the PATH, or $CC)"}
 
 
 def test_typed_connections_run_in_the_python_loop_and_say_so(tmp_path):
@@ -205,7 +205,7 @@ def test_typed_connections_run_in_the_python_loop_and_say_so(tmp_path):
     path.write_text('connections = ["a.Integer_out -> b.Integer_in"]\n[experiment]\nstop_time = 0.02\nstep = 0.01\n'
                     + "".join(f'[[instance]]\nname = "{n}"\nfmu = "{through}"\n' for n in ("a", "b")))
     loop = run(load_system(path)).metrics["loop"]
-    assert loop == {"kind": "python", "reason": "a has connections of a type other than Real"}
+    assert loop == {"used": "python", "reason": "a has connections of a type other than Real"}
 
 
 def test_a_full_recorder_grows_and_keeps_its_rows(tmp_path, vdp):

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from orchestrator.core.status import PointStatus
 from orchestrator.studies.pool import Crash, Raised, describe_exit, run_tasks
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,7 +43,7 @@ def test_a_dead_child_fails_only_its_task_and_is_retried_once(tmp_path):
 
 def test_an_exception_in_the_task_is_an_answer():
     answers = run_tasks(square_or_die, [{"x": 2, "raise": True}, {"x": 3}], workers=1)
-    assert answers[0] == Raised("ValueError", "bad task") and answers[1] == 9
+    assert answers[0] == Raised(PointStatus.ERROR, "bad task", "ValueError") and answers[1] == 9
 
 
 def test_describe_exit():

@@ -19,6 +19,11 @@
   in ``benchmarks/`` (code, comments, docstrings, C) the master's word for an FMU instance it
   steps is *unit* (``Master.units``, ``Op.unit``); the word appears elsewhere only in the FMI
   layer's own names and in other projects' names (``SLAVE_WORDS_ALLOWED``).
+- one meaning per word: an identifier ``kind`` (a name, an attribute) holds an FMI variable type
+  (Real, Integer, Float32...): it is compared with and set from FMI type names only; an
+  identifier with "every" in it is a period in master steps, ``<what>_every`` (``record_every``,
+  ``progress_every``, ``hook_every``), never a bare ``every`` nor "all of" (``every_op``), in the
+  Python code and in the C kernel.
 
 Each rule reports every offender at once, with file and line.
 """
@@ -434,3 +439,139 @@ def test_the_slave_check_sees_the_word(snippet, expected):
     """The checker itself: the master's own uses are found (code, comments, docstrings, any case),
     the FMI layer's names and other projects' names are not."""
     assert [word for _, word in _slave_words(snippet)] == expected
+
+
+# One meaning per word: "kind" is an FMI variable type. The Trajectory FMU's parameter "kind" and
+# SSP's connector attribute "kind" are other projects' names: they are strings (``tp["kind"]``,
+# ``connector.get("kind")``, the keyword ``kind=`` of an lxml element), which the check does not
+# look at; an identifier that holds one says what it is (``trajectory_kind``, ``causality``).
+FMI_TYPE_NAMES = {"Real", "Integer", "Boolean", "String", "Enumeration", "Float32", "Float64", "Int8", "UInt8",
+                  "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Binary", "Clock"}
+
+
+def _kind_misuses(tree: ast.AST) -> list[tuple[int, str]]:
+    """(line, what) of every use of an identifier ``kind`` for something other than an FMI type.
+
+    Looked at: comparisons of ``kind`` / ``x.kind`` (each other operand must be an FMI type name, a
+    tuple of them, None, or a plain name such as a table of types); assignments and ``for``
+    targets binding ``kind`` (every string literal of the value, outside calls, must be an FMI type
+    name). Not looked at: strings (dict keys, parameter names), keywords.
+    """
+    def is_kind(node) -> bool:
+        return (isinstance(node, ast.Name) and node.id == "kind") or (isinstance(node, ast.Attribute)
+                                                                       and node.attr == "kind")
+
+    def fits(node) -> bool:
+        if isinstance(node, ast.Constant):
+            return node.value is None or node.value in FMI_TYPE_NAMES
+        if isinstance(node, (ast.Tuple, ast.List, ast.Set)):
+            return all(fits(e) for e in node.elts)
+        return isinstance(node, ast.Name)
+
+    def literals(node):          # the string literals of an expression, not looking into calls
+        if isinstance(node, ast.Constant) and isinstance(node.value, str):
+            yield node.value
+        elif isinstance(node, ast.JoinedStr):
+            yield ast.unparse(node)
+        elif not isinstance(node, ast.Call):
+            for child in ast.iter_child_nodes(node):
+                yield from literals(child)
+
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Compare):
+            operands = [node.left, *node.comparators]
+            if any(is_kind(o) for o in operands):
+                found += [(node.lineno, f"{ast.unparse(node)}") for o in operands if not is_kind(o) and not fits(o)][:1]
+        elif isinstance(node, (ast.Assign, ast.For, ast.comprehension, ast.AnnAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            value = node.iter if isinstance(node, (ast.For, ast.comprehension)) else node.value
+            if value is not None and any(is_kind(n) for t in targets for n in ast.walk(t)):
+                found += [(value.lineno, f"kind bound to {text!r}") for text in literals(value)
+                          if text not in FMI_TYPE_NAMES]
+    return found
+
+
+_EVERY_NAME = re.compile(r"\w*every\w*", re.IGNORECASE)
+_EVERY_PERIOD = re.compile(r"[A-Za-z0-9]\w*_every", re.IGNORECASE)
+
+
+def _every_misuses_python(tree: ast.AST) -> list[tuple[int, str]]:
+    """(line, identifier) of every identifier with "every" in it that is not ``<what>_every``
+    (names, attributes, arguments, definitions, and identifier-like strings such as ctypes fields)."""
+    found = []
+    for node in ast.walk(tree):
+        names = []
+        if isinstance(node, ast.Name):
+            names = [node.id]
+        elif isinstance(node, ast.Attribute):
+            names = [node.attr]
+        elif isinstance(node, ast.arg):
+            names = [node.arg]
+        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            names = [node.name]
+        elif isinstance(node, ast.keyword) and node.arg:
+            names = [node.arg]
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value.isidentifier():
+            names = [node.value]
+        found += [(getattr(node, "lineno", 0), n) for n in names
+                  if "every" in n.lower() and not _EVERY_PERIOD.fullmatch(n)]
+    return found
+
+
+def _every_misuses_c(text: str) -> list[tuple[int, str]]:
+    """The same for C source: its identifiers, comments and string literals left out."""
+    code = re.sub(r"/\*.*?\*/|//[^\n]*|\"(\\.|[^\"\\])*\"", lambda m: re.sub(r"[^\n]", " ", m.group()), text, flags=re.S)
+    return [(code.count("\n", 0, m.start()) + 1, m.group()) for m in _EVERY_NAME.finditer(code)
+            if not _EVERY_PERIOD.fullmatch(m.group())]
+
+
+def _word_misuses(root: Path = ROOT) -> list[str]:
+    found = []
+    for path in _python_files(folders=("orchestrator",), scripts=()):
+        path = root / path.relative_to(ROOT)
+        tree = ast.parse(path.read_text(), str(path))
+        found += [f"{path.relative_to(root)}:{line}: {what}" for line, what in _kind_misuses(tree)]
+        found += [f"{path.relative_to(root)}:{line}: {name}" for line, name in _every_misuses_python(tree)]
+    for path in sorted((root / "orchestrator").rglob("*.[ch]")):
+        found += [f"{path.relative_to(root)}:{line}: {name}" for line, name in _every_misuses_c(path.read_text())]
+    return found
+
+
+def test_kind_is_an_fmi_type_and_every_a_period_in_steps():
+    found = _word_misuses()
+    assert not found, ("one meaning per word: `kind` holds an FMI variable type, `<what>_every` a period in "
+                       "master steps:\n" + "\n".join(found))
+
+
+@pytest.mark.parametrize("snippet, expected", [
+    ('if kind == "plain":\n    pass\n', 1),                                 # a plan entry's role
+    ("ok = answer.kind == RunStatus.INTERRUPTED\n", 1),                      # a status
+    ("if self.kind not in (1, 2, 3):\n    pass\n", 1),                        # a trajectory number
+    ('kind = f" [sweep, {n} points]"\n', 1),                                 # a note
+    ('for kind, values in (("parameter", p), ("start value", s)):\n    pass\n', 2),
+    ('kind = "Integer" if integer else "Real"\nif kind in ("Real", "Float32") or kind is None:\n    pass\n'
+     "elif kind in INTEGER_RANGES or port.kind == other:\n    pass\n", 0),
+    ('kind = FMI3_TYPES.get(v.type, v.type) if md.fmiVersion.startswith("3.") else v.type\n', 0),
+    ('n = tp["kind"]\nc = connector.get("kind")\nel = SubElement(p, "Connector", kind=causality)\n', 0),
+])
+def test_the_kind_check_sees_other_meanings(snippet, expected):
+    """The checker itself: each other meaning the audit found is reported, FMI types are not."""
+    assert len(_kind_misuses(ast.parse(snippet))) == expected
+
+
+@pytest.mark.parametrize("snippet, expected", [
+    ("self.n_steps, self.every = n, experiment.steps_per_output\n", ["every"]),
+    ("self.every_op = coupling.ops(names)\nevery = self.read_all_outputs\n", ["every_op", "every"]),
+    ('_fields_ = [("n_steps", c_int64), ("every", c_int64)]\n', ["every"]),
+    ("self.record_every = 5\nr.hook_every = 1 if hook else progress_every\n# every instance, every step\n", []),
+])
+def test_the_every_check_sees_other_meanings_in_python(snippet, expected):
+    assert [name for _, name in _every_misuses_python(ast.parse(snippet))] == expected
+
+
+def test_the_every_check_sees_other_meanings_in_c():
+    source = ('/* every op, every `every` steps */\nint64_t n_steps, every, hook_every;\n'
+              'static bool f(void) { return r->k % r->record_every == 0; }  // every step\n'
+              'const char *s = "every";\nint every_op;\n')
+    assert _every_misuses_c(source) == [(2, "every"), (5, "every_op")]

@@ -65,9 +65,9 @@ class IdealLoop:
         self.law = Controller(**self.controller_params)
         self.names = instance_names
         tp = self.trajectory_params
-        self.kind = int(tp["kind"])
-        if self.kind not in (1, 2, 3):
-            raise ValueError(f"trajectory kind {self.kind} is not 1, 2 or 3")
+        self.trajectory_kind = int(tp["kind"])
+        if self.trajectory_kind not in (1, 2, 3):
+            raise ValueError(f"trajectory kind {self.trajectory_kind} is not 1, 2 or 3")
         self.rf = (tp["sigma_o"], tp["gamma"], tp["alpha"])
         self.initial_state = ([float((plant or {}).get(name + "0", 0.0)) for name in STATE_NAMES]
                               + [0.0] * 9 + [tp["xr0"], tp["yr0"], tp["zr0"]])
@@ -88,9 +88,9 @@ class IdealLoop:
             The Trajectory block's outputs, in ``DESIRED_NAMES`` order.
         """
         tp = self.trajectory_params
-        if self.kind == 1:
+        if self.trajectory_kind == 1:
             position = traj.rf_desired(r[0], r[1], r[2], *self.rf, tp["a_o"])
-        elif self.kind == 2:
+        elif self.trajectory_kind == 2:
             position = traj.helix_desired(t, tp["helix_radius"], tp["helix_rate"], tp["helix_climb"], tp["helix_z0"])
         else:
             position = traj.hover_desired(tp["x_hover"], tp["y_hover"], tp["z_hover"])
@@ -143,7 +143,7 @@ class IdealLoop:
         """
         s, c, r = y[:12], y[12:21], y[21:24]
         forces, dc, _ = self.law.evaluate(c, s, self.desired(t, r), True, t)
-        dr = traj.rf_rhs(r, *self.rf) if self.kind == 1 else [0.0, 0.0, 0.0]
+        dr = traj.rf_rhs(r, *self.rf) if self.trajectory_kind == 1 else [0.0, 0.0, 0.0]
         return self.plant.derivatives(s, *forces) + dc + dr
 
     def columns(self) -> list[str]:

@@ -164,8 +164,8 @@ def cmd_list(args) -> int:
     width = max(len(n) for n in scenarios)
     for name, path in scenarios.items():
         description, points = scenario_summary(path)
-        kind = f" [sweep, {points} points]" if points else ""
-        print(f"{name:<{width}}  {description}{kind}")
+        note = f" [sweep, {points} points]" if points else ""
+        print(f"{name:<{width}}  {description}{note}")
     return EXIT_OK
 
 

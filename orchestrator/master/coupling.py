@@ -115,14 +115,14 @@ class Coupling:
         for n in names:
             s = self.units[n]
             dll, api = s.fmu.dll, s.api
-            every = self.read_all_outputs
+            read_all = self.read_all_outputs
             set_real, get_real = getattr(dll, api.set_real), getattr(dll, api.get_real)
-            n_in, n_out = s.n_in, s.n_out if every else s.n_connected
+            n_in, n_out = s.n_in, s.n_out if read_all else s.n_connected
             if s.typed_inputs:
                 set_real, n_in = with_typed_inputs(s, set_real, n_in, self.check), n_in + len(s.typed_inputs)
             if s.typed_connected:
                 get_real, n_out = with_typed_outputs(s, get_real, n_out, self.check), n_out + 1
-            ops.append(Op(s, set_real, s.set_args, get_real, s.get_args if every else s.get_connected_args,
+            ops.append(Op(s, set_real, s.set_args, get_real, s.get_args if read_all else s.get_connected_args,
                           getattr(dll, api.do_step), s.fmu.component, s.step_tail, n_in, s.in_np, s.in_src,
                           n_out, s.terminate_requested, s.multiplier))
         return ops

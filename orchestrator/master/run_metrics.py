@@ -67,7 +67,7 @@ def run_metrics(master, status: RunStatus, error: str | None = None) -> dict:
         "connections": [str(c) for c in master.system.connections],
         "rows": master.recorder.n,
         "experiment_identity": experiment_identity(master.system),
-        "loop": {"kind": master.loop_used, "reason": master.loop_reason},
+        "loop": {"used": master.loop_used, "reason": master.loop_reason},
     }
     multipliers = {name: s.multiplier for name, s in master.units.items() if s.multiplier != 1}
     if multipliers:

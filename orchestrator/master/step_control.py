@@ -91,7 +91,7 @@ class FixedStep:
 
     def __init__(self, experiment):
         self.t0, self.h = experiment.start_time, experiment.step
-        self.n_steps, self.every = experiment.n_steps, experiment.steps_per_output
+        self.n_steps, self.record_every = experiment.n_steps, experiment.steps_per_output
         self.progress_every = max(1, self.n_steps // 500)
         self.k = 0
         self.step_log: list = []
@@ -126,7 +126,7 @@ class FixedStep:
             t_k, or None.
         """
         k = self.k
-        return self.t0 + k * self.h if k % self.every == 0 or k == self.n_steps else None
+        return self.t0 + k * self.h if k % self.record_every == 0 or k == self.n_steps else None
 
     def progress_due(self) -> bool:
         """Whether the progress callback is due now (about 500 times per run).
@@ -207,7 +207,7 @@ class AdaptiveStep:
         self.times = record_times(exp)
         self.events = _events(exp, units, self.times)
         self.coupling = algorithm.coupling
-        self.every_op = self.coupling.ops(list(units))
+        self.all_ops = self.coupling.ops(list(units))
         self.rollback = all(s.can_get_and_set_state for s in units.values())
         if not self.rollback:
             log.warning("step-size control: %s cannot get and set its FMU state (canGetAndSetFMUstate), so no "
@@ -291,13 +291,13 @@ class AdaptiveStep:
                 h_try = h
             if self.rollback:
                 self.y_saved[:] = self.y
-                coupling.save_states(self.every_op)
+                coupling.save_states(self.all_ops)
                 typed_saved = [p.snapshot() for p in self.typed_ports]
             algorithm.step(t, h_try, None, states_saved=self.rollback)
             est = algorithm.last_error
             if est > tol and h_try > self.h_min * (1.0 + 1e-9) and self.rollback:      # rejected: back to t_k
                 algorithm.reject()
-                coupling.restore_states(self.every_op)
+                coupling.restore_states(self.all_ops)
                 self.y[:] = self.y_saved
                 for p, saved in zip(self.typed_ports, typed_saved):
                     p.restore(saved)

@@ -209,11 +209,11 @@ def read_ssp(path: str | os.PathLike) -> RawScenario:
         if name in by_name:
             problem(component, "a second element of this name", name)
             continue
-        kind = component.get("type", FMU_TYPE)
+        component_type = component.get("type", FMU_TYPE)
         implementation = component.get("implementation", "any")
         fmu_path = None
-        if kind != FMU_TYPE:
-            problem(component, f"type '{kind}' is not supported (only {FMU_TYPE})", name)
+        if component_type != FMU_TYPE:
+            problem(component, f"type '{component_type}' is not supported (only {FMU_TYPE})", name)
         elif implementation == "ModelExchange":
             problem(component, "implementation='ModelExchange' is not supported (Co-Simulation only)", name)
         else:
@@ -327,13 +327,13 @@ def _number(element, attribute, problem):
 
 
 def _check_connector(connector, inst_name, variables, fmu_name, problem) -> None:
-    name, kind = connector.get("name"), connector.get("kind")
+    name, causality = connector.get("name"), connector.get("kind")   # SSP's attribute "kind": the causality
     var = variables.get(name)
     if var is None:
         problem(connector, f"{fmu_name} has no variable '{name}'", inst_name, name)
         return
-    if kind in ("input", "output", "parameter") and var.causality != kind:
-        problem(connector, f"kind '{kind}', but {fmu_name} declares '{name}' with causality {var.causality}",
+    if causality in ("input", "output", "parameter") and var.causality != causality:
+        problem(connector, f"kind '{causality}', but {fmu_name} declares '{name}' with causality {var.causality}",
                 inst_name, name)
     type_el = next((c for c in connector if isinstance(c.tag, str) and c.tag.startswith(SSC)), None)
     if type_el is None:
@@ -348,9 +348,9 @@ def _check_connector(connector, inst_name, variables, fmu_name, problem) -> None
 
 def _binding_values(binding, base: Path, fmu_path: Path | None, where: _Where, problem, inst_name):
     """Yield (name, value, unit, element, where) of every parameter a ParameterBinding sets."""
-    kind = binding.get("type", PARAMETER_SET_TYPE)
-    if kind != PARAMETER_SET_TYPE:
-        problem(binding, f"type '{kind}' is not supported (only {PARAMETER_SET_TYPE})", inst_name)
+    binding_type = binding.get("type", PARAMETER_SET_TYPE)
+    if binding_type != PARAMETER_SET_TYPE:
+        problem(binding, f"type '{binding_type}' is not supported (only {PARAMETER_SET_TYPE})", inst_name)
         return
     source = binding.get("source")
     prefix = binding.get("prefix", "")

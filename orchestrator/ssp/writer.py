@@ -165,10 +165,11 @@ def system_structure(system: System, *,
                                      source=f"{RESOURCES}/{resources[Path(inst.fmu).resolve()]}")
         connectors = etree.SubElement(component, f"{SSD}Connectors")
         for var in inst.variables.values():
-            kind = _CONNECTOR_KINDS.get(var.causality)
-            if kind is None:
+            causality = _CONNECTOR_KINDS.get(var.causality)
+            if causality is None:
                 continue
-            connector = etree.SubElement(connectors, f"{SSD}Connector", name=var.name, kind=kind)
+            # SSP 1.0 calls the causality of a connector its "kind"
+            connector = etree.SubElement(connectors, f"{SSD}Connector", name=var.name, kind=causality)
             if var.description:
                 connector.set("description", var.description)
             element_type = ssp_type(var.type)

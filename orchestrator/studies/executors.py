@@ -411,8 +411,7 @@ def _isolated_point(task: dict) -> dict:
         again = " (also when run again)" if answer.attempts > 1 else ""
         return _error_row(task, RuntimeError(f"{answer.description}{again}"), status=PointStatus.CRASHED)
     if isinstance(answer, Raised):
-        status = PointStatus.INTERRUPTED if answer.kind == RunStatus.INTERRUPTED else PointStatus.ERROR
-        return _error_row(task, RuntimeError(answer.message), status=status)
+        return _error_row(task, RuntimeError(answer.message), status=answer.status)
     return answer
 
 

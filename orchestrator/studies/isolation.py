@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .pool import Crash, Raised, run_tasks
 from ..results.recorder import Results
-from ..core.status import RunStatus
+from ..core.status import PointStatus, RunStatus
 
 
 class ChildDied(Exception):
@@ -90,9 +90,9 @@ def run_in_child(system, out_dir: str | Path, loop: str = "auto") -> Results:
     if isinstance(answer, Crash):
         raise ChildDied(f"{answer.description} during the flight (an FMU crashed?); {_streamed(out_dir)}")
     if isinstance(answer, Raised):
-        if answer.kind == RunStatus.INTERRUPTED and (Path(out_dir) / "metrics.json").is_file():
+        if answer.status == PointStatus.INTERRUPTED and (Path(out_dir) / "metrics.json").is_file():
             return Results.read(out_dir)
-        raise ChildDied(f"the flight raised {answer.kind}: {answer.message}")
+        raise ChildDied(f"the flight raised {answer.exception or answer.status}: {answer.message}")
     status, value = answer
     if status == RunStatus.COMPLETED:
         return value

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from ..core import signals
+from ..core.status import PointStatus
 
 STOP_GRACE_S = 20.0
 _WATCHDOG_S = 0.5
@@ -63,14 +64,17 @@ class Raised:
 
     Parameters
     ----------
-    kind : str
-        ``"interrupted"`` (a signal ended the run) or the exception's class name.
+    status : PointStatus
+        ``INTERRUPTED`` (a signal ended the task) or ``ERROR`` (the function raised an exception).
     message : str
-        The exception's text.
+        The exception's text, or what interrupted the task.
+    exception : str or None
+        The exception's class name (``ERROR``); None when interrupted.
     """
 
-    kind: str
+    status: PointStatus
     message: str
+    exception: str | None = None
 
 
 def describe_exit(exitcode: int | None) -> str:
@@ -164,16 +168,16 @@ def _child_main(function: Callable, task: Any, connection, parent: int) -> None:
             pass
 
     def stuck(signum: int) -> None:   # the signal watchdog ends this process: say so first
-        send(("raised", Raised("interrupted", f"interrupted by {signal.Signals(signum).name} (an FMU call did "
+        send(("raised", Raised(PointStatus.INTERRUPTED, f"interrupted by {signal.Signals(signum).name} (an FMU call did "
                                               f"not return within {signals.HANG_GRACE_S:g} s)")))
 
     with signals.handled(), signals.last_words(stuck):
         try:
             answer = ("ok", function(task))
         except KeyboardInterrupt as exc:
-            answer = ("raised", Raised("interrupted", f"interrupted by {signals.signal_name(exc)}"))
+            answer = ("raised", Raised(PointStatus.INTERRUPTED, f"interrupted by {signals.signal_name(exc)}"))
         except BaseException as exc:      # noqa: BLE001 - reported to the parent, not lost
-            answer = ("raised", Raised(type(exc).__name__, str(exc)))
+            answer = ("raised", Raised(PointStatus.ERROR, str(exc), type(exc).__name__))
         send(answer)
 
 
@@ -272,12 +276,12 @@ def run_tasks(function: Callable[[Any], Any], tasks: Sequence[Any], *, workers: 
             return True
         if passed_on is not None and job.process.exitcode == -passed_on:
             # ended by the signal the parent passed on, before its own handler was in place
-            finish(index, Raised("interrupted", f"interrupted by {signal.Signals(passed_on).name}"))
+            finish(index, Raised(PointStatus.INTERRUPTED, f"interrupted by {signal.Signals(passed_on).name}"))
             return True
         stopped = _stopped_by(job.process.exitcode)
         if stopped is not None:
             # its signal watchdog ended it (stuck in an FMU call), after writing the rows so far
-            finish(index, Raised("interrupted", f"interrupted by {stopped} (an FMU call did not return)"))
+            finish(index, Raised(PointStatus.INTERRUPTED, f"interrupted by {stopped} (an FMU call did not return)"))
             return True
         crash = Crash(describe_exit(job.process.exitcode), job.process.exitcode, job.attempt)
         if job.attempt <= retries and not final:

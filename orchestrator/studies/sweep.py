@@ -371,9 +371,8 @@ def execute(tasks: list[dict], workers: int, finished: Callable[[dict], None], i
             again = " (also when run again)" if answer.attempts > 1 else ""
             answer = _task_row(task, status=PointStatus.CRASHED, error=f"{answer.description}{again}")
         elif isinstance(answer, Raised):
-            status = PointStatus.INTERRUPTED if answer.kind == RunStatus.INTERRUPTED else PointStatus.ERROR
-            answer = _task_row(task, status=status, error=f"{answer.kind}: {answer.message}"
-                               if status == PointStatus.ERROR else answer.message)
+            answer = _task_row(task, status=answer.status, error=f"{answer.exception}: {answer.message}"
+                               if answer.status == PointStatus.ERROR else answer.message)
         if index in retried:
             answer["retried_after"] = retried[index]     # the first attempt's end
         finished(answer)

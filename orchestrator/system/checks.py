@@ -149,12 +149,12 @@ def check_domains(inst: Instance, origins: Mapping[str, tuple], problem: Problem
         ``problem(message, instance, variable, file)``.
     """
     version = inst.model_description.fmiVersion
-    for kind, values in (("parameter", inst.parameters), ("start value", inst.start_values)):
+    for what, values in (("parameter", inst.parameters), ("start value", inst.start_values)):
         for name, value in values.items():
             message = domains.check_value(inst.variables[name], value, version)
             if message is not None:
                 file, label = origins.get(name, (None, None))
-                problem(f"{kind} {message}" + (f" [{label}]" if label else ""), inst.name, name, file)
+                problem(f"{what} {message}" + (f" [{label}]" if label else ""), inst.name, name, file)
     for name, message in domains.relation_problems(inst):
         file, label = origins.get(name, (None, None))
         problem(f"parameters {message}" + (f" [{label}]" if label else ""), inst.name, name, file)

@@ -83,11 +83,11 @@ class PredictorCorrector(GaussSeidel):
             log.warning("predictor-corrector: %s is stepped once, not corrected, because %s", name, why)
         self.state_calls = {op.unit.name: op.unit.state_functions() for op in self.corrected}
 
-        def entry(op, kind):
+        def entry(op, role):
             s = op.unit
-            return op, kind, s.instance.feedthrough, slice(s.offset, s.offset + s.n_connected)
+            return op, role, s.instance.feedthrough, slice(s.offset, s.offset + s.n_connected)
 
-        # the sweeps, resolved once: (op, kind, feedthrough, slice of its connected outputs in y), kind
+        # the sweeps, resolved once: (op, role, feedthrough, slice of its connected outputs in y), role
         # "held" (step with held means), "restored" (set the saved state, then as "held"), "plain"
         # (Gauss-Seidel: end values), "refresh" (no step: end values in, outputs out)
         held_ids = {id(op) for op in held}
@@ -193,7 +193,7 @@ class PredictorCorrector(GaussSeidel):
         instances and takes each instance's new end values as they come."""
         c = self.coupling
         y, y0, mean, t0, advance, refresh, check = c.y, self.y0, self.mean, c.t0, c.advance, c.refresh, c.check
-        for op, kind, feedthrough, segment in plan:
+        for op, role, feedthrough, segment in plan:
             m = op.multiplier
             if m != 1 and k is not None:
                 if (k + 1) % m:
@@ -201,12 +201,12 @@ class PredictorCorrector(GaussSeidel):
                 ts, hs = t0 + (k + 1 - m) * h, m * h
             else:
                 ts, hs = t, h
-            if kind == "plain":
+            if role == "plain":
                 advance(op, ts, hs, y)
-            elif kind == "refresh":
+            elif role == "refresh":
                 refresh(op, y)
             else:
-                if kind == "restored":
+                if role == "restored":
                     s = op.unit
                     status = self.state_calls[s.name].set(op.component, s.fmu_state)
                     if status:
@@ -254,9 +254,9 @@ def _without_unread_means(plan: list) -> list:
     """``plan`` with the output slice set to None where no later entry holds a mean of those outputs
     (the mean of an instance's end values is only needed by instances after it in the sweep)."""
     out = []
-    for i, (op, kind, feedthrough, segment) in enumerate(plan):
+    for i, (op, role, feedthrough, segment) in enumerate(plan):
         positions = set(range(segment.start, segment.stop))
-        later = any(k in ("held", "restored") and positions.intersection(o.in_src.tolist())
-                    for o, k, _, _ in plan[i + 1:])
-        out.append((op, kind, feedthrough, segment if later else None))
+        later = any(r in ("held", "restored") and positions.intersection(o.in_src.tolist())
+                    for o, r, _, _ in plan[i + 1:])
+        out.append((op, role, feedthrough, segment if later else None))
     return out

@@ -41,8 +41,8 @@ enum { ALG_GAUSS_SEIDEL = 0, ALG_JACOBI = 1, ALG_PREDICTOR_CORRECTOR = 2 };
 /* the FMI calls a QK_STATUS names (the Python side maps them to the FMI function names) */
 enum { CALL_SET = 0, CALL_DO_STEP = 1, CALL_GET = 2, CALL_GET_RECORDED = 3, CALL_GET_STATE = 4,
        CALL_SET_STATE = 5 };
-/* the kinds of a predictor-corrector sweep entry (orchestrator's PredictorCorrector plans) */
-enum { KIND_PLAIN = 0, KIND_HELD = 1, KIND_RESTORED = 2, KIND_REFRESH = 3 };
+/* the roles of a predictor-corrector sweep entry (orchestrator's PredictorCorrector plans) */
+enum { ROLE_PLAIN = 0, ROLE_HELD = 1, ROLE_RESTORED = 2, ROLE_REFRESH = 3 };
 /* phases of one master step */
 enum { PH_PROPAGATE = 0, PH_READ = 1, PH_CHECK = 2, PH_RECORD = 3, PH_HOOK = 4, PH_GS = 5, PH_JAC_SET = 6,
        PH_JAC_STEP = 7, PH_JAC_READ = 8, PH_PC_BEGIN = 9, PH_PC_SAVE = 10, PH_PC_PREDICT = 11,
@@ -80,7 +80,7 @@ typedef struct {
 /* One entry of a predictor-corrector sweep */
 typedef struct {
     int64_t op;
-    int32_t kind;
+    int32_t role;
     int32_t feedthrough;
     int64_t seg_start, seg_stop;    /* its connected outputs in y whose mean later entries hold; start < 0: none */
 } qk_entry;
@@ -92,7 +92,7 @@ typedef struct {
     int32_t check_finite;
     int32_t python_reads;
     double t0, h;
-    int64_t n_steps, every, hook_every;
+    int64_t n_steps, record_every, hook_every;
     double *y;
     int64_t n_y;
     qk_op *ops;
@@ -208,7 +208,7 @@ static int sweep_entry(qk_run *r, const qk_entry *e, double t) {
     const qk_op *o = &r->ops[e->op];
     double ts, hs;
     int status;
-    int kind = e->kind;
+    int role = e->role;
     if (!step_span(r, o, t, &ts, &hs)) {
         r->sub = 6;
         return 0;
@@ -216,27 +216,27 @@ static int sweep_entry(qk_run *r, const qk_entry *e, double t) {
     switch (r->sub) {
     case 0:
         r->sub = 1;
-        if (kind == KIND_RESTORED && (status = ((state_set_t) o->set_state)(o->component, *o->fmu_state)))
+        if (role == ROLE_RESTORED && (status = ((state_set_t) o->set_state)(o->component, *o->fmu_state)))
             return stop(r, e->op, CALL_SET_STATE, status);
         /* fall through */
     case 1:
         r->sub = 2;
-        if (kind == KIND_PLAIN) {
+        if (role == ROLE_PLAIN) {
             if (o->n_in && (status = set_inputs(o, r->y))) return stop(r, e->op, CALL_SET, status);
-        } else if (kind != KIND_REFRESH) {
+        } else if (role != ROLE_REFRESH) {
             if ((status = set_inputs(o, r->mean))) return stop(r, e->op, CALL_SET, status);
         }
         /* fall through */
     case 2:
         r->sub = 3;
-        if (kind != KIND_REFRESH) {
+        if (role != ROLE_REFRESH) {
             status = do_step(o, ts, hs);
             if (status || *o->terminate) return stop(r, e->op, CALL_DO_STEP, status);
         }
         /* fall through */
     case 3:
         r->sub = 4;
-        if (kind == KIND_REFRESH || (e->feedthrough && kind != KIND_PLAIN)) {
+        if (role == ROLE_REFRESH || (e->feedthrough && role != ROLE_PLAIN)) {
             /* a feedthrough instance's outputs at t_k+1 follow its inputs at t_k+1 */
             if ((status = set_inputs(o, r->y))) return stop(r, e->op, CALL_SET, status);
         }
@@ -323,8 +323,8 @@ static int propagate_op(qk_run *r, int64_t index) {
     r->sub = 0;                                                    \
     r->phase = (done);
 
-/* a recording instant: every `every` steps, and the last point */
-static bool recording(const qk_run *r) { return r->k % r->every == 0 || r->k == r->n_steps; }
+/* a recording instant: every `record_every` steps, and the last point */
+static bool recording(const qk_run *r) { return r->k % r->record_every == 0 || r->k == r->n_steps; }
 
 static int next_step_phase(const qk_run *r) {
     return r->algorithm == ALG_JACOBI ? PH_JAC_SET : r->algorithm == ALG_PREDICTOR_CORRECTOR ? PH_PC_BEGIN : PH_GS;

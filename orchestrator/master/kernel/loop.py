@@ -23,7 +23,7 @@ from ctypes import addressof, byref, c_void_p
 import numpy as np
 
 from .build import KernelUnavailable, load
-from .structs import (ALGORITHM_CODES, CALL_DO_STEP, CALL_GET_STATE, CALL_SET, CALL_SET_STATE, KIND_CODES,
+from .structs import (ALGORITHM_CODES, CALL_DO_STEP, CALL_GET_STATE, CALL_SET, CALL_SET_STATE, ROLE_CODES,
                       QK_FULL, QK_HOOK, QK_NONFINITE, QK_READ, QK_STATUS, QkEntry, QkOp, QkRun, check_layout)
 
 __all__ = ["KernelLoop", "HOOK_EVERY"]
@@ -150,7 +150,7 @@ class KernelLoop:
         r.algorithm = ALGORITHM_CODES[algorithm.name]
         r.propagate_each = int(master.schedule.propagate_each_step)
         r.python_reads = int(bool(master._typed_records))     # recorded outputs of the other FMI types
-        r.t0, r.h, r.n_steps, r.every = exp.start_time, exp.step, exp.n_steps, exp.steps_per_output
+        r.t0, r.h, r.n_steps, r.record_every = exp.start_time, exp.step, exp.n_steps, exp.steps_per_output
         self.progress_every = max(1, exp.n_steps // 500)
         r.hook_every = 1 if master.on_step is not None else (self.progress_every if master.progress is not None
                                                             else HOOK_EVERY)
@@ -189,9 +189,9 @@ class KernelLoop:
 
         def entries(plan):
             rows = []
-            for op, kind, feedthrough, segment in plan:
+            for op, role, feedthrough, segment in plan:
                 start, stop = (segment.start, segment.stop) if segment is not None else (-1, -1)
-                rows.append(QkEntry(position[op.unit.name], KIND_CODES[kind], int(bool(feedthrough)), start, stop))
+                rows.append(QkEntry(position[op.unit.name], ROLE_CODES[role], int(bool(feedthrough)), start, stop))
             array = (QkEntry * max(1, len(rows)))(*rows)
             self._keep.append(array)
             return addressof(array), len(rows)

@@ -10,13 +10,13 @@ from ctypes import Structure, c_double, c_int32, c_int64, c_void_p, sizeof
 
 __all__ = ["QkOp", "QkEntry", "QkRun", "check_layout", "QK_HOOK", "QK_STATUS", "QK_FULL", "QK_NONFINITE", "QK_READ",
            "ALGORITHM_CODES", "CALL_SET", "CALL_DO_STEP", "CALL_GET", "CALL_GET_RECORDED", "CALL_GET_STATE",
-           "CALL_SET_STATE", "KIND_CODES"]
+           "CALL_SET_STATE", "ROLE_CODES"]
 
 QK_HOOK, QK_STATUS, QK_FULL, QK_NONFINITE, QK_READ = 1, 2, 3, 4, 5
 ALGORITHM_CODES = {"gauss-seidel": 0, "jacobi": 1, "predictor-corrector": 2}
 CALL_SET, CALL_DO_STEP, CALL_GET, CALL_GET_RECORDED, CALL_GET_STATE, CALL_SET_STATE = range(6)
-#: The predictor-corrector's sweep entry kinds (``PredictorCorrector`` plans) -> the C codes.
-KIND_CODES = {"plain": 0, "held": 1, "restored": 2, "refresh": 3}
+#: The roles of a predictor-corrector sweep entry (``PredictorCorrector`` plans) -> the C codes.
+ROLE_CODES = {"plain": 0, "held": 1, "restored": 2, "refresh": 3}
 
 _P = c_void_p
 
@@ -37,7 +37,7 @@ class QkOp(Structure):
 class QkEntry(Structure):
     """One entry of a predictor-corrector sweep (``qk_entry``)."""
 
-    _fields_ = [("op", c_int64), ("kind", c_int32), ("feedthrough", c_int32),
+    _fields_ = [("op", c_int64), ("role", c_int32), ("feedthrough", c_int32),
                 ("seg_start", c_int64), ("seg_stop", c_int64)]
 
 
@@ -46,7 +46,7 @@ class QkRun(Structure):
 
     _fields_ = [("version", c_int32), ("algorithm", c_int32), ("propagate_each", c_int32),
                 ("check_finite", c_int32), ("python_reads", c_int32), ("t0", c_double), ("h", c_double),
-                ("n_steps", c_int64), ("every", c_int64), ("hook_every", c_int64),
+                ("n_steps", c_int64), ("record_every", c_int64), ("hook_every", c_int64),
                 ("y", _P), ("n_y", c_int64), ("ops", _P),
                 ("propagation", _P), ("n_propagation", c_int64), ("step", _P), ("n_step", c_int64),
                 ("set_before", _P), ("n_set_before", c_int64), ("read_after", _P), ("n_read_after", c_int64),
