@@ -3,9 +3,11 @@ a segfault, under every algorithm and in a run, an isolated run and a sweep. The
 from C (tests/c_fmus/fmi2_faulty.c, tests/faulty_fmus.py)."""
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -94,9 +96,27 @@ def test_cli_reports_a_non_finite_output_with_exit_1_in_a_run_and_an_isolated_ru
 
 # --------------------------------------------------------------------------- a doStep that never returns
 
+_SHORT: list[Path] = []
+
+
+def _short_tmp() -> Path:
+    """A TMPDIR for a child run, with a short path: a sweep's fork server puts its AF_UNIX socket in
+    TMPDIR, and under a test worker's longer tmp_path (pytest-xdist's popen-gw0/) the socket's path
+    would pass the 107-character limit. Removed after the test (``_remove_short_tmps``)."""
+    folder = Path(tempfile.mkdtemp(prefix="qf-"))
+    _SHORT.append(folder)
+    return folder
+
+
+@pytest.fixture(autouse=True)
+def _remove_short_tmps():
+    yield
+    while _SHORT:
+        shutil.rmtree(_SHORT.pop(), ignore_errors=True)
+
+
 def _start(tmp_path, *argv):
-    tmp = tmp_path / "tmp"
-    tmp.mkdir(exist_ok=True)
+    tmp = _short_tmp()
     env = dict(os.environ, TMPDIR=str(tmp), PYTHONPATH=str(ROOT))
     return subprocess.Popen([sys.executable, "-m", "orchestrator", "-q", *map(str, argv)], env=env,
                             stderr=subprocess.PIPE, text=True, cwd=tmp_path), tmp
@@ -152,8 +172,7 @@ def test_a_sigterm_to_the_whole_process_group_kills_the_fork_server_but_not_the_
     answers still come through their pipes, and no child is left behind."""
     path = _scenario(tmp_path, fmu, {"a": ("hang", 0.35)}, step=0.01)
     out = tmp_path / "sweep"
-    tmp = tmp_path / "tmp"
-    tmp.mkdir()
+    tmp = _short_tmp()
     env = dict(os.environ, TMPDIR=str(tmp), PYTHONPATH=str(ROOT))
     process = subprocess.Popen([sys.executable, "-m", "orchestrator", "-q", "sweep", str(path), "--grid",
                                 "a.fault_at=0.35,0.36", "--workers", "2", "--out", str(out)], env=env,

@@ -59,8 +59,10 @@ def _description(fmu: Path) -> ET.Element:
 
 
 def _comparable(root: ET.Element) -> str:
-    """The document without what the native build changes on purpose."""
-    for key in ("guid", "instantiationToken", "generationTool"):
+    """The document without what the native build changes on purpose, and the build's date (the commit
+    time at which each FMU was built: build/fmus and build/fmus-native may be built at different commits;
+    test_native_rebuilds_are_byte_identical checks the date of a native build)."""
+    for key in ("guid", "instantiationToken", "generationTool", "generationDateAndTime"):
         root.attrib.pop(key, None)
     cosimulation = root.find("CoSimulation")
     for files in cosimulation.findall("SourceFiles"):
