@@ -6,6 +6,7 @@ The helpers of the ``run``, ``sweep``, ``reference``, ... commands (modules
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import sys
 from pathlib import Path
 
@@ -34,10 +35,11 @@ def fmu_folders(args) -> list[Path]:
     """The folders to look up FMUs in, in order.
 
     The ``--fmu-dir`` folders, then the folder ``build_fmus.ensure_built()`` fills (unless
-    ``--no-build``), then the default folders of the FMI version ``--fmi``. With ``--native``
-    (or :data:`NATIVE_DEFAULT`), the native FMUs' folder instead of the pythonfmu ones; without
-    a C compiler an explicit ``--native`` is an error (one line, exit 2), the default falls
-    back to the pythonfmu FMUs and says so in one line.
+    ``--no-build``), then the default folders of the FMI version ``--fmi``. The native FMUs'
+    folder replaces the pythonfmu ones unless ``--pythonfmu`` is given (:data:`NATIVE_DEFAULT`).
+    Without a C compiler, without CasADi, or when their build fails, an explicit ``--native`` is
+    an error (one line, exit 2); the default falls back to the pythonfmu FMUs and says so in one
+    line.
 
     Parameters
     ----------
@@ -53,10 +55,11 @@ def fmu_folders(args) -> list[Path]:
     dirs = list(args.fmu_dir)
     if _wants_native(args):
         from ..fmubuild import default_folder
-        if not args.no_build:
-            dirs += _ensure_built(fmi, native=True)
-        folder = default_folder(fmi, native=True)
-        return dirs if folder in dirs else dirs + [folder]
+        built = [] if args.no_build else _ensure_built(fmi, native=True if args.native else None)
+        if built is not None:
+            dirs += built
+            folder = default_folder(fmi, native=True)
+            return dirs if folder in dirs else dirs + [folder]
     if not args.no_build:
         dirs += _ensure_built(fmi)
     for d in default_fmu_dirs(fmi):
@@ -65,19 +68,27 @@ def fmu_folders(args) -> list[Path]:
     return dirs
 
 
-#: Whether the commands fly the native FMUs when neither ``--native`` is given (the default,
-#: chosen from measurement: docs/non-python-hosts.md).
-NATIVE_DEFAULT = False
+#: Whether the commands fly the native FMUs when neither ``--native`` nor ``--pythonfmu`` is
+#: given. Chosen from measurement (docs/native.md): they give the pythonfmu FMUs' results bit
+#: for bit, 80-95x faster, and load in any FMI host.
+NATIVE_DEFAULT = True
 
 
 def _wants_native(args) -> bool:
-    """Whether to fly the native FMUs: ``--native``, else :data:`NATIVE_DEFAULT` if a C compiler exists."""
+    """Whether to fly the native FMUs: ``--native`` / ``--pythonfmu``, else :data:`NATIVE_DEFAULT`.
+
+    The default needs a C compiler and CasADi; without them it falls back to the pythonfmu FMUs
+    with one ``note:`` line, where an explicit ``--native`` exits 2.
+    """
     from ..fmubuild import NoCompilerError, find_compiler
     explicit = getattr(args, "native", None)
-    if not explicit and not (explicit is None and NATIVE_DEFAULT):
+    if explicit is False or (explicit is None and not NATIVE_DEFAULT):
         return False
     try:
         find_compiler()
+        if importlib.util.find_spec("casadi") is None:
+            raise NoCompilerError("CasADi is not installed (python3 -m pip install casadi), which generates"
+                                  " the native FMUs' C")
     except NoCompilerError as error:
         if explicit:
             print_error(f"--native: {error}")
@@ -87,17 +98,37 @@ def _wants_native(args) -> bool:
     return True
 
 
-def _ensure_built(fmi: int = 2, native: bool = False) -> list[Path]:
+def _ensure_built(fmi: int = 2, native: bool | None = False) -> list[Path]:
+    """Build the FMUs if their sources changed; the folders they are in.
+
+    Parameters
+    ----------
+    fmi : int, optional
+        FMI version, 2 or 3.
+    native : bool or None, optional
+        True: the native FMUs for an explicit ``--native`` (a failed build exits 2); None: the
+        native FMUs as the default (a failed build returns None, and the caller falls back);
+        False: the pythonfmu FMUs (a failed build warns and uses the FMUs as found).
+
+    Returns
+    -------
+    list of pathlib.Path or None
+        The folders of the built FMUs; None when a default native build failed.
+    """
     try:
         build_fmus = importlib.import_module("build_fmus")
     except ImportError:
         print("note: build_fmus is not importable (install the package to build the FMUs);"
               " using the FMUs as found", file=sys.stderr)
         return []
-    if native:
+    if native is not False:
         try:
             built = build_fmus.ensure_built(fmi=fmi, native=True)
         except Exception as exc:
+            if native is None:
+                print(f"note: building the native FMUs failed ({exc}); flying the pythonfmu FMUs instead",
+                      file=sys.stderr)
+                return None
             print_error(f"--native: building the native FMUs failed: {exc}")
             raise SystemExit(EXIT_CONFIG) from None
         return sorted({Path(p).parent for p in (built or {}).values()})

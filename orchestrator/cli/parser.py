@@ -125,10 +125,15 @@ def _add_rhs_option(p) -> None:
 
 
 def _add_native_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--native", action="store_true", default=None,
-                   help="fly the native FMUs (C, no Python inside; build_fmus.py --native, built on demand into "
-                        "build/fmus-native or build/fmus3-native with --fmi 3) instead of the pythonfmu ones; "
-                        "needs a C compiler (exit 2 without one)")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--native", action="store_const", const=True, dest="native", default=None,
+                       help="fly the native FMUs (C generated from the model, no Python inside; the default: "
+                            "built on demand into build/fmus-native, or build/fmus3-native with --fmi 3, with "
+                            "the system C compiler and CasADi); explicit, it exits 2 where they cannot be "
+                            "built, where the default falls back to the pythonfmu FMUs with a note")
+    which.add_argument("--pythonfmu", action="store_const", const=False, dest="native",
+                       help="fly the pythonfmu FMUs (Python inside; build/fmus, or build/fmus3 with --fmi 3) "
+                            "instead of the native ones: the same results, 80-95x slower")
 
 
 def _add_executor_options(p: argparse.ArgumentParser) -> None:
@@ -431,9 +436,9 @@ def build_parser() -> argparse.ArgumentParser:
                                        help="do not call build_fmus.ensure_built() first")
     _add_native_option(p.group("experiment"))
     p.group("experiment").add_argument("--grid-step", type=float, metavar="S",
-                   help="master step of the co-simulated eps grid (default: the scenario's 0.5 ms; with the "
-                        "native FMUs 0.05 ms, at which the eps1 = 0.1 row is within 5 %% of the reference, "
-                        "docs/section5.md)")
+                   help="master step of the co-simulated eps grid (default: 0.05 ms on the native FMUs, at which "
+                        "the eps1 = 0.1 row is within 5 %% of the reference, docs/section5.md; the scenario's "
+                        "0.5 ms with --pythonfmu)")
     p.group("output").add_argument("--format", choices=FIGURE_FORMATS, default="png",
                                    help="figure format (default: png)")
     p.set_defaults(handler=cmd_paper, results_format=None)

@@ -4,7 +4,8 @@
 interrupted): scenario, status (``RunStatus``) and error, the algorithm, step and times, the
 master steps done, the simulated time and the stepping wall time (and their ratio), the FMU
 warnings, the stepping order, each instance's FMI version, the parameter values, each
-instance's FMU (model identifier) and the connections (as "a.y -> b.u"); when they
+instance's FMU (model identifier), the connections (as "a.y -> b.u"), each instance's FMU file
+and the tool that generated it (``fmu_files``: native C or pythonfmu); when they
 apply, the step multipliers, the predictor-corrector's corrections and error estimate, the
 step-size control's summary (``step_control.step_size_metrics``), an FMU-requested termination and
 the profile. The domain metrics are added afterwards by the registered hooks
@@ -25,6 +26,11 @@ def _model_identifier(instance) -> str:
     md = instance.model_description
     cs = getattr(md, "coSimulation", None)
     return str(getattr(cs, "modelIdentifier", None) or getattr(md, "modelName", "") or "")
+
+
+def _generation_tool(instance) -> str:
+    """The FMU's ``generationTool`` (e.g. "quadrotor-fmi 0.1.0 (native C)"), "" if it names none."""
+    return str(getattr(instance.model_description, "generationTool", None) or "")
 
 
 def run_metrics(master, status: RunStatus, error: str | None = None) -> dict:
@@ -65,6 +71,8 @@ def run_metrics(master, status: RunStatus, error: str | None = None) -> dict:
         "parameters": master.system.parameter_values,
         "instances": {name: _model_identifier(inst) for name, inst in master.system.instances.items()},
         "connections": [str(c) for c in master.system.connections],
+        "fmu_files": {name: {"path": str(inst.fmu), "generation_tool": _generation_tool(inst)}
+                      for name, inst in master.system.instances.items()},
         "rows": master.recorder.n,
         "experiment_identity": experiment_identity(master.system),
         "loop": {"kind": master.loop_used, "reason": master.loop_reason},
