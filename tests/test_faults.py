@@ -328,7 +328,7 @@ def test_reference_keeps_its_rows_on_a_signal(real_fmus, tmp_path, monkeypatch):
     from orchestrator.core import signals
 
     calls = []
-    original = reference.solve_ivp
+    original = reference.integrate_segment
 
     def interrupted_later(*args, **kwargs):
         calls.append(1)
@@ -336,7 +336,7 @@ def test_reference_keeps_its_rows_on_a_signal(real_fmus, tmp_path, monkeypatch):
             raise signals.Interrupted(signals_module.SIGTERM)
         return original(*args, **kwargs)
 
-    monkeypatch.setattr(reference, "solve_ivp", interrupted_later)
+    monkeypatch.setattr(reference, "integrate_segment", interrupted_later)
     out = tmp_path / "ref"
     assert cli.main(["reference", "paper-ideal", "--no-build", "--fmu-dir", str(real_fmus["Quadrotor"].parent),
                      "--stop-time", "5", "--out", str(out), "--no-plot", "-q"]) == 143

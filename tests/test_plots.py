@@ -100,9 +100,37 @@ def test_decimation_keeps_extremes_and_limits_points():
     y[123_457] = 50.0
     y[200_001] = -7.0
     td, yd = plots.decimate(t, y)
-    assert len(td) <= 20_100 and np.all(np.diff(td) > 0)
+    assert len(td) <= plots.MAX_POINTS + 100 and np.all(np.diff(td) > 0)
     assert yd.max() == 50.0 and yd.min() == -7.0
     assert plots.decimate(t[:100], y[:100])[0].size == 100
+
+
+def test_a_decimated_noisy_line_draws_as_the_whole_one():
+    """On the widest figure (16 in at 150 dpi) the decimated line changes almost no pixel."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    rng = np.random.default_rng(1)
+    t = np.linspace(0.0, 300.0, 30_001)
+    y = np.cumsum(rng.normal(size=t.size)) * 0.01 + 0.2 * rng.normal(size=t.size)
+
+    def render(tt, yy):
+        fig = Figure(figsize=(16, 4), dpi=150)
+        FigureCanvasAgg(fig)
+        ax = fig.subplots()
+        ax.plot(tt, yy, lw=0.8)
+        ax.set_xlim(0, 300)
+        ax.set_ylim(y.min(), y.max())
+        fig.canvas.draw()
+        return np.asarray(fig.canvas.buffer_rgba())[..., :3].astype(int)
+
+    whole = render(t, y)
+    td, yd = plots.decimate(t, y)
+    assert len(td) < t.size / 4                      # it does thin the line
+    changed = (np.abs(whole - render(td, yd)).max(axis=2) > 64).mean()
+    inked = (whole < 128).any(axis=2).mean()
+    assert inked > 0.05 and changed < 0.02 * inked   # under 2 % of the line's pixels
+    assert (np.abs(whole - render(*plots.decimate(t, y, 1000))).max(axis=2) > 64).mean() > 0.02 * inked
 
 
 def test_read_results_and_errors(tmp_path, ideal):

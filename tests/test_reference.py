@@ -80,3 +80,46 @@ def test_cosimulation_at_1ms_agrees_with_reference_over_60s(real_fmus):
           f"order {np.log2(at_1ms / at_half):.3f}")
     assert at_1ms < 4e-3
     assert 0.9 < np.log2(at_1ms / at_half) < 1.1
+
+
+def _solve_ivp_samples(fun, t0, t1, y0, times):
+    """What the reference sampled before it stepped DOP853 itself: solve_ivp's dense output."""
+    from scipy.integrate import solve_ivp
+
+    sol = solve_ivp(fun, (t0, t1), y0, method="DOP853", rtol=1e-10, atol=1e-12, dense_output=True)
+    return sol, np.array([sol.sol(t) for t in times])
+
+
+@pytest.mark.parametrize("on_steps", [False, True])
+def test_the_segment_integration_is_solve_ivps_dense_output_bit_for_bit(on_steps):
+    """integrate_segment takes solve_ivp's steps and samples its dense output, bit for bit, also at
+    samples that fall exactly on a step boundary or at the end of the interval."""
+    from orchestrator.analysis.reference import integrate_segment
+
+    loop = IdealLoop(controller={"eps1": 0.4, "eps2": 2.5})
+    y0 = np.array(loop.initial_state, float)
+    times = np.arange(0, 101) * 0.01
+    sol, expected = _solve_ivp_samples(loop.rhs, 0.0, 1.0, y0, times)
+    if on_steps:                 # samples on the solver's own step ends (the boundary rule)
+        times = np.unique(np.concatenate([sol.t[::7], [1.0]]))
+        expected = np.array([sol.sol(t) for t in times])
+    y1, states, nfev, failed = integrate_segment(loop.rhs, 0.0, 1.0, y0, times, 1e-10, 1e-12)
+    assert failed is None
+    assert states.tobytes() == expected.tobytes()
+    assert y1.tobytes() == sol.y[:, -1].tobytes()
+    assert nfev < sol.nfev                  # the dense outputs of the steps without a sample are not built
+
+
+def test_the_reference_samples_equal_the_solve_ivp_ones_over_a_flight():
+    """simulate (segments of 1 s, samples every 10 ms) against solve_ivp's dense output segment by segment."""
+    loop = IdealLoop(controller={"eps1": 1.0, "eps2": 0.5})
+    ref = simulate(loop, 3.0, 0.01)
+    y = np.array(loop.initial_state, float)
+    samples, grid = [], np.arange(301) * 0.01
+    for k in range(3):
+        times = grid[(grid > k) | (k == 0)]
+        times = times[times <= k + 1 + 1e-12]
+        sol, states = _solve_ivp_samples(loop.rhs, float(k), float(k + 1), y, times)
+        samples += [loop.outputs(t, s) for t, s in zip(times, states)]
+        y = sol.y[:, -1]
+    assert np.asarray(samples).tobytes() == ref.data.tobytes()

@@ -2,9 +2,11 @@
 
 The same plant, controller and trajectory mathematics as the FMUs (package ``quadmodel``),
 but coupled exactly inside one right-hand side: no communication step, no input hold.
-Integrated with ``solve_ivp`` (DOP853, rtol 1e-10, atol 1e-12 by default: tight enough that
-the integration error is far below any co-simulation error of interest), so the difference
-between a co-simulation and this reference is the co-simulation error.
+Integrated with scipy's DOP853 (rtol 1e-10, atol 1e-12 by default: tight enough that the
+integration error is far below any co-simulation error of interest), so the difference between
+a co-simulation and this reference is the co-simulation error. ``integrate_segment`` steps the
+solver class as ``solve_ivp`` does and samples its dense output, bit for bit the samples of
+``solve_ivp(..., dense_output=True)``, building a step's dense output only where a sample falls.
 
 The state is ``[plant (12), controller (9), RF trajectory (3)]``. Integration proceeds in
 segments of ``segment`` seconds so that a singularity of the control law (quadmodel.ModelError)
@@ -14,7 +16,7 @@ callback can follow it.
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import DOP853
 
 from quadmodel import ModelError
 from quadmodel.controller import DIAGNOSTIC_NAMES, Controller
@@ -243,8 +245,12 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
     n_segments = max(1, int(np.ceil(stop_time / segment - 1e-12)))
     for k in range(n_segments):
         t1 = min(stop_time, (k + 1) * segment)
+        first = index
+        while index <= n_out and times[index] <= t1 + 1e-12:
+            index += 1
+        segment_times = times[first:index]
         try:
-            sol = solve_ivp(derivatives, (t0, t1), y, method="DOP853", rtol=rtol, atol=atol, dense_output=True)
+            y, states, evaluations, failed = integrate_segment(derivatives, t0, t1, y, segment_times, rtol, atol)
         except ModelError as error:
             status, message, failure_time = RunStatus.FAILED, str(error), error.time
             break
@@ -252,17 +258,13 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
             interrupt = exc
             status, message = RunStatus.INTERRUPTED, f"interrupted by {getattr(exc, 'signal_name', 'SIGINT')}"
             break
-        nfev += sol.nfev
-        if not sol.success:
-            status, message, failure_time = RunStatus.FAILED, sol.message, float(sol.t[-1])
+        nfev += evaluations
+        if failed is not None:
+            status, message, failure_time = RunStatus.FAILED, failed[1], failed[0]
             break
-        first = index
-        while index <= n_out and times[index] <= t1 + 1e-12:
-            index += 1
-        segment_times = times[first:index]
-        rows += sample(segment_times, [sol.sol(t) for t in segment_times])
+        rows += sample(segment_times, states)
         kept_times += segment_times.tolist()
-        y, t0 = sol.y[:, -1], t1
+        t0 = t1
         if progress is not None:
             progress(t1)
     columns = loop.columns()
@@ -271,6 +273,54 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
     results = Results(np.array(kept_times), columns, np.array(rows).reshape(len(rows), len(columns)), metrics)
     results.interrupt = interrupt       # the caller writes the rows, then raises it
     return results
+
+
+def integrate_segment(fun, t0: float, t1: float, y0, sample_times: np.ndarray, rtol: float, atol: float):
+    """Integrate ``fun`` from ``t0`` to ``t1`` with scipy's DOP853 and sample it at ``sample_times``.
+
+    The steps are those of ``solve_ivp(fun, (t0, t1), y0, method="DOP853", ...)`` (the same
+    solver class, stepped the same way); each sample is the dense output of the step that holds
+    it, as ``solve_ivp(..., dense_output=True).sol(t)`` gives it, bit for bit (a sample on a step
+    boundary belongs to the step that ends there; one after ``t1`` to the last step). The dense
+    output of a step is built only where a sample falls, which saves its three extra
+    right-hand-side evaluations on the other steps.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(t, y)``, the right-hand side.
+    t0, t1 : float
+        The interval, s.
+    y0 : array_like
+        The state at ``t0``.
+    sample_times : numpy.ndarray
+        Increasing times in [t0, t1] (or just after ``t1``), s.
+    rtol, atol : float
+        DOP853's tolerances.
+
+    Returns
+    -------
+    y1 : numpy.ndarray
+        The state at ``t1`` (the solver's own, not interpolated).
+    states : numpy.ndarray
+        (len(sample_times), n) the states at the samples.
+    nfev : int
+        Right-hand-side evaluations.
+    failed : tuple of (float, str) or None
+        The time and message of an integrator failure (step size too small), else None.
+    """
+    solver = DOP853(fun, t0, y0, t1, rtol=rtol, atol=atol)
+    states = np.empty((len(sample_times), len(solver.y)))
+    i, n = 0, len(sample_times)
+    while solver.status == "running":
+        message = solver.step()
+        if solver.status == "failed":
+            return solver.y, states[:i], solver.nfev, (float(solver.t), message)
+        last = n if solver.status == "finished" else int(np.searchsorted(sample_times, solver.t, side="right"))
+        if last > i:
+            states[i:last] = solver.dense_output()(sample_times[i:last]).T
+            i = last
+    return solver.y, states, solver.nfev, None
 
 
 def choose_rhs(loop: IdealLoop, rhs: str) -> tuple[str, str | None]:
@@ -415,7 +465,7 @@ def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12
     metrics = {
         "scenario": system.name, "status": ref.metrics["status"],
         "error": ref.metrics["error"] or None, "failure_time": ref.metrics["failure_time"],
-        "solver": f"scipy solve_ivp DOP853, rtol={rtol:g}, atol={atol:g}",
+        "solver": f"scipy DOP853 (as solve_ivp steps it), rtol={rtol:g}, atol={atol:g}",
         "rhs_evaluations": ref.metrics["rhs_evaluations"], "rhs": ref.metrics["rhs"],
         "rhs_note": ref.metrics["rhs_note"],
         "wall_time_s": wall, "simulated_time_s": float(ref.time[-1]) if len(ref.time) else 0.0,

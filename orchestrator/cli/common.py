@@ -55,7 +55,7 @@ def fmu_folders(args) -> list[Path]:
     dirs = list(args.fmu_dir)
     if _wants_native(args):
         from ..fmubuild import default_folder
-        built = [] if args.no_build else _ensure_built(fmi, native=True if args.native else None)
+        built = [] if args.no_build else _ensure_built(fmi, native=True if getattr(args, "native", None) else None)
         if built is not None:
             dirs += built
             folder = default_folder(fmi, native=True)

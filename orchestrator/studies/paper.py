@@ -41,6 +41,7 @@ import numpy as np
 from ..core.names import EPSILONS
 from .paper_printed import BREAKDOWN, IDEAL, PRACTICAL, caption, printed_grid_table
 from ..results.recorder import Results
+from .paper_figures import FiguresAhead, figure_workers
 from .report_html import write_html
 from ..core.status import RunStatus
 from .sweep import run_sweep, seed_statistics
@@ -258,7 +259,6 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
     pathlib.Path
         The path of report.md.
     """
-    from ..views import plots
     from .robustness import run_robustness
 
     plan = plan or (QUICK if quick else FULL)
@@ -357,8 +357,14 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
                "`metrics.json` in its point folder, each stage's `summary.parquet` / `summary.csv`). The column "
                "*paper printed* sets beside them what the paper shows (its figure) as an independent monolithic "
                "simulation of the same equations read it into numbers (docs/model.md §13, tables (a)-(c)).", "")
-    _section5(report, out, ideal_rows, ref_rows, grid_ref_rows, grid_rows, plan, fmt, plots)
-    _section6(report, out, practical_rows, practical_grid_rows, breakdown_rows, robustness, plan, fmt, plots)
+    ahead = FiguresAhead([out / "s5-ideal" / ideal_rows[0]["folder"]]
+                         + [out / f"s6-practical-{c}" / practical_rows[c][0]["folder"] for c in ("rf", "helix")],
+                         [out / "s5-grid", out / "s6-grid"], fmt, figure_workers(workers))
+    try:
+        _section5(report, out, ideal_rows, ref_rows, grid_ref_rows, grid_rows, plan, fmt, ahead)
+        _section6(report, out, practical_rows, practical_grid_rows, breakdown_rows, robustness, plan, fmt, ahead)
+    finally:
+        ahead.close()
     figures_s = _time.perf_counter() - t0
     total = _time.perf_counter() - started
     _timings(report, stages, figures_s, total, executor, scheduler if cluster is None else None, workers)

@@ -64,7 +64,7 @@ _MODULES = {
     "run_figures": ("figure_path", "figure_errors", "figure_fast_states", "figure_time_scales",
                     "figure_thrust_torques", "figure_practical_path", "FORCE_VIEW_MARGIN", "ZOOM_SECONDS",
                     "figure_rotor_forces", "figure_rotor_forces_zoom", "RUN_FIGURES", "plot_run"),
-    "sweep_figures": ("HEATMAP_METRICS", "PRACTICAL_SMOOTHING", "discover_points", "varied_parameters",
+    "sweep_figures": ("HEATMAP_METRICS", "PRACTICAL_SMOOTHING", "discover_points", "sweep_parts", "varied_parameters",
                       "SWEEP_QUANTITIES", "moving_rms", "figure_sweep_overlay", "figure_heatmap", "plot_heatmap",
                       "GRID_QUANTITIES", "figure_sweep_grid", "plot_sweep"),
 }

@@ -21,7 +21,11 @@ __all__ = ["MAX_POINTS", "FORCE_LABELS", "FORCE_STAGES", "read_results", "as_res
            "stride", "plot_line", "norm", "is_practical", "position_error", "orientation_error_norm", "save_figure",
            "check_format", "scenario_name"]
 
-MAX_POINTS = 20_000
+#: Points a drawn line keeps at most (``decimate``): 3000 min/max bins, more than the pixel
+#: columns of the widest figure (16 in at 150 dpi, 2400 px), so a decimated line draws as the
+#: whole one does (tests/test_plots.py compares the pixels) at a fraction of matplotlib's cost
+#: for a noisy 30000-sample signal.
+MAX_POINTS = 6_000
 # How the figures name the rotor forces at each stage of the Fig. 8 chain, and at the plant's input.
 FORCE_LABELS = {CONTROLLER: "commanded (controller)", "saturation": "saturated", "lag": "actuator (lag)",
                 "wind": "with wind (plant input)", PLANT: "plant input"}

@@ -16,7 +16,7 @@ from ...results.store import results_file
 from .common import (check_format, is_practical, norm, orientation_error_norm, plot_line, position_error,
                      read_results, save_figure, scenario_name)
 
-__all__ = ["HEATMAP_METRICS", "PRACTICAL_SMOOTHING", "discover_points", "varied_parameters", "SWEEP_QUANTITIES",
+__all__ = ["HEATMAP_METRICS", "PRACTICAL_SMOOTHING", "discover_points", "sweep_parts", "varied_parameters", "SWEEP_QUANTITIES",
            "moving_rms", "figure_sweep_overlay", "figure_heatmap", "plot_heatmap", "GRID_QUANTITIES",
            "figure_sweep_grid", "plot_sweep"]
 
@@ -408,6 +408,27 @@ def _metric_grid(points, rows: str, cols: str, key: str):
     return matrix, r_values, c_values, repeats
 
 
+def sweep_parts(sweep_dir) -> list[Path]:
+    """The folders ``plot_sweep`` draws a sweep as: itself, or its subfolders of points.
+
+    Parameters
+    ----------
+    sweep_dir : str or os.PathLike
+        The sweep folder.
+
+    Returns
+    -------
+    list of pathlib.Path
+        ``[sweep_dir]`` when its points are its own subfolders; else, sorted, the subfolders whose
+        own subfolders hold results (a sweep whose points sit one level deeper).
+    """
+    sweep = Path(sweep_dir)
+    if discover_points(sweep):
+        return [sweep]
+    return [sub for sub in sorted(p for p in sweep.iterdir() if p.is_dir() and p.name != "figures")
+            if any(results_file(p) is not None for p in sub.iterdir() if p.is_dir())]
+
+
 def plot_sweep(sweep_dir, fmt: str = "png") -> list[Path]:
     """Draw a sweep's overlay figures and metric heat maps into ``sweep_dir/figures/``.
 
@@ -435,11 +456,7 @@ def plot_sweep(sweep_dir, fmt: str = "png") -> list[Path]:
     sweep = Path(sweep_dir)
     points = discover_points(sweep)
     if not points:
-        written = []
-        for sub in sorted(p for p in sweep.iterdir() if p.is_dir() and p.name != "figures"):
-            if any(results_file(p) is not None for p in sub.iterdir() if p.is_dir()):
-                written += plot_sweep(sub, fmt)
-        return written
+        return [path for sub in sweep_parts(sweep) if sub != sweep for path in plot_sweep(sub, fmt)]
     name = scenario_name(sweep)
     colour_by = varied_parameters(points)[:2]
     runs = [(p["parameters"], read_results(p["dir"], _SWEEP_COLUMNS)) for p in points]
