@@ -225,7 +225,7 @@ def test_cli_fmi3_runs_the_fmi3_build_folder(tmp_path, fmi3_dir, fmi2_dir, monke
 
     fake.ensure_built = ensure_built
     monkeypatch.setitem(sys.modules, "build_fmus", fake)
-    args = ["run", "paper-ideal", "--stop-time", "0.2", "--no-plot"]
+    args = ["run", "paper-ideal", "--stop-time", "0.2", "--no-plot", "--pythonfmu"]   # the pythonfmu build folders
     assert cli.main(["-q", *args, "--fmi", "3", "--out", str(tmp_path / "a")]) == 0
     assert calls == [3]
     assert set(Results.read(tmp_path / "a").metrics["fmi_versions"].values()) == {"3.0"}

@@ -275,6 +275,10 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
     return results
 
 
+# the values of scipy's OdeSolver.status (scipy's words, not a status of this project)
+_SOLVER_RUNNING, _SOLVER_FAILED, _SOLVER_FINISHED = "running", "failed", "finished"
+
+
 def integrate_segment(fun, t0: float, t1: float, y0, sample_times: np.ndarray, rtol: float, atol: float):
     """Integrate ``fun`` from ``t0`` to ``t1`` with scipy's DOP853 and sample it at ``sample_times``.
 
@@ -312,11 +316,11 @@ def integrate_segment(fun, t0: float, t1: float, y0, sample_times: np.ndarray, r
     solver = DOP853(fun, t0, y0, t1, rtol=rtol, atol=atol)
     states = np.empty((len(sample_times), len(solver.y)))
     i, n = 0, len(sample_times)
-    while solver.status == "running":
+    while solver.status == _SOLVER_RUNNING:
         message = solver.step()
-        if solver.status == "failed":
+        if solver.status == _SOLVER_FAILED:
             return solver.y, states[:i], solver.nfev, (float(solver.t), message)
-        last = n if solver.status == "finished" else int(np.searchsorted(sample_times, solver.t, side="right"))
+        last = n if solver.status == _SOLVER_FINISHED else int(np.searchsorted(sample_times, solver.t, side="right"))
         if last > i:
             states[i:last] = solver.dense_output()(sample_times[i:last]).T
             i = last

@@ -5,7 +5,8 @@ interrupted): scenario, status (``RunStatus``) and error, the algorithm, step an
 master steps done, the simulated time and the stepping wall time (and their ratio), the FMU
 warnings, the stepping order, each instance's FMI version, the parameter values, each
 instance's FMU (model identifier), the connections (as "a.y -> b.u"), each instance's FMU file
-and the tool that generated it (``fmu_files``: native C or pythonfmu); when they
+name and the tool that generated it (``fmu_files``: native C or pythonfmu; the file's SHA-256 is in
+the experiment identity); when they
 apply, the step multipliers, the predictor-corrector's corrections and error estimate, the
 step-size control's summary (``step_control.step_size_metrics``), an FMU-requested termination and
 the profile. The domain metrics are added afterwards by the registered hooks
@@ -71,7 +72,7 @@ def run_metrics(master, status: RunStatus, error: str | None = None) -> dict:
         "parameters": master.system.parameter_values,
         "instances": {name: _model_identifier(inst) for name, inst in master.system.instances.items()},
         "connections": [str(c) for c in master.system.connections],
-        "fmu_files": {name: {"path": str(inst.fmu), "generation_tool": _generation_tool(inst)}
+        "fmu_files": {name: {"file": inst.fmu.name, "generation_tool": _generation_tool(inst)}
                       for name, inst in master.system.instances.items()},
         "rows": master.recorder.n,
         "experiment_identity": experiment_identity(master.system),
