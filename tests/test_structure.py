@@ -7,14 +7,23 @@
   packages, ``benchmarks``): a package finds its modules by being installed (or, for
   ``benchmarks``, by being run as ``python3 -m benchmarks.run`` from the checkout root), not
   by patching the path (``sys.path.remove`` is allowed: it adds no way to find a module, and
-  the slave layer uses it to take pythonfmu's ``resources/`` entries off again);
+  the FMI layer uses it to take pythonfmu's ``resources/`` entries off again);
 - no private name imported across modules (``from .x import _y``);
 - the orchestrator's packages in layers (``LAYERS``): a module imports only modules of its own
   package and of the layers below it, never one above (``fmubuild`` sits beside them, on
   ``core`` alone); every package of ``orchestrator/`` is placed in a layer;
 - statuses are enums, never string literals: no ``x.state = "..."``, no ``status="..."``, no
   ``{"status": "..."}``, no comparison of a ``status`` or ``state`` with a string literal
-  (``RunStatus``, ``PointStatus``, ``SlaveState`` name them).
+  (``RunStatus``, ``PointStatus``, ``SlaveState`` name them);
+- "slave" only in the FMI layer (``orchestrator/fmi/``): everywhere else in the orchestrator and
+  in ``benchmarks/`` (code, comments, docstrings, C) the master's word for an FMU instance it
+  steps is *unit* (``Master.units``, ``Op.unit``); the word appears elsewhere only in the FMI
+  layer's own names and in other projects' names (``SLAVE_WORDS_ALLOWED``).
+- one meaning per word: an identifier ``kind`` (a name, an attribute) holds an FMI variable type
+  (Real, Integer, Float32...): it is compared with and set from FMI type names only; an
+  identifier with "every" in it is a period in master steps, ``<what>_every`` (``record_every``,
+  ``progress_every``, ``hook_every``), never a bare ``every`` nor "all of" (``every_op``), in the
+  Python code and in the C kernel.
 
 Each rule reports every offender at once, with file and line.
 """
@@ -173,7 +182,7 @@ def _sys_path_edits(tree: ast.AST) -> list[tuple[int, str]]:
             owner = node.func.value
             if (isinstance(owner, ast.Attribute) and owner.attr == "path" and isinstance(owner.value, ast.Name)
                     and owner.value.id == "sys" and node.func.attr not in ("index", "count", "copy", "remove")):
-                # remove: taking an entry off finds no module; the slave layer undoes pythonfmu's additions
+                # remove: taking an entry off finds no module; the FMI layer undoes pythonfmu's additions
                 edits.append((node.lineno, f"sys.path.{node.func.attr}(...)"))
         if isinstance(node, (ast.Assign, ast.AugAssign)):
             targets = node.targets if isinstance(node, ast.Assign) else [node.target]
@@ -349,3 +358,220 @@ def test_statuses_are_enums_not_string_literals():
 def test_the_status_check_sees_literals(snippet, expected):
     """The checker itself: each way of writing a status as a literal is found, enum members are not."""
     assert len(_status_literals(ast.parse(snippet))) == expected
+
+
+# "slave" outside the FMI layer. Scope: every text file of the orchestrator but orchestrator/fmi/,
+# and of benchmarks/ but its FMU scripts (benchmarks/fmus/: FMUs, where "slave" is FMI's word for
+# the FMU itself, as in fmus/). Tests are not scanned: they drive the FMI layer and fmpy directly.
+SLAVE_SCOPE = (("orchestrator", ("orchestrator/fmi",)), ("benchmarks", ("benchmarks/fmus", "benchmarks/results")))
+SLAVE_SUFFIXES = (".py", ".c", ".h", ".md", ".toml", ".txt")
+# Words containing "slave" that may appear in that scope, each a name that is not the master's:
+SLAVE_WORDS_ALLOWED = {
+    # the FMI layer's own names, used by the master: its class of one FMU instance, the
+    # enum of that object's life-cycle state (Slave.state)
+    "Slave", "SlaveState",
+    # pythonfmu / pythonfmu3: the base classes of an FMU script's model class, and the resource
+    # file naming the script's module (orchestrator/fmubuild writes it)
+    "Fmi2Slave", "Fmi3Slave", "slavemodule",
+    # the project's FMU-side base class (fmus/fmu_support.py, derived from Fmi2Slave), which
+    # orchestrator/fmubuild looks for in an FMU script: the FMU side, not the master
+    "QuadFmuSlave",
+    # fmpy: its co-simulation FMU class (studies/interop/replica.py drives fmpy directly)
+    "FMU2Slave", "FMU3Slave",
+    # libcosim's Python API (libcosimpy's CosimExecution; studies/interop, benchmarks/peers)
+    "slave_index_from_instance_name", "slave_variables", "slave_infos",
+}
+
+
+def _slave_words(text: str) -> list[tuple[int, str]]:
+    """(line, word) of every word containing "slave" (any case) that is not allowed.
+
+    A word is a dotted name (``orchestrator.fmi.slaves.Slave``); each of its parts that contains
+    "slave" must be in ``SLAVE_WORDS_ALLOWED`` or be the FMI layer's module, ``slaves`` right
+    after ``fmi`` (``from ..fmi.slaves import``, ``fmi.slaves.TypedValues``).
+    """
+    found = []
+    for number, line in enumerate(text.splitlines(), 1):
+        for match in re.finditer(r"[\w.]*slave[\w.]*", line, re.IGNORECASE):
+            parts = match.group().strip(".").split(".")
+            bad = [p for i, p in enumerate(parts) if "slave" in p.lower() and p not in SLAVE_WORDS_ALLOWED
+                   and not (p == "slaves" and i > 0 and parts[i - 1] == "fmi")]
+            if bad:
+                found.append((number, match.group()))
+    return found
+
+
+def _slave_scope_files(root: Path = ROOT) -> list[Path]:
+    files = []
+    for folder, excluded in SLAVE_SCOPE:
+        files += [p for p in sorted((root / folder).rglob("*"))
+                  if p.suffix in SLAVE_SUFFIXES and p.is_file() and "__pycache__" not in p.parts
+                  and not any(p.is_relative_to(root / e) for e in excluded)]
+    return files
+
+
+def test_slave_is_said_only_in_the_fmi_layer():
+    found = [f"{path.relative_to(ROOT)}:{line}: {word}" for path in _slave_scope_files()
+             for line, word in _slave_words(path.read_text(errors="replace"))]
+    assert not found, ('"slave" outside orchestrator/fmi/ (the master says "unit"; other projects\' '
+                       "names go into SLAVE_WORDS_ALLOWED with a comment):\n" + "\n".join(found))
+
+
+def test_the_slave_scope_covers_the_master_and_leaves_out_the_fmi_layer():
+    files = {p.relative_to(ROOT).as_posix() for p in _slave_scope_files()}
+    assert {"orchestrator/master/runner.py", "orchestrator/master/kernel/kernel.c",
+            "orchestrator/studies/interop/runners.py", "benchmarks/peers.py"} <= files
+    assert not any(f.startswith(("orchestrator/fmi/", "benchmarks/fmus/")) for f in files)
+
+
+@pytest.mark.parametrize("snippet, expected", [
+    ("for name, slave in master.slaves.items():\n", ["slave", "master.slaves.items"]),
+    ("x = 1  # the slave layer steps it\n", ["slave"]),
+    ('"""One SLAVE per instance."""\nN_SLAVES = 3\n', ["SLAVE", "N_SLAVES"]),
+    ("see ``slaves.TypedValues``\nop.slave.name\n", ["slaves.TypedValues", "op.slave.name"]),
+    ("from ..fmi.slaves import Slave, SlaveState\nunit = Slave(n)\nunit.state = SlaveState.FATAL\n", []),
+    ("fmu = FMU2Slave(guid=g)  # fmpy\nclass B(_Block, Fmi3Slave):\n    pass\n", []),
+    ("i = execution.slave_index_from_instance_name(n)  # ``orchestrator.fmi.slaves.Slave.bind``\n", []),
+    ('resources["slavemodule.txt"] = name\n', []),
+    ("s = other.slaves\n", ["other.slaves"]),
+])
+def test_the_slave_check_sees_the_word(snippet, expected):
+    """The checker itself: the master's own uses are found (code, comments, docstrings, any case),
+    the FMI layer's names and other projects' names are not."""
+    assert [word for _, word in _slave_words(snippet)] == expected
+
+
+# One meaning per word: "kind" is an FMI variable type. The Trajectory FMU's parameter "kind" and
+# SSP's connector attribute "kind" are other projects' names: they are strings (``tp["kind"]``,
+# ``connector.get("kind")``, the keyword ``kind=`` of an lxml element), which the check does not
+# look at; an identifier that holds one says what it is (``trajectory_kind``, ``causality``).
+FMI_TYPE_NAMES = {"Real", "Integer", "Boolean", "String", "Enumeration", "Float32", "Float64", "Int8", "UInt8",
+                  "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Binary", "Clock"}
+
+
+def _kind_misuses(tree: ast.AST) -> list[tuple[int, str]]:
+    """(line, what) of every use of an identifier ``kind`` for something other than an FMI type.
+
+    Looked at: comparisons of ``kind`` / ``x.kind`` (each other operand must be an FMI type name, a
+    tuple of them, None, or a plain name such as a table of types); assignments and ``for``
+    targets binding ``kind`` (every string literal of the value, outside calls, must be an FMI type
+    name). Not looked at: strings (dict keys, parameter names), keywords.
+    """
+    def is_kind(node) -> bool:
+        return (isinstance(node, ast.Name) and node.id == "kind") or (isinstance(node, ast.Attribute)
+                                                                       and node.attr == "kind")
+
+    def fits(node) -> bool:
+        if isinstance(node, ast.Constant):
+            return node.value is None or node.value in FMI_TYPE_NAMES
+        if isinstance(node, (ast.Tuple, ast.List, ast.Set)):
+            return all(fits(e) for e in node.elts)
+        return isinstance(node, ast.Name)
+
+    def literals(node):          # the string literals of an expression, not looking into calls
+        if isinstance(node, ast.Constant) and isinstance(node.value, str):
+            yield node.value
+        elif isinstance(node, ast.JoinedStr):
+            yield ast.unparse(node)
+        elif not isinstance(node, ast.Call):
+            for child in ast.iter_child_nodes(node):
+                yield from literals(child)
+
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Compare):
+            operands = [node.left, *node.comparators]
+            if any(is_kind(o) for o in operands):
+                found += [(node.lineno, f"{ast.unparse(node)}") for o in operands if not is_kind(o) and not fits(o)][:1]
+        elif isinstance(node, (ast.Assign, ast.For, ast.comprehension, ast.AnnAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            value = node.iter if isinstance(node, (ast.For, ast.comprehension)) else node.value
+            if value is not None and any(is_kind(n) for t in targets for n in ast.walk(t)):
+                found += [(value.lineno, f"kind bound to {text!r}") for text in literals(value)
+                          if text not in FMI_TYPE_NAMES]
+    return found
+
+
+_EVERY_NAME = re.compile(r"\w*every\w*", re.IGNORECASE)
+_EVERY_PERIOD = re.compile(r"[A-Za-z0-9]\w*_every", re.IGNORECASE)
+
+
+def _every_misuses_python(tree: ast.AST) -> list[tuple[int, str]]:
+    """(line, identifier) of every identifier with "every" in it that is not ``<what>_every``
+    (names, attributes, arguments, definitions, and identifier-like strings such as ctypes fields)."""
+    found = []
+    for node in ast.walk(tree):
+        names = []
+        if isinstance(node, ast.Name):
+            names = [node.id]
+        elif isinstance(node, ast.Attribute):
+            names = [node.attr]
+        elif isinstance(node, ast.arg):
+            names = [node.arg]
+        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            names = [node.name]
+        elif isinstance(node, ast.keyword) and node.arg:
+            names = [node.arg]
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value.isidentifier():
+            names = [node.value]
+        found += [(getattr(node, "lineno", 0), n) for n in names
+                  if "every" in n.lower() and not _EVERY_PERIOD.fullmatch(n)]
+    return found
+
+
+def _every_misuses_c(text: str) -> list[tuple[int, str]]:
+    """The same for C source: its identifiers, comments and string literals left out."""
+    code = re.sub(r"/\*.*?\*/|//[^\n]*|\"(\\.|[^\"\\])*\"", lambda m: re.sub(r"[^\n]", " ", m.group()), text, flags=re.S)
+    return [(code.count("\n", 0, m.start()) + 1, m.group()) for m in _EVERY_NAME.finditer(code)
+            if not _EVERY_PERIOD.fullmatch(m.group())]
+
+
+def _word_misuses(root: Path = ROOT) -> list[str]:
+    found = []
+    for path in _python_files(folders=("orchestrator",), scripts=()):
+        path = root / path.relative_to(ROOT)
+        tree = ast.parse(path.read_text(), str(path))
+        found += [f"{path.relative_to(root)}:{line}: {what}" for line, what in _kind_misuses(tree)]
+        found += [f"{path.relative_to(root)}:{line}: {name}" for line, name in _every_misuses_python(tree)]
+    for path in sorted((root / "orchestrator").rglob("*.[ch]")):
+        found += [f"{path.relative_to(root)}:{line}: {name}" for line, name in _every_misuses_c(path.read_text())]
+    return found
+
+
+def test_kind_is_an_fmi_type_and_every_a_period_in_steps():
+    found = _word_misuses()
+    assert not found, ("one meaning per word: `kind` holds an FMI variable type, `<what>_every` a period in "
+                       "master steps:\n" + "\n".join(found))
+
+
+@pytest.mark.parametrize("snippet, expected", [
+    ('if kind == "plain":\n    pass\n', 1),                                 # a plan entry's role
+    ("ok = answer.kind == RunStatus.INTERRUPTED\n", 1),                      # a status
+    ("if self.kind not in (1, 2, 3):\n    pass\n", 1),                        # a trajectory number
+    ('kind = f" [sweep, {n} points]"\n', 1),                                 # a note
+    ('for kind, values in (("parameter", p), ("start value", s)):\n    pass\n', 2),
+    ('kind = "Integer" if integer else "Real"\nif kind in ("Real", "Float32") or kind is None:\n    pass\n'
+     "elif kind in INTEGER_RANGES or port.kind == other:\n    pass\n", 0),
+    ('kind = FMI3_TYPES.get(v.type, v.type) if md.fmiVersion.startswith("3.") else v.type\n', 0),
+    ('n = tp["kind"]\nc = connector.get("kind")\nel = SubElement(p, "Connector", kind=causality)\n', 0),
+])
+def test_the_kind_check_sees_other_meanings(snippet, expected):
+    """The checker itself: each other meaning the audit found is reported, FMI types are not."""
+    assert len(_kind_misuses(ast.parse(snippet))) == expected
+
+
+@pytest.mark.parametrize("snippet, expected", [
+    ("self.n_steps, self.every = n, experiment.steps_per_output\n", ["every"]),
+    ("self.every_op = coupling.ops(names)\nevery = self.read_all_outputs\n", ["every_op", "every"]),
+    ('_fields_ = [("n_steps", c_int64), ("every", c_int64)]\n', ["every"]),
+    ("self.record_every = 5\nr.hook_every = 1 if hook else progress_every\n# every instance, every step\n", []),
+])
+def test_the_every_check_sees_other_meanings_in_python(snippet, expected):
+    assert [name for _, name in _every_misuses_python(ast.parse(snippet))] == expected
+
+
+def test_the_every_check_sees_other_meanings_in_c():
+    source = ('/* every op, every `every` steps */\nint64_t n_steps, every, hook_every;\n'
+              'static bool f(void) { return r->k % r->record_every == 0; }  // every step\n'
+              'const char *s = "every";\nint every_op;\n')
+    assert _every_misuses_c(source) == [(2, "every"), (5, "every_op")]
