@@ -20,11 +20,11 @@ from pathlib import Path
 __all__ = ["FiguresAhead"]
 
 
-def _draw(kind: str, folder: str, fmt: str) -> list[Path]:
+def _draw(drawing: str, folder: str, fmt: str) -> list[Path]:
     """``plot_run`` or ``plot_sweep`` of one folder (in a worker process)."""
     from ..views import plots
 
-    return (plots.plot_run if kind == "run" else plots.plot_sweep)(Path(folder), fmt)
+    return (plots.plot_run if drawing == "run" else plots.plot_sweep)(Path(folder), fmt)
 
 
 class FiguresAhead:
@@ -56,12 +56,12 @@ class FiguresAhead:
         if workers > 1:
             method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
             self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(method))
-            self.futures = {(kind, path): self.pool.submit(_draw, kind, str(path), fmt) for kind, path in jobs}
+            self.futures = {(drawing, path): self.pool.submit(_draw, drawing, str(path), fmt) for drawing, path in jobs}
 
-    def _get(self, kind: str, path: Path, fmt: str) -> list[Path]:
-        future = self.futures.get((kind, Path(path)))
+    def _get(self, drawing: str, path: Path, fmt: str) -> list[Path]:
+        future = self.futures.get((drawing, Path(path)))
         if future is None or fmt != self.fmt:
-            return (self.plots.plot_run if kind == "run" else self.plots.plot_sweep)(path, fmt)
+            return (self.plots.plot_run if drawing == "run" else self.plots.plot_sweep)(path, fmt)
         return future.result()
 
     def plot_run(self, path, fmt: str = "png") -> list[Path]:
