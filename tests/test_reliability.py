@@ -124,12 +124,13 @@ def test_disk_full_leaves_no_half_written_file(decay, tmp_path, monkeypatch, cap
     assert main("run", decay, "--no-build", "--no-plot", "--out", out) == 0
     before = (out / "results.csv").read_bytes()
 
-    def full(target, *args, **kwargs):
-        with open(target, "w") as f:                        # part of the table, then the disk is full
-            f.write("time,integ.x\n0,1\n0.01,0.98")
+    from orchestrator.results import rowstream
+
+    def full(fd, payload):
+        os.write(fd, payload[:len(payload) // 2])           # part of the rows, then the disk is full
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(np, "savetxt", full)
+    monkeypatch.setattr(rowstream, "_write_all", full)      # the streamed rows are what becomes results.csv
     assert main("run", decay, "--no-build", "--no-plot", "--out", out, "--set", "gain.k=-1") == 1
     assert "No space left on device" in capsys.readouterr().err
     assert (out / "results.csv").read_bytes() == before          # the complete older file stays

@@ -452,7 +452,7 @@ class Master:
             self._read_typed_recorded()
         self.finite(end.time)
         recorder = self.recorder
-        if recorder.n == 0 or end.time > recorder.time[recorder.n - 1]:
+        if recorder.n == 0 or end.time > recorder.last_time():
             recorder.record(end.time)
         self.simulated_time = end.time - self.experiment.start_time
 
@@ -575,9 +575,9 @@ def run(system: System, *, out_dir: str | Path | None = None,
         name = getattr(exc, "signal_name", "SIGINT")
         results = master.results(RunStatus.INTERRUPTED, f"interrupted by {name}")
         results.metrics["signal"] = name
-    except BaseException:           # a bug: the streamed rows stay, the file is closed
-        if master.stream is not None:
-            master.stream.close(remove=False)
+    except BaseException as exc:    # a bug: the streamed rows stay, the file is closed; but rows that
+        if master.stream is not None:   # could not be streamed (OSError: a full disk) leave no partial file
+            master.stream.close(remove=isinstance(exc, OSError))
         raise
     results.metrics["wall_time_s"] = _time.perf_counter() - wall0
     add_domain_metrics(results, system)

@@ -31,6 +31,9 @@ log = logging.getLogger(__name__)
 
 
 # the float64 values nearest to the ends of the 64-bit integer types that lie inside them
+#: The recorder's window of rows when it streams them (``Recorder.stream_to``), bytes.
+WINDOW_BYTES = 4 * 2**20
+
 _LARGEST = {"Int64": (-2.0**63, float(np.nextafter(2.0**63, 0))), "UInt64": (0.0, float(np.nextafter(2.0**64, 0)))}
 
 
@@ -53,6 +56,13 @@ class Results:
     types : dict of str to str, optional
         The FMI type of every column that is not Real (``{"a.n": "Integer"}``); copied into
         ``metrics["column_types"]``.
+
+    Attributes
+    ----------
+    streamed : pathlib.Path or None
+        For the Results of a run with an output folder: its streamed text file of exactly these
+        rows (``Recorder.results``), which ``write`` into that folder renames to results.csv.
+        ``time`` and ``data`` are then read-only maps of the run's raw file (``rowstream``).
     """
 
     def __init__(self, time: np.ndarray, columns: list[str], data: np.ndarray,
@@ -65,6 +75,7 @@ class Results:
         if self.types:
             self.metrics["column_types"] = dict(self.types)
         self._index = {c: j for j, c in enumerate(self.columns)}
+        self.streamed: Path | None = None     # a streamed results.partial.csv holding exactly these rows
 
     def __getitem__(self, column: str) -> np.ndarray:
         if column == "time":
@@ -150,7 +161,8 @@ class Results:
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        write_results(out, self.time, self.columns, self.data, results_format, self.integer_columns())
+        streamed, self.streamed = self.streamed, None       # renamed at most once
+        write_results(out, self.time, self.columns, self.data, results_format, self.integer_columns(), streamed)
         with open_atomic(out / "metrics.json", "w") as f:  # last, atomically
             json.dump(jsonable(self.metrics), f, indent=2)
             f.write("\n")
@@ -239,6 +251,11 @@ def jsonable(value):
 class Recorder:
     """Copies selected entries of the master's output buffer into a preallocated table.
 
+    Without a stream the table holds every row of the run (``capacity``). With one
+    (``stream_to``) it is a window of at most ``WINDOW_BYTES``: rows ``base .. n - 1`` of the
+    run; when it is full its rows go to the stream and it is reused, so a long flight's memory
+    stays flat.
+
     Parameters
     ----------
     columns : list of str
@@ -251,6 +268,17 @@ class Recorder:
         Number of rows to preallocate (the communication points to record).
     types : dict of str to str, optional
         FMI type of the columns that are not Real (see ``Results``).
+
+    Attributes
+    ----------
+    n : int
+        Rows recorded so far.
+    base : int
+        The run's row that is the table's first (0 without a stream).
+    time, data : numpy.ndarray
+        The table: rows ``base .. n - 1`` of the run are its first ``n - base``.
+    stream : RowStream or None
+        Where the rows go (``stream_to``).
     """
 
     def __init__(self, columns: list[str], source: np.ndarray, indices: list[int], capacity: int,
@@ -262,6 +290,8 @@ class Recorder:
         self.time = np.empty(capacity)
         self.data = np.empty((capacity, len(self.columns)))
         self.n = 0
+        self.base = 0
+        self.stream = None
 
     def record(self, t: float) -> None:
         """Append one row: time ``t`` and the recorded entries of the buffer now.
@@ -276,24 +306,86 @@ class Recorder:
         np.take(self.source, self.indices, out=self.data[n], mode="clip")
         self.n = n + 1
 
-    def stream_to(self, stream) -> None:
-        """From now on, every ``record`` also hands the new rows to ``stream`` when a chunk is due.
+    def stream_to(self, stream, window_bytes: int | None = None) -> None:
+        """From now on, record into a window of rows, handed to ``stream`` when a chunk is due
+        and when the window is full (then reused).
 
         Parameters
         ----------
         stream : orchestrator.results.rowstream.RowStream
-            Where the rows go (``due()``, ``flush(times, data, n)``).
+            Where the rows go (``due()``, ``append(times, data)``, ``rows()``).
+        window_bytes : int, optional
+            The window's size (default ``WINDOW_BYTES``); at least 2 rows, at most the capacity.
         """
-        plain = self.record
+        rows = max(2, (window_bytes or WINDOW_BYTES) // (8 * (1 + len(self.columns))))
+        if len(self.time) > rows:
+            self.time, self.data = np.empty(rows), np.empty((rows, len(self.columns)))
+        self.stream = stream
+        source, indices, take = self.source, self.indices, np.take
 
         def record(t: float) -> None:
-            plain(t)
+            i = self.n - self.base
+            if i == len(self.time):
+                self.spill()
+                i = 0
+            self.time[i] = t
+            take(source, indices, out=self.data[i], mode="clip")
+            self.n += 1
             if stream.due():
-                stream.flush(self.time, self.data, self.n)
+                self.flush()
         self.record = record            # the loops look ``recorder.record`` up once
 
+    def flush(self, sync: bool = True) -> None:
+        """Hand the rows not yet streamed to the stream (``stream_to``).
+
+        Parameters
+        ----------
+        sync : bool, default True
+            A chunk (fsync'ed); False for a read of the rows so far.
+        """
+        start, stop = self.stream.written - self.base, self.n - self.base
+        self.stream.append(self.time[start:stop], self.data[start:stop], sync)
+
+    def spill(self) -> None:
+        """Stream the window's rows and start it over (the window is full)."""
+        self.flush()
+        self.base = self.n
+
+    def tail(self, rows: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The last ``rows`` rows recorded (all with None): times and values, views, no copy.
+
+        Parameters
+        ----------
+        rows : int, optional
+            How many (default all).
+
+        Returns
+        -------
+        time, data : numpy.ndarray
+            Read only while the flight goes on (the window is reused).
+        """
+        n, base = self.n, self.base
+        start = 0 if rows is None else max(0, n - rows)
+        if start >= base:
+            return self.time[start - base:n - base], self.data[start - base:n - base]
+        self.flush(sync=False)
+        time, data = self.stream.rows()
+        return time[start:n], data[start:n]
+
+    def last_time(self) -> float | None:
+        """The time of the last row recorded, s (None before the first).
+
+        Returns
+        -------
+        float or None
+        """
+        time, _ = self.tail(1)
+        return float(time[-1]) if len(time) else None
+
     def results(self, metrics: dict[str, Any] | None = None) -> Results:
-        """The rows recorded so far (copies), as Results.
+        """The rows recorded so far as Results: copies, or with a stream, the streamed rows mapped
+        read-only from its raw file (all rows streamed first; ``Results.streamed`` is then the
+        streamed text file, which ``Results.write`` into its folder renames to results.csv).
 
         Parameters
         ----------
@@ -305,8 +397,14 @@ class Recorder:
         Results
             The rows, with ``metrics`` and the column types.
         """
-        n = self.n
-        return Results(self.time[:n].copy(), self.columns, self.data[:n].copy(), metrics, self.types)
+        if self.stream is None:
+            n = self.n
+            return Results(self.time[:n].copy(), self.columns, self.data[:n].copy(), metrics, self.types)
+        self.flush()
+        time, data = self.stream.rows()
+        results = Results(time, self.columns, data, metrics, self.types)
+        results.streamed = self.stream.path
+        return results
 
 
 # --------------------------------------------------------------------------- metrics hooks

@@ -1,35 +1,51 @@
-"""The recording streamed to disk as the flight goes, so that a killed run keeps its rows.
+"""The recording streamed to disk as the flight goes, so that a killed run keeps its rows and a long
+flight's memory stays flat.
 
 A run with an output folder appends its recorded rows to ``results.partial.csv`` in the folder,
 in chunks: at most about ``CHUNK_S`` (1 s) of wall time after a row is recorded it is on disk
-(appended with one ``os.write`` of whole lines, then fsync'ed, so the file holds whole rows only
-and survives a machine going down). The file has the format of results.csv (the ``time`` column,
-then the recorded columns, ``%.17g``, integer columns as integers), so a run killed by SIGKILL
-(the out-of-memory killer, a machine going down) leaves a file that reads back
-(``store.read_results`` falls back to it when the folder has no results file) with every row up
-to the last chunk. When the run ends in any other way, the complete results file is written
-(atomically, as always) and the partial file is removed.
+(appended in whole lines, then fsync'ed, so the file holds whole rows only and survives a machine
+going down), and whenever the recorder's window of rows is full (``recorder.Recorder.stream_to``).
+The file has the format of results.csv (the ``time`` column, then the recorded columns, ``%.17g``,
+integer columns as integers), so a run killed by SIGKILL (the out-of-memory killer, a machine
+going down) leaves a file that reads back (``store.read_results`` falls back to it when the
+folder has no results file) with every row up to the last chunk.
+
+The same rows go, as raw float64 (row-major: time, then the columns), to an unnamed file in the
+run folder (``tempfile.TemporaryFile``: it has no name, so nothing is left of it when the
+process ends, however it ends). ``rows()`` maps that file read-only (``numpy.memmap``): the
+final ``Results`` of the run is that map, file-backed pages the kernel can drop and read again,
+not anonymous memory. When the run ends, results.csv is the streamed file renamed
+(``store.write_results(..., streamed=...)``, byte for byte what the in-memory path writes);
+results.parquet is written from the map and the partial file removed.
 """
 from __future__ import annotations
 
-import io
 import os
+import tempfile
 import time
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-__all__ = ["PARTIAL_NAME", "CHUNK_S", "RowStream"]
+__all__ = ["PARTIAL_NAME", "CHUNK_S", "BLOCK_ROWS", "RowStream"]
 
 #: The streamed file's name in the run folder.
 PARTIAL_NAME = "results.partial.csv"
 #: Wall time between two chunks, s.
 CHUNK_S = 1.0
+#: Rows formatted as text at a time (bounds the memory a large chunk takes as text).
+BLOCK_ROWS = 4096
+
+
+def _write_all(fd: int, payload: bytes) -> None:
+    while payload:                        # one write for a regular file; more only if it is short
+        done = os.write(fd, payload)
+        payload = payload[done:]
 
 
 class RowStream:
-    """Appends a recorder's new rows to ``results.partial.csv`` every ``CHUNK_S`` of wall time.
+    """Appends a recorder's rows to ``results.partial.csv`` (text) and to an unnamed raw file.
 
     Parameters
     ----------
@@ -55,10 +71,13 @@ class RowStream:
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         self.path = folder / PARTIAL_NAME
+        self.width = 1 + len(columns)
         integers = set(integer_columns)
-        self.fmt = ["%.17g"] + ["%d" if c in integers else "%.17g" for c in columns]
+        # what numpy.savetxt writes per row (store.write_results): the same text, byte for byte
+        self.line = ",".join(["%.17g"] + ["%d" if c in integers else "%.17g" for c in columns]) + "\n"
         self.chunk_s = chunk_s
         self.written = 0
+        self.raw = tempfile.TemporaryFile(dir=folder, prefix=".results-", suffix=".f64")
         self.fd: int | None = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
         os.write(self.fd, (",".join(["time", *columns]) + "\n").encode())
         self.next_flush = time.monotonic() + chunk_s
@@ -72,33 +91,62 @@ class RowStream:
         """
         return time.monotonic() >= self.next_flush
 
-    def flush(self, times: np.ndarray, data: np.ndarray, n: int) -> None:
-        """Append rows ``written .. n - 1`` of ``times`` / ``data``; fsync.
+    def append(self, times: np.ndarray, data: np.ndarray, sync: bool = True) -> None:
+        """Append rows (the next ones after ``written``) to both files; fsync the text.
+
+        A failed write (a full disk) cuts both files back to the rows before, and raises.
 
         Parameters
         ----------
         times : numpy.ndarray
-            The recorder's times.
+            (k,) their times.
         data : numpy.ndarray
-            Its table.
-        n : int
-            Rows recorded so far.
+            (k, columns) their values.
+        sync : bool, default True
+            fsync the text file (a chunk); False for a read of the rows so far.
         """
         self.next_flush = time.monotonic() + self.chunk_s
-        if self.fd is None or n <= self.written:
+        k = len(times)
+        if self.fd is None or k == 0:
             return
-        text = io.StringIO()
-        np.savetxt(text, np.column_stack([times[self.written:n], data[self.written:n]]), delimiter=",",
-                   fmt=self.fmt)
-        payload = text.getvalue().encode()
-        while payload:                        # one write for a regular file; more only if it is short
-            done = os.write(self.fd, payload)
-            payload = payload[done:]
-        os.fsync(self.fd)
-        self.written = n
+        raw = self.raw.fileno()
+        text_end, raw_end = os.lseek(self.fd, 0, os.SEEK_END), os.lseek(raw, 0, os.SEEK_END)
+        try:
+            for start in range(0, k, BLOCK_ROWS):
+                table = np.column_stack([times[start:start + BLOCK_ROWS], data[start:start + BLOCK_ROWS]])
+                line = self.line
+                _write_all(self.fd, "".join([line % tuple(row) for row in table]).encode())
+                _write_all(raw, table.tobytes())
+            if sync:
+                os.fsync(self.fd)
+        except OSError:
+            for fd, end in ((self.fd, text_end), (raw, raw_end)):
+                try:
+                    os.ftruncate(fd, end)
+                    os.lseek(fd, end, os.SEEK_SET)
+                except OSError:
+                    pass
+            raise
+        self.written += k
+
+    def rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """The rows on disk, as read-only views of the raw file mapped into memory.
+
+        Returns
+        -------
+        time : numpy.ndarray
+            (written,) the times (a strided view of the map).
+        data : numpy.ndarray
+            (written, columns) the values.
+        """
+        if self.written == 0:
+            return np.empty(0), np.empty((0, self.width - 1))
+        table = np.memmap(self.raw, dtype=np.float64, mode="r", shape=(self.written, self.width))
+        return table[:, 0], table[:, 1:]
 
     def close(self, remove: bool = True) -> None:
-        """Close the file; remove it (the complete results file replaces it) unless told not to.
+        """Close the files (the raw one vanishes; a map of it stays valid); remove the partial file
+        (the complete results file replaces it) unless told not to.
 
         Parameters
         ----------
@@ -108,6 +156,7 @@ class RowStream:
         if self.fd is not None:
             os.close(self.fd)
             self.fd = None
+            self.raw.close()
         if remove:
             try:
                 self.path.unlink()

@@ -103,7 +103,8 @@ def results_file(folder: str | os.PathLike) -> Path | None:
     """The results file of a run folder (results.parquet, else results.csv), or None.
 
     A folder with neither but with ``results.partial.csv`` (the rows a killed run had streamed,
-    ``orchestrator.results.rowstream``) gives that.
+    ``orchestrator.results.rowstream``) gives that (``read_results`` reads its whole lines: a
+    last line cut short by a crash is left out).
 
     Parameters
     ----------
@@ -181,8 +182,12 @@ def parquet_bytes(time: np.ndarray, columns: Sequence[str], data: np.ndarray) ->
 
 
 def write_results(folder: str | os.PathLike, time: np.ndarray, columns: Sequence[str], data: np.ndarray,
-                  results_format: str | None = None, integer_columns: Sequence[str] = ()) -> Path:
+                  results_format: str | None = None, integer_columns: Sequence[str] = (),
+                  streamed: str | os.PathLike | None = None) -> Path:
     """Write results.csv or results.parquet into ``folder``, atomically.
+
+    results.csv is, when ``streamed`` is the folder's streamed file of exactly these rows
+    (``rowstream``), that file renamed (the same text as the table written out).
 
     The other format's file, if the folder has one, is removed, so a folder never holds two
     disagreeing copies.
@@ -202,6 +207,9 @@ def write_results(folder: str | os.PathLike, time: np.ndarray, columns: Sequence
     integer_columns : sequence of str, optional
         Columns of an integer or Boolean FMI type, written to CSV as integers (``%d``); Parquet
         keeps float64 (their type is in metrics.json).
+    streamed : str or os.PathLike, optional
+        A complete ``results.partial.csv`` of these rows (``rowstream.RowStream``): renamed to
+        results.csv when it is in ``folder`` and the format is CSV.
 
     Returns
     -------
@@ -216,6 +224,8 @@ def write_results(folder: str | os.PathLike, time: np.ndarray, columns: Sequence
 
         table = results_table(time, columns, data)
         _replace_atomically(path, lambda tmp: pq.write_table(table, tmp, **PARQUET_OPTIONS))
+    elif streamed is not None and Path(streamed).parent.resolve() == folder.resolve() and Path(streamed).is_file():
+        os.replace(streamed, path)
     else:
         table = np.column_stack([time, data]) if len(time) else np.zeros((0, 1 + len(columns)))
         fmt = "%.17g"
@@ -284,9 +294,13 @@ def read_results(path: str | os.PathLike, columns: Iterable[str] | None = None
     use = list(range(len(header)))
     if wanted is not None:
         use = [0] + [k for k, name in enumerate(header) if k and name in wanted]
+    source = path
+    if path.name == PARTIAL:            # a killed run's streamed rows: a line cut short is no row
+        text = path.read_bytes()
+        source = io.StringIO(text[:text.rfind(b"\n") + 1].decode())
     with warnings.catch_warnings():     # an empty table (a run that failed at once) is not worth a warning
         warnings.filterwarnings("ignore", "loadtxt: input contained no data")
-        table = np.loadtxt(path, delimiter=",", skiprows=1, usecols=use, ndmin=2).reshape(-1, len(use))
+        table = np.loadtxt(source, delimiter=",", skiprows=1, usecols=use, ndmin=2).reshape(-1, len(use))
     return table[:, 0].copy(), [header[k] for k in use[1:]], table[:, 1:].copy()
 
 

@@ -18,8 +18,11 @@ single-threaded worker processes. Nothing assumes a shared file system:
 
 The rows are the ones the process pool gives (the same function makes them), so the
 summaries agree bit for bit except for the wall times. A task that raises or whose worker
-dies (after Dask's own retries on other workers) becomes an ``error`` row of its point. The
-dashboard address is announced once the cluster is up.
+dies (after Dask's own retries on other workers) becomes an ``error`` row of its point (``crashed``
+when its worker died under it). When the cluster has had no worker at all for ``LOST_GRACE_S``
+(every worker lost: the machines of an external cluster went down), the points left are
+``not run``, "all workers lost", and the summary is not complete. The dashboard address is
+announced once the cluster is up.
 """
 from __future__ import annotations
 
@@ -30,6 +33,7 @@ import os
 import shutil
 import sys
 import tempfile
+import time
 import tomllib
 from pathlib import Path
 from typing import Callable, Iterator
@@ -40,6 +44,13 @@ from ..results.store import use_format
 from ..system import ConfigurationError, default_fmu_dirs, load_system, resolve_scenario
 
 EXECUTORS = ("process", "dask")
+#: How long a Dask cluster may have no worker at all while points are left before they are given
+#: up as ``not run``, "all workers lost", s (Dask would keep them waiting for a worker for ever).
+LOST_GRACE_S = 10.0
+#: The error of a point left when the cluster lost every worker.
+LOST = "all workers lost (the Dask cluster has no worker left)"
+#: How often the client looks at the cluster while no point finishes, s.
+POLL_S = 1.0
 
 
 def check_executor(executor: str) -> str:
@@ -141,11 +152,63 @@ def _error_row(task: dict, exc: BaseException, workers_left: int | None = None, 
         row.update(status=PointStatus.CRASHED, error=f"the worker died running it, also when run again ({name}: {exc})",
                    metrics={})
     elif workers_left == 0:
-        row.update(status=PointStatus.NOT_RUN, error=f"all workers lost (the Dask cluster has no worker left; {name})",
-                   metrics={})
+        row.update(status=PointStatus.NOT_RUN, error=LOST, metrics={})
     else:
         row.update(status=PointStatus.ERROR, error=f"{name} on the Dask cluster: {exc}", metrics={})
     return row
+
+
+def _workers_left(client, cancelled: bool) -> int:
+    """The cluster's workers now (0 if the scheduler is gone); for a cancelled task (the scheduler
+    cancels the tasks of a cluster that lost its last worker) up to ``POLL_S`` x 5 later, until none."""
+    for attempt in range(6 if cancelled else 1):
+        try:
+            left = _worker_count(client)
+        except Exception:         # noqa: BLE001 - the scheduler itself is gone
+            return 0
+        if left == 0 or attempt == 5 or not cancelled:
+            return left
+        time.sleep(POLL_S)
+    return left
+
+
+def _finished(client, futures, seen: bool) -> Iterator[tuple[object, bool]]:
+    """``(future, False)`` for each of ``futures`` as it finishes; once the cluster has had no worker
+    at all for ``LOST_GRACE_S`` (after it had one: ``seen``), ``(future, True)`` for each one left,
+    cancelled. Dask itself keeps such tasks waiting for a worker for ever."""
+    from distributed import wait
+
+    pending = set(futures)
+    alone_since = None
+    while pending:
+        done = {f for f in pending if f.done()}
+        if not done:
+            try:
+                wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
+            except Exception:     # noqa: BLE001 - the timeout, or futures the scheduler cancelled (done)
+                pass
+            done = {f for f in pending if f.done()}
+        pending -= done
+        if done:
+            alone_since = None
+            for future in sorted(done, key=lambda f: f.key):
+                yield future, False
+            continue
+        try:
+            left = _worker_count(client)
+        except Exception:         # noqa: BLE001 - the scheduler itself is gone
+            left = 0
+        seen = seen or left > 0
+        now = time.monotonic()
+        if left or not seen:
+            alone_since = None
+        elif alone_since is None:
+            alone_since = now
+        elif now - alone_since >= LOST_GRACE_S:
+            for future in sorted(pending, key=lambda f: f.key):
+                future.cancel()
+                yield future, True
+            return
 
 
 def _announce(text: str) -> None:
@@ -247,7 +310,7 @@ def run_on_dask(tasks: list[dict], system, *, workers: int, scheduler: str | Non
         If ``scheduler`` cannot be reached.
     """
     require_dask()
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, LocalCluster
 
     import logging
 
@@ -294,16 +357,15 @@ def run_on_dask(tasks: list[dict], system, *, workers: int, scheduler: str | Non
                                    pure=False, **({"resources": {POINT_SLOT: 1}} if cluster is not None else {}))
             by_future[future] = task
         try:
-            for future in as_completed(by_future):
+            for future, lost in _finished(client, by_future, seen=n > 0):
                 task = by_future[future]
+                if lost:                      # the cluster has had no worker for LOST_GRACE_S
+                    yield _error_row(task, RuntimeError(LOST), status=PointStatus.NOT_RUN)
+                    continue
                 try:
                     row, written = future.result()
                 except Exception as exc:      # the task raised, or its worker died (KilledWorker)
-                    try:
-                        left = _worker_count(client)
-                    except Exception:         # noqa: BLE001 - the scheduler itself is gone
-                        left = 0
-                    yield _error_row(task, exc, left)
+                    yield _error_row(task, exc, _workers_left(client, cancelled="Cancelled" in type(exc).__name__))
                     continue
                 out = Path(task["out_dir"])
                 for name, data in written.items():

@@ -62,11 +62,10 @@ def display_available() -> bool:
 def _latest(master, rows: int | None = 1) -> Results | None:
     """The last ``rows`` recorded rows (all with None) of the master, as Results (views, no copy)."""
     rec = master.recorder
-    n = rec.n
-    if n == 0:
+    if rec.n == 0:
         return None
-    start = 0 if rows is None else max(0, n - rows)
-    return Results(rec.time[start:n], rec.columns, rec.data[start:n])
+    time, data = rec.tail(rows)
+    return Results(time, rec.columns, data)
 
 
 class TerminalView:

@@ -181,7 +181,7 @@ class KernelLoop:
         if not (rec.time.flags.c_contiguous and rec.data.flags.c_contiguous):
             raise ValueError("the recorder's arrays are not contiguous")
         r.rec_time, r.rec_data = rec.time.ctypes.data, rec.data.ctypes.data
-        r.rec_capacity, r.rec_n = len(rec.time), rec.n
+        r.rec_capacity, r.rec_n = len(rec.time), rec.n - rec.base
 
     def _layout_corrector(self, r: QkRun, algorithm, position: dict) -> None:
         r.extrapolated = int(algorithm.predictor == "extrapolated")
@@ -222,7 +222,7 @@ class KernelLoop:
         master.k = k
         master.steps_done = k
         master.simulated_time = k * master.experiment.step
-        self.recorder.n = r.rec_n
+        self.recorder.n = self.recorder.base + r.rec_n
         if r.algorithm == ALGORITHM_CODES["predictor-corrector"]:
             a = self.algorithm
             a.h_previous = r.h_previous if r.h_previous else None
@@ -237,7 +237,8 @@ class KernelLoop:
             The master ``prepare`` was given.
         on_full : callable, optional
             Called with the master when the recorder is full; it must make room (the recorder's
-            arrays may be replaced). Default: the recorder grows.
+            arrays may be replaced). Default: a streaming recorder streams its window and
+            starts it over (``Recorder.spill``), any other grows.
         on_nonfinite : callable, optional
             Checks the output buffer at every communication point, in C, and is called with the
             time t when a slot of it is NaN or infinite (after the propagation and the reading of
@@ -262,10 +263,9 @@ class KernelLoop:
             if code == QK_HOOK:
                 k = r.k
                 t = t0 + k * h
-                stream = getattr(master, "stream", None)      # the rows streamed to disk (results.rowstream)
+                stream = self.recorder.stream      # the rows streamed to disk (results.rowstream)
                 if stream is not None and stream.due():
-                    rec = master.recorder
-                    stream.flush(rec.time, rec.data, rec.n)
+                    self.recorder.flush()
                 if on_step is not None:
                     on_step(t, master)
                 if progress is not None and k % progress_every == 0:
@@ -285,7 +285,7 @@ class KernelLoop:
             elif code == QK_READ:
                 master._read_typed_recorded()
             elif code == QK_FULL:
-                (on_full or _grow)(master)
+                (on_full or _make_room)(master)
                 self._point_recorder(r)
             elif code == QK_NONFINITE:
                 on_nonfinite(t0 + r.k * h)
@@ -293,9 +293,12 @@ class KernelLoop:
                 raise RuntimeError(f"the stepping kernel stopped with code {code}")
 
 
-def _grow(master) -> None:
-    """Double the recorder's capacity (the rows so far kept)."""
+def _make_room(master) -> None:
+    """Stream a streaming recorder's window and start it over; double any other's capacity."""
     rec = master.recorder
+    if rec.stream is not None:
+        rec.spill()
+        return
     n = len(rec.time)
     time, data = np.empty(2 * n), np.empty((2 * n, rec.data.shape[1]))
     time[:n], data[:n] = rec.time, rec.data
