@@ -94,7 +94,9 @@ class RowStream:
     def append(self, times: np.ndarray, data: np.ndarray, sync: bool = True) -> None:
         """Append rows (the next ones after ``written``) to both files; fsync the text.
 
-        A failed write (a full disk) cuts both files back to the rows before, and raises.
+        A failed write (a full disk), or an exception in the middle (SIGTERM's ``Interrupted``),
+        cuts both files back to the rows before, and raises: the rows are then appended whole
+        by the next call, never twice.
 
         Parameters
         ----------
@@ -119,7 +121,7 @@ class RowStream:
                 _write_all(raw, table.tobytes())
             if sync:
                 os.fsync(self.fd)
-        except OSError:
+        except BaseException:                 # a full disk, or a signal's exception between two writes
             for fd, end in ((self.fd, text_end), (raw, raw_end)):
                 try:
                     os.ftruncate(fd, end)
