@@ -214,24 +214,34 @@ def test_every_file_of_a_run_has_the_mode_open_gives_it(tmp_path, fmu):
 
 # --------------------------------------------------------------------------- SIGKILL: the streamed rows
 
-def test_a_sigkilled_run_leaves_the_rows_it_had_streamed(tmp_path):
+@pytest.mark.parametrize("results_format", ["csv", "parquet"])
+def test_a_sigkilled_run_leaves_the_rows_it_had_streamed(tmp_path, results_format):
+    """CSV runs stream results.partial.csv; Parquet runs the raw rows, results.partial.f64 (+ .json)."""
     from fixtures.fmus import build_fixture, write_scenario
     from orchestrator.results.rowstream import PARTIAL_NAME
+    from orchestrator.results.store import PARTIAL_COLUMNS, PARTIAL_RAW
 
     integ, gain = build_fixture("FxIntegrator"), build_fixture("FxGain")
     path = write_scenario(tmp_path, [("integ", integ, {"x0": 1.0}), ("gain", gain, {"k": -2.0})],
                           ["integ.x -> gain.u", "gain.y -> integ.u"], name="decay",
                           experiment={"stop_time": 1e5, "step": 0.01})
     out = tmp_path / "out"
-    process, _ = _start(tmp_path, "run", path, "--out", out, "--no-plot")
-    partial = out / PARTIAL_NAME
-    while process.poll() is None and (not partial.is_file() or partial.read_text().count("\n") < 3):
+    process, _ = _start(tmp_path, "run", path, "--out", out, "--no-plot", "--results-format", results_format)
+    partial = out / (PARTIAL_NAME if results_format == "csv" else PARTIAL_RAW)
+    row_bytes = 8 * 3
+
+    def rows_on_disk():
+        if not partial.is_file():
+            return 0
+        return partial.read_text().count("\n") - 1 if results_format == "csv" else partial.stat().st_size // row_bytes
+    while process.poll() is None and rows_on_disk() < 3:
         time.sleep(0.05)                # the first chunks are on disk while the flight goes on
     assert process.poll() is None, process.stderr.read()
     process.kill()
     process.wait()
-    results = Results.read(out)         # no results.csv: the streamed rows
-    assert sorted(p.name for p in out.iterdir()) == [".lock", PARTIAL_NAME]
+    results = Results.read(out)         # no results file: the streamed rows
+    expected = [PARTIAL_NAME] if results_format == "csv" else [PARTIAL_RAW, PARTIAL_COLUMNS]
+    assert sorted(p.name for p in out.iterdir()) == sorted([".lock", *expected])
     n = len(results)
     assert n >= 2 and np.allclose(results.time, np.arange(n) * 0.01)
     assert np.isfinite(results.data).all() and results.columns == ["integ.x", "gain.y"]
@@ -259,6 +269,35 @@ def test_a_completed_run_leaves_no_streamed_copy_and_the_same_file(tmp_path):
         master.stream.close(remove=False)
     assert (streamed / rowstream.PARTIAL_NAME).read_text() == (tmp_path / "out" / "results.csv").read_text()
     assert len(results) == 101
+
+
+def test_a_parquet_run_streams_raw_rows_that_read_back_as_its_results(tmp_path):
+    """A Parquet run streams no text; its raw rows are the results, bit for bit, cut rows left out."""
+    from fixtures.fmus import build_fixture, write_scenario
+    from orchestrator.master.runner import Master
+    from orchestrator.results.store import PARTIAL_RAW, read_results, use_format
+
+    integ, gain = build_fixture("FxIntegrator"), build_fixture("FxGain")
+    path = write_scenario(tmp_path, [("integ", integ, {"x0": 1.0}), ("gain", gain, {"k": -2.0})],
+                          ["integ.x -> gain.u", "gain.y -> integ.u"], name="decay",
+                          experiment={"stop_time": 1.0, "step": 0.01})
+    system = load_system(path)
+    with use_format("parquet"):
+        results = run(system, out_dir=tmp_path / "out")
+        assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["metrics.json", "results.parquet"]
+        streamed = tmp_path / "streamed"
+        with Master(system, stream_to=streamed) as master:
+            assert not master.stream.text
+            master.run()
+            master.recorder.flush()
+            master.stream.close(remove=False)
+    assert not (streamed / "results.partial.csv").exists()
+    time_, columns, data = read_results(streamed / PARTIAL_RAW)
+    assert columns == results.columns and time_.tobytes() == results.time.tobytes()
+    assert data.tobytes() == np.asarray(results.data).tobytes()
+    raw = streamed / PARTIAL_RAW
+    raw.write_bytes(raw.read_bytes()[:-5])           # a row cut short by a crash is no row
+    assert len(read_results(raw)[0]) == len(results) - 1
 
 
 # --------------------------------------------------------------------------- broken archives, stale folders

@@ -403,7 +403,7 @@ class Recorder:
         self.flush()
         time, data = self.stream.rows()
         results = Results(time, self.columns, data, metrics, self.types)
-        results.streamed = self.stream.path
+        results.streamed = self.stream.path if self.stream.text else None     # only a text stream is results.csv
         return results
 
 

@@ -17,9 +17,16 @@ final ``Results`` of the run is that map, file-backed pages the kernel can drop 
 not anonymous memory. When the run ends, results.csv is the streamed file renamed
 (``store.write_results(..., streamed=...)``, byte for byte what the in-memory path writes);
 results.parquet is written from the map and the partial file removed.
+
+A run that writes results.parquet (a sweep's points, the paper) streams no text: formatting
+every value with ``%.17g`` in Python costs more than a native flight itself (about 5 s for the
+30000 rows of a 300 s practical flight). Its raw file is then the one a killed run leaves,
+``results.partial.f64`` (named, fsync'ed per chunk), beside ``results.partial.json``, which
+names its columns; ``store.read_results`` reads its whole rows.
 """
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 import time
@@ -27,6 +34,9 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+
+from ..core.atomic import write_text
+from .store import PARTIAL_COLUMNS, PARTIAL_RAW, current_format
 
 __all__ = ["PARTIAL_NAME", "CHUNK_S", "BLOCK_ROWS", "RowStream"]
 
@@ -57,29 +67,39 @@ class RowStream:
         Columns written as integers (``%d``), as results.csv writes them.
     chunk_s : float, optional
         Wall time between chunks (default ``CHUNK_S``).
+    text : bool, optional
+        Stream results.partial.csv (True) or only the raw rows, named ``results.partial.f64``
+        (False). Default: text when the current results format (``store.current_format``) is CSV.
 
     Attributes
     ----------
     path : pathlib.Path
-        The partial file.
+        The partial file (text, or the raw rows).
     written : int
         Rows on disk so far.
     """
 
     def __init__(self, folder: str | os.PathLike, columns: Sequence[str], integer_columns: Sequence[str] = (),
-                 chunk_s: float = CHUNK_S):
+                 chunk_s: float = CHUNK_S, text: bool | None = None):
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        self.path = folder / PARTIAL_NAME
+        self.text = current_format() == "csv" if text is None else bool(text)
+        self.path = folder / (PARTIAL_NAME if self.text else PARTIAL_RAW)
         self.width = 1 + len(columns)
         integers = set(integer_columns)
         # what numpy.savetxt writes per row (store.write_results): the same text, byte for byte
         self.line = ",".join(["%.17g"] + ["%d" if c in integers else "%.17g" for c in columns]) + "\n"
         self.chunk_s = chunk_s
         self.written = 0
-        self.raw = tempfile.TemporaryFile(dir=folder, prefix=".results-", suffix=".f64")
-        self.fd: int | None = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
-        os.write(self.fd, (",".join(["time", *columns]) + "\n").encode())
+        self.open = True
+        self.fd: int | None = None
+        if self.text:
+            self.raw = tempfile.TemporaryFile(dir=folder, prefix=".results-", suffix=".f64")
+            self.fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+            os.write(self.fd, (",".join(["time", *columns]) + "\n").encode())
+        else:
+            write_text(folder / PARTIAL_COLUMNS, json.dumps({"columns": ["time", *columns], "dtype": np.dtype(np.float64).str}) + "\n")
+            self.raw = open(self.path, "w+b")
         self.next_flush = time.monotonic() + chunk_s
 
     def due(self) -> bool:
@@ -92,7 +112,7 @@ class RowStream:
         return time.monotonic() >= self.next_flush
 
     def append(self, times: np.ndarray, data: np.ndarray, sync: bool = True) -> None:
-        """Append rows (the next ones after ``written``) to both files; fsync the text.
+        """Append rows (the next ones after ``written``) to both files (or the raw one); fsync it.
 
         A failed write (a full disk), or an exception in the middle (SIGTERM's ``Interrupted``),
         cuts both files back to the rows before, and raises: the rows are then appended whole
@@ -105,24 +125,26 @@ class RowStream:
         data : numpy.ndarray
             (k, columns) their values.
         sync : bool, default True
-            fsync the text file (a chunk); False for a read of the rows so far.
+            fsync the crash-safe file (a chunk); False for a read of the rows so far.
         """
         self.next_flush = time.monotonic() + self.chunk_s
         k = len(times)
-        if self.fd is None or k == 0:
+        if not self.open or k == 0:
             return
         raw = self.raw.fileno()
-        text_end, raw_end = os.lseek(self.fd, 0, os.SEEK_END), os.lseek(raw, 0, os.SEEK_END)
+        files = [raw] if self.fd is None else [self.fd, raw]
+        ends = [os.lseek(fd, 0, os.SEEK_END) for fd in files]
         try:
             for start in range(0, k, BLOCK_ROWS):
                 table = np.column_stack([times[start:start + BLOCK_ROWS], data[start:start + BLOCK_ROWS]])
-                line = self.line
-                _write_all(self.fd, "".join([line % tuple(row) for row in table]).encode())
+                if self.fd is not None:
+                    line = self.line
+                    _write_all(self.fd, "".join([line % tuple(row) for row in table]).encode())
                 _write_all(raw, table.tobytes())
             if sync:
-                os.fsync(self.fd)
+                os.fsync(files[0])
         except BaseException:                 # a full disk, or a signal's exception between two writes
-            for fd, end in ((self.fd, text_end), (raw, raw_end)):
+            for fd, end in zip(files, ends):
                 try:
                     os.ftruncate(fd, end)
                     os.lseek(fd, end, os.SEEK_SET)
@@ -147,20 +169,24 @@ class RowStream:
         return table[:, 0], table[:, 1:]
 
     def close(self, remove: bool = True) -> None:
-        """Close the files (the raw one vanishes; a map of it stays valid); remove the partial file
-        (the complete results file replaces it) unless told not to.
+        """Close the files (a map of the raw one stays valid); remove the partial file (the
+        complete results file replaces it) unless told not to. The unnamed raw file of a text
+        stream vanishes; a named one goes with the partial file.
 
         Parameters
         ----------
         remove : bool, default True
-            Remove the partial file.
+            Remove the partial file (and for a raw stream its column names).
         """
-        if self.fd is not None:
-            os.close(self.fd)
-            self.fd = None
+        if self.open:
+            if self.fd is not None:
+                os.close(self.fd)
+                self.fd = None
             self.raw.close()
+            self.open = False
         if remove:
-            try:
-                self.path.unlink()
-            except OSError:
-                pass
+            for path in [self.path] + ([] if self.text else [self.path.with_name(PARTIAL_COLUMNS)]):
+                try:
+                    path.unlink()
+                except OSError:
+                    pass

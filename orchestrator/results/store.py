@@ -26,6 +26,7 @@ import contextlib
 import contextvars
 import csv
 import io
+import json
 import math
 import os
 import warnings
@@ -38,6 +39,12 @@ FORMATS = ("csv", "parquet")
 FILES = {"csv": "results.csv", "parquet": "results.parquet"}
 #: The rows a run streams as it goes (``orchestrator.results.rowstream``): what a killed run leaves.
 PARTIAL = "results.partial.csv"
+#: What a run that writes results.parquet streams instead: raw little-endian float64 rows (time,
+#: then the recorded columns), whose column names ``PARTIAL_COLUMNS`` holds (JSON).
+PARTIAL_RAW = "results.partial.f64"
+PARTIAL_COLUMNS = "results.partial.json"
+#: The streamed files, text and raw.
+PARTIALS = (PARTIAL, PARTIAL_RAW)
 PARQUET_OPTIONS = dict(compression="zstd", compression_level=3, use_dictionary=False,
                        use_byte_stream_split=True, write_statistics=False)
 
@@ -102,9 +109,9 @@ def use_format(results_format: str) -> Iterator[None]:
 def results_file(folder: str | os.PathLike) -> Path | None:
     """The results file of a run folder (results.parquet, else results.csv), or None.
 
-    A folder with neither but with ``results.partial.csv`` (the rows a killed run had streamed,
-    ``orchestrator.results.rowstream``) gives that (``read_results`` reads its whole lines: a
-    last line cut short by a crash is left out).
+    A folder with neither but with ``results.partial.csv`` or ``results.partial.f64`` (the rows a
+    killed run had streamed, ``orchestrator.results.rowstream``) gives that (``read_results``
+    reads its whole rows: a last row cut short by a crash is left out).
 
     Parameters
     ----------
@@ -117,7 +124,7 @@ def results_file(folder: str | os.PathLike) -> Path | None:
         None when the folder holds none of these files.
     """
     folder = Path(folder)
-    for name in (FILES["parquet"], FILES["csv"], PARTIAL):
+    for name in (FILES["parquet"], FILES["csv"], *PARTIALS):
         if (folder / name).is_file():
             return folder / name
     return None
@@ -224,7 +231,8 @@ def write_results(folder: str | os.PathLike, time: np.ndarray, columns: Sequence
 
         table = results_table(time, columns, data)
         _replace_atomically(path, lambda tmp: pq.write_table(table, tmp, **PARQUET_OPTIONS))
-    elif streamed is not None and Path(streamed).parent.resolve() == folder.resolve() and Path(streamed).is_file():
+    elif (streamed is not None and Path(streamed).name == PARTIAL and Path(streamed).parent.resolve() == folder.resolve()
+          and Path(streamed).is_file()):
         os.replace(streamed, path)
     else:
         table = np.column_stack([time, data]) if len(time) else np.zeros((0, 1 + len(columns)))
@@ -274,6 +282,16 @@ def read_results(path: str | os.PathLike, columns: Iterable[str] | None = None
             raise FileNotFoundError(f"{path}: neither {FILES['parquet']} nor {FILES['csv']}")
         path = found
     wanted = None if columns is None else set(columns)
+    if path.name == PARTIAL_RAW:        # a killed run's raw rows: a row cut short is no row
+        header = json.loads((path.parent / PARTIAL_COLUMNS).read_text())
+        names = list(header["columns"])
+        if not names or names[0] != "time":
+            raise ValueError(f"{path}: the first column must be 'time', found {names[:1]}")
+        raw = np.fromfile(path, dtype=np.dtype(header.get("dtype", "<f8")))
+        rows = raw.size // len(names)
+        table = raw[:rows * len(names)].reshape(rows, len(names)).astype(float)
+        use = [0] + [k for k, name in enumerate(names) if k and (wanted is None or name in wanted)]
+        return table[:, 0].copy(), [names[k] for k in use[1:]], table[:, use[1:]].copy()
     if path.suffix == ".parquet":
         import pyarrow.parquet as pq
 

@@ -45,10 +45,10 @@ def _flight(task: tuple) -> tuple:
 
 def _streamed(out_dir) -> str:
     """What is left of a flight whose process died: the rows it had streamed (``results.rowstream``)."""
-    from ..results.rowstream import PARTIAL_NAME
-    from ..results.store import read_results
+    from ..results.store import PARTIALS, read_results
 
-    path = Path(out_dir) / PARTIAL_NAME
+    path = next((Path(out_dir) / name for name in PARTIALS if (Path(out_dir) / name).is_file()),
+                Path(out_dir) / PARTIALS[0])
     try:
         time = read_results(path, columns=[])[0]
     except (OSError, ValueError):

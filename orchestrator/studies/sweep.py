@@ -34,7 +34,7 @@ from ..master.failure import breakdown
 from ..master.run_identity import experiment_identity
 from ..results.recorder import jsonable
 from ..core.status import PointStatus, RunStatus
-from ..results.store import PARTIAL, check_format, read_results, results_file
+from ..results.store import PARTIALS, check_format, read_results, results_file
 from .sweep_summary import (SEED_PARAMETER, STATISTICS_METRICS, describe_values, seed_statistics,  # noqa: F401
                             statistics_table, write_summary)
 from ..system import ConfigurationError, Problem, load_system, parse_assignment
@@ -418,7 +418,7 @@ def _run_identity(system, reference: bool = False) -> dict:
 def _damaged(folder: Path, metrics: Mapping[str, Any]) -> str | None:
     """Why the folder's results file is not the whole of what metrics.json describes, None if it is."""
     path = results_file(folder)
-    if path is None or path.name == PARTIAL:
+    if path is None or path.name in PARTIALS:
         return "its results file is missing"
     try:
         time, columns, _ = read_results(path)
