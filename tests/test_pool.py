@@ -46,6 +46,27 @@ def test_an_exception_in_the_task_is_an_answer():
     assert answers[0] == Raised(PointStatus.ERROR, "bad task", "ValueError") and answers[1] == 9
 
 
+class _SignalledWhilePickled:
+    """An answer whose pickling (the child sending it to the parent) brings the child a SIGTERM."""
+
+    def __reduce__(self):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.5)                   # the handler raises here, inside connection.send
+        return (int, (7,))
+
+
+def answer_then_signal(task):
+    """Module-level (pickled to the child): an answer that is interrupted while it is sent."""
+    return _SignalledWhilePickled()
+
+
+def test_a_signal_while_the_child_answers_is_an_interrupted_answer_not_a_traceback(capfd):
+    answers = run_tasks(answer_then_signal, [0, 1], workers=2)
+    assert [a.status for a in answers] == [PointStatus.INTERRUPTED] * 2
+    assert all("interrupted by SIGTERM" in a.message for a in answers)
+    assert "Traceback" not in capfd.readouterr().err
+
+
 def test_describe_exit():
     assert describe_exit(-9) == "the worker process was killed by SIGKILL"
     assert describe_exit(3) == "the worker process exited with status 3 without an answer"

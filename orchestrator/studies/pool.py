@@ -171,14 +171,20 @@ def _child_main(function: Callable, task: Any, connection, parent: int) -> None:
         send(("raised", Raised(PointStatus.INTERRUPTED, f"interrupted by {signal.Signals(signum).name} (an FMU call did "
                                               f"not return within {signals.HANG_GRACE_S:g} s)")))
 
-    with signals.handled(), signals.last_words(stuck):
-        try:
-            answer = ("ok", function(task))
-        except KeyboardInterrupt as exc:
-            answer = ("raised", Raised(PointStatus.INTERRUPTED, f"interrupted by {signals.signal_name(exc)}"))
-        except BaseException as exc:      # noqa: BLE001 - reported to the parent, not lost
-            answer = ("raised", Raised(PointStatus.ERROR, str(exc), type(exc).__name__))
-        send(answer)
+    sent = False
+    try:
+        with signals.handled(), signals.last_words(stuck):
+            try:
+                answer = ("ok", function(task))
+            except KeyboardInterrupt as exc:
+                answer = ("raised", Raised(PointStatus.INTERRUPTED, f"interrupted by {signals.signal_name(exc)}"))
+            except BaseException as exc:      # noqa: BLE001 - reported to the parent, not lost
+                answer = ("raised", Raised(PointStatus.ERROR, str(exc), type(exc).__name__))
+            send(answer)
+            sent = True
+    except KeyboardInterrupt as exc:      # a signal after the task ended, while it answered: no traceback
+        if not sent:
+            send(("raised", Raised(PointStatus.INTERRUPTED, f"interrupted by {signals.signal_name(exc)}")))
 
 
 # What a sweep's child needs, imported once by the fork server instead of by every child (a
