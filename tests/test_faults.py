@@ -115,8 +115,8 @@ def _remove_short_tmps():
         shutil.rmtree(_SHORT.pop(), ignore_errors=True)
 
 
-def _start(tmp_path, *argv):
-    tmp = _short_tmp()
+def _start(tmp_path, *argv, tmp=None):
+    tmp = tmp or _short_tmp()
     env = dict(os.environ, TMPDIR=str(tmp), PYTHONPATH=str(ROOT))
     return subprocess.Popen([sys.executable, "-m", "orchestrator", "-q", *map(str, argv)], env=env,
                             stderr=subprocess.PIPE, text=True, cwd=tmp_path), tmp
@@ -351,7 +351,7 @@ def test_the_next_run_removes_the_extraction_folders_of_killed_runs(tmp_path, fm
     alive.mkdir()
     other = tmp / "someone-else"
     other.mkdir()
-    process, _ = _start(tmp_path, "run", path, "--out", tmp_path / "out", "--no-plot")
+    process, _ = _start(tmp_path, "run", path, "--out", tmp_path / "out", "--no-plot", tmp=tmp)
     _, err = process.communicate()
     assert process.returncode == 0, err
     assert sorted(p.name for p in tmp.iterdir()) == sorted([alive.name, other.name])
