@@ -147,7 +147,7 @@ class Coupling:
         """
         s, set_real, set_args, get_real, get_args, do_step, comp, tail, n_in, in_np, in_src, n_out, stop, _ = op
         if n_in:
-            np.take(source, in_src, out=in_np, mode="clip")
+            source.take(in_src, out=in_np, mode="clip")   # the method: no Python dispatch
             status = set_real(*set_args)
             if status:
                 self.check(status, s, s.api.set_real)
@@ -172,7 +172,7 @@ class Coupling:
         """
         s, set_real, set_args, get_real, get_args, _, _, _, n_in, in_np, in_src, n_out, _, _ = op
         if n_in:
-            np.take(source, in_src, out=in_np, mode="clip")
+            source.take(in_src, out=in_np, mode="clip")   # the method: no Python dispatch
             status = set_real(*set_args)
             if status:
                 self.check(status, s, s.api.set_real)

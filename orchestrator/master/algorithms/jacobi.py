@@ -1,8 +1,6 @@
 """Jacobi: every instance stepped with the inputs at t_k (see ``orchestrator.master.algorithms``)."""
 from __future__ import annotations
 
-import numpy as np
-
 from ..coupling import Coupling
 
 
@@ -45,14 +43,15 @@ class Jacobi:
             The caller saved every instance's FMU state at t (not needed here).
         """
         c = self.coupling
-        y, take, check, check_step, t0 = c.y, np.take, c.check, c.check_step, c.t0
+        y, check, check_step, t0 = c.y, c.check, c.check_step, c.t0
+        take = y.take          # the method: no Python dispatch
 
         def due(m):
             return m == 1 or k is None or (k + 1) % m == 0
 
         for s, set_real, set_args, _, _, _, _, _, _, in_np, in_src, _, _, m in self.set_before:
             if due(m):
-                take(y, in_src, out=in_np, mode="clip")
+                take(in_src, out=in_np, mode="clip")
                 status = set_real(*set_args)
                 if status:
                     check(status, s, s.api.set_real)

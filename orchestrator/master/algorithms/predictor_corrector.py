@@ -228,8 +228,8 @@ class PredictorCorrector(GaussSeidel):
             self.last_error = 0.0
             return
         yc, yq = self._yc, self._yq
-        np.take(self.coupling.y, self.connected, out=yc)
-        np.take(self.yp, self.connected, out=yq)
+        self.coupling.y.take(self.connected, out=yc)
+        self.yp.take(self.connected, out=yq)
         np.subtract(yc, yq, out=yq)
         np.abs(yq, out=yq)
         np.abs(yc, out=yc)
