@@ -23,7 +23,9 @@ from orchestrator.system import ConfigurationError, load_system
 
 @pytest.fixture(autouse=True, scope="module")
 def built_fmus():
-    """The scenarios here name the FMUs of the build folder: build them if they are not current."""
+    """The scenarios here name the FMUs of the build folder: build them if they are not current.
+    The CLI runs below say ``--pythonfmu`` (with ``--no-build``: the native FMUs, the CLI's
+    default, may not be built yet when this module runs first on its worker)."""
     import build_fmus
     build_fmus.ensure_built()
 
@@ -225,7 +227,7 @@ def test_step_size_control_lands_on_recording_instants_and_keeps_the_estimate(tm
     lists them, and a tighter tolerance takes more steps and comes closer to the reference."""
     out = tmp_path / "adaptive"
     assert main(["-q", "run", "paper-ideal", "--stop-time", "2", "--algorithm", "predictor-corrector",
-                 "--corrector-iterations", "1", "--tolerance", "1e-6", "--no-plot", "--no-build",
+                 "--corrector-iterations", "1", "--tolerance", "1e-6", "--no-plot", "--no-build", "--pythonfmu",
                  "--out", str(out)]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     control = metrics["step_size_control"]
@@ -277,5 +279,5 @@ def test_step_size_control_lands_on_sample_instants():
       "--corrector-iterations", "1"], "larger than max_step"),
 ])
 def test_bad_step_size_control_settings_are_configuration_errors(capsys, args, problem):
-    assert main(["run", "paper-ideal", "--no-build", "--no-plot", *args]) == 2
+    assert main(["run", "paper-ideal", "--no-build", "--pythonfmu", "--no-plot", *args]) == 2
     assert problem in capsys.readouterr().err

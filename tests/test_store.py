@@ -144,3 +144,23 @@ def test_a_failed_run_names_the_file_it_wrote(fmu_dirs, tmp_path, capsys):
                  "--no-plot", "--results-format", "parquet", "--out", str(out)]) == 1
     assert "(results.parquet, metrics.json)" in capsys.readouterr().err
     assert Results.read(out).metrics["status"] == "failed" and len(Results.read(out)) > 1
+
+
+def test_writing_parquet_results_does_not_import_pandas(tmp_path):
+    """A sweep point's process writes its results.parquet without importing pandas (``pyarrow.array``
+    of a numpy array would: about 0.6 s in every point), and the file reads back bit for bit."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np\n"
+            "from orchestrator.results.store import write_results\n"
+            "t = np.arange(5) * 0.1\n"
+            "data = np.arange(10.0).reshape(5, 2)[:, ::-1] * np.pi\n"
+            f"write_results({str(tmp_path)!r}, t, ['a.x', 'b.y'], data, 'parquet')\n"
+            "print('pandas' in sys.modules)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "False", done.stderr
+    time, columns, data = read_results(tmp_path)
+    assert columns == ["a.x", "b.y"]
+    assert np.array_equal(_bits(time), _bits(np.arange(5) * 0.1))
+    assert np.array_equal(_bits(data), _bits(np.arange(10.0).reshape(5, 2)[:, ::-1] * np.pi))

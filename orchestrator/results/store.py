@@ -143,7 +143,9 @@ def _replace_atomically(path: Path, write) -> None:
 def results_table(time: np.ndarray, columns: Sequence[str], data: np.ndarray):
     """The results as a pyarrow Table: ``time`` then the columns, float64.
 
-    Contiguous float64 columns are not copied.
+    Contiguous float64 columns are not copied. The arrays are made from their buffers
+    (``pyarrow.Array.from_buffers``): ``pyarrow.array`` of a numpy array imports pandas, about
+    0.6 s in every sweep point's process.
 
     Parameters
     ----------
@@ -160,8 +162,11 @@ def results_table(time: np.ndarray, columns: Sequence[str], data: np.ndarray):
     """
     import pyarrow as pa
 
-    arrays = [pa.array(np.ascontiguousarray(time, dtype=np.float64))]
-    arrays += [pa.array(np.ascontiguousarray(data[:, j], dtype=np.float64)) for j in range(len(columns))]
+    def column(values) -> pa.Array:
+        values = np.ascontiguousarray(values, dtype=np.float64)
+        return pa.Array.from_buffers(pa.float64(), len(values), [None, pa.py_buffer(values)])
+
+    arrays = [column(time)] + [column(data[:, j]) for j in range(len(columns))]
     return pa.Table.from_arrays(arrays, names=["time", *columns])
 
 
