@@ -6,6 +6,7 @@ installed ``quadrotor-fmi`` command; the FMUs it builds from the installed packa
 byte-identical to those built from the checkout.
 """
 import csv
+import json
 import os
 import shutil
 import subprocess
@@ -95,12 +96,20 @@ def test_a_non_editable_install_builds_the_fmus_and_flies(tmp_path, monkeypatch)
                              cwd=where, env=env, check=True, capture_output=True, text=True).stdout.split()
     assert all(Path(p).is_relative_to(venv) for p in located), located
 
-    run = subprocess.run([str(venv / "bin" / "quadrotor-fmi"), "run", "paper-ideal", "--stop-time", "1",
-                          "--out", str(tmp_path / "run")], cwd=where, env=env, capture_output=True, text=True)
-    assert run.returncode == 0, run.stderr
-    with open(tmp_path / "run" / "results.csv", newline="") as stream:
-        rows = list(csv.DictReader(stream))
-    assert float(rows[-1]["time"]) == pytest.approx(1.0)
+    # the default flies native FMUs, built from the installed C sources into the user cache;
+    # --pythonfmu the pythonfmu FMUs (compared byte for byte with the checkout's build below)
+    for option, folder, tool in (([], "fmus-native", "(native C)"), (["--pythonfmu"], "fmus", "(pythonfmu")):
+        out = tmp_path / f"run-{folder}"
+        run = subprocess.run([str(venv / "bin" / "quadrotor-fmi"), "run", "paper-ideal", "--stop-time", "1",
+                              "--out", str(out), *option], cwd=where, env=env, capture_output=True, text=True)
+        assert run.returncode == 0, run.stderr
+        with open(out / "results.csv", newline="") as stream:
+            rows = list(csv.DictReader(stream))
+        assert float(rows[-1]["time"]) == pytest.approx(1.0)
+        files = json.loads((out / "metrics.json").read_text())["fmu_files"]
+        assert all(tool in entry["generation_tool"] for entry in files.values()), files
+        assert {p.stem for p in (tmp_path / "cache" / "quadrotor-fmi" / folder).glob("*.fmu")} >= {
+            "Quadrotor", "Controller", "Trajectory"}
 
     built = tmp_path / "cache" / "quadrotor-fmi" / "fmus"
     names = sorted(path.stem for path in built.glob("*.fmu"))

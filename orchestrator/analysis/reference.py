@@ -226,12 +226,13 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
     rhs_used, note = choose_rhs(loop, rhs)
     if rhs_used == RHS_C:
         compiled = CompiledLoop(loop)
-        derivatives = compiled.rhs
+        segment_of = compiled.integrate_segment
 
         def sample(ts, states):
             return compiled.outputs_many(ts, states).tolist()
     else:
-        derivatives = loop.rhs
+        def segment_of(t0, t1, y, segment_times, rtol, atol):
+            return integrate_segment(loop.rhs, t0, t1, y, segment_times, rtol, atol)
 
         def sample(ts, states):
             return [loop.outputs(t, state) for t, state in zip(ts, states)]
@@ -250,7 +251,7 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
             index += 1
         segment_times = times[first:index]
         try:
-            y, states, evaluations, failed = integrate_segment(derivatives, t0, t1, y, segment_times, rtol, atol)
+            y, states, evaluations, failed = segment_of(t0, t1, y, segment_times, rtol, atol)
         except ModelError as error:
             status, message, failure_time = RunStatus.FAILED, str(error), error.time
             break

@@ -7,7 +7,15 @@ FMUs (``orchestrator.fmubuild.native_trace``: one C statement per Python operati
 without floating-point contraction, so the C computes the very floats the Python computes; a
 test compares them bit for bit on random states). No equation is written in C by hand, and
 nothing of the co-simulation master is involved: the reference stays independent of the
-master (it is still integrated by scipy's ``solve_ivp``), but not of the model.
+master, but not of the model.
+
+The same library integrates: ``dop853.c`` (beside this module, appended to the generated C) is
+scipy's DOP853 (the class ``solve_ivp(method="DOP853")`` steps, with scipy's own Butcher
+tableau passed in at run time) stepped in C the way ``reference.integrate_segment`` steps it,
+calling the generated right-hand side directly: :meth:`CompiledLoop.integrate_segment`. Its
+steps are scipy's up to the rounding of the sums (the C sums in index order, numpy's dot
+products in its own), so a whole integration agrees with the Python one to about 1e-12, not
+bit for bit (tests/test_reference_c.py).
 
 The singularity predicates of the law (``thrust_is_singular``, ``tilt_is_singular``) cannot be
 traced; their arguments are further outputs of the C function, and :class:`CompiledLoop`
@@ -28,6 +36,7 @@ import hashlib
 import os
 import subprocess
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +51,7 @@ from quadmodel.plant import Plant
 from ..core.atomic import build_lock, temporary_path
 
 __all__ = ["RHS_PYTHON", "RHS_C", "FLAGS", "ReferenceCUnavailable", "parameter_layout", "generate_source",
-           "library_path", "load", "available", "CompiledLoop"]
+           "library_path", "load", "available", "dop853_tableau", "CompiledLoop"]
 
 #: The names of the two right-hand sides (``metrics["rhs"]`` of a reference run).
 RHS_PYTHON, RHS_C = "python", "c"
@@ -53,6 +62,11 @@ PLANT_ATTRIBUTES = ("m", "l", "Ixx", "Iyy", "Izz", "kappa", "g")
 _N_STATE = 24
 _PREDICATES = ("thrust_is_singular", "tilt_is_singular")
 _TILT = qcontroller.TILT_LIMIT_COS
+
+#: The hand-written integrator appended to the generated C (scipy's DOP853 stepped in C).
+INTEGRATOR = Path(__file__).resolve().with_name("dop853.c")
+# qref_dop853's return values (dop853.c)
+_FINISHED, _TOO_SMALL_STEP, _SINGULAR = 0, 1, 2
 
 _loaded: dict[Path, ctypes.CDLL] = {}
 _sources: dict[tuple, str] = {}
@@ -258,7 +272,7 @@ def load(loop) -> ctypes.CDLL:
     Returns
     -------
     ctypes.CDLL
-        With ``qref_rhs``, ``qref_outputs`` and ``qref_sizes``.
+        With ``qref_rhs``, ``qref_outputs``, ``qref_sizes`` and ``qref_dop853``.
 
     Raises
     ------
@@ -266,7 +280,7 @@ def load(loop) -> ctypes.CDLL:
         No C compiler or no CasADi, or the compilation or loading failed.
     """
     try:
-        source = generate_source(loop)
+        source = generate_source(loop) + "\n" + INTEGRATOR.read_text()
     except ImportError as error:
         raise ReferenceCUnavailable(str(error)) from None
     compiler = _compiler()
@@ -286,6 +300,9 @@ def load(loop) -> ctypes.CDLL:
     lib.qref_outputs.restype = None
     lib.qref_sizes.argtypes = [pointer]
     lib.qref_sizes.restype = None
+    lib.qref_dop853.argtypes = [ctypes.c_double, ctypes.c_double, pointer, ctypes.c_int64, pointer, ctypes.c_double,
+                                ctypes.c_double, pointer, pointer, ctypes.c_double, pointer, pointer, pointer, pointer]
+    lib.qref_dop853.restype = ctypes.c_int64
     _loaded[path] = lib
     return lib
 
@@ -308,6 +325,35 @@ def available(loop) -> str | None:
     except ReferenceCUnavailable as error:
         return str(error)
     return None
+
+
+def dop853_tableau() -> np.ndarray:
+    """The Butcher tableau of scipy's ``DOP853`` class, packed as ``dop853.c`` reads it.
+
+    A (16 x 16: the class's ``A``, ``B`` as row 12 and ``A_EXTRA`` as rows 13-15), C (16: ``C``,
+    1 for the stage at t + h, ``C_EXTRA``), ``E3`` and ``E5`` (13 each), ``D`` (4 x 16).
+
+    Returns
+    -------
+    numpy.ndarray
+        362 float64 values.
+
+    Raises
+    ------
+    ReferenceCUnavailable
+        This scipy's tableau has other sizes than the C is written for.
+    """
+    from scipy.integrate import DOP853 as method
+
+    sizes = [(method.A, (12, 12)), (method.B, (12,)), (method.A_EXTRA, (3, 16)), (method.C, (12,)),
+             (method.C_EXTRA, (3,)), (method.E3, (13,)), (method.E5, (13,)), (method.D, (4, 16))]
+    if any(np.shape(values) != shape for values, shape in sizes):
+        raise ReferenceCUnavailable("this scipy's DOP853 tableau has other sizes than orchestrator/analysis/dop853.c "
+                                    "is written for")
+    a = np.zeros((16, 16))
+    a[:12, :12], a[12, :12], a[13:] = method.A, method.B, method.A_EXTRA
+    c = np.concatenate([method.C, [1.0], method.C_EXTRA])
+    return np.concatenate([a.ravel(), c, method.E3, method.E5, np.ravel(method.D)]).astype(np.float64)
 
 
 class CompiledLoop:
@@ -338,6 +384,7 @@ class CompiledLoop:
                                         f"{(_N_STATE, len(self.parameters), len(loop.columns()))}")
         self._t, self._y, self._dy, self._checks = np.zeros(1), np.zeros(_N_STATE), np.zeros(_N_STATE), np.zeros(3)
         self._p = self.parameters.ctypes.data
+        self._tableau = dop853_tableau()
         # the call's arguments built once (ctypes converts nothing per call; the arrays are reused)
         self._call = self.lib.qref_rhs
         self._args = tuple(ctypes.c_void_p(a) for a in (self._t.ctypes.data, self._y.ctypes.data, self._p,
@@ -378,6 +425,62 @@ class CompiledLoop:
         if not (thrust > 0.0 and cos_phi >= _TILT and cos_theta >= _TILT):
             self._check(t, y, thrust, cos_phi, cos_theta)
         return self._dy.copy()
+
+    def integrate_segment(self, t0: float, t1: float, y0, sample_times: np.ndarray, rtol: float, atol: float):
+        """``reference.integrate_segment`` of this loop, stepped in C (``dop853.c``).
+
+        The same steps as scipy's DOP853 stepped from Python up to the rounding of the sums,
+        the same dense output at the samples, the same right-hand-side evaluations, and the
+        same errors: quadmodel's ModelError (message and time) at the first singular
+        evaluation, scipy's message when the step gets too small; an ``rtol`` below 100
+        machine epsilons is raised to it, as scipy does.
+
+        Parameters
+        ----------
+        t0, t1 : float
+            The interval, s (``t1 > t0``).
+        y0 : array_like
+            The 24 states at ``t0``.
+        sample_times : numpy.ndarray
+            Increasing times in [t0, t1] (or just after ``t1``), s.
+        rtol, atol : float
+            DOP853's tolerances.
+
+        Returns
+        -------
+        tuple
+            As ``reference.integrate_segment``: ``(y1, states, nfev, failed)``.
+
+        Raises
+        ------
+        quadmodel.ModelError
+            The control law is singular at a state the integration evaluates.
+        """
+        from scipy.integrate import OdeSolver
+
+        if rtol < 100 * np.finfo(float).eps:     # scipy's validate_tol, with its warning
+            warnings.warn("At least one element of `rtol` is too small. "
+                          f"Setting `rtol = np.maximum(rtol, {100 * np.finfo(float).eps})`.", stacklevel=2)
+            rtol = 100 * np.finfo(float).eps
+        if atol < 0:
+            raise ValueError("`atol` must be positive.")
+        y = np.ascontiguousarray(y0, dtype=np.float64)
+        samples = np.ascontiguousarray(sample_times, dtype=np.float64)
+        states = np.empty((len(samples), _N_STATE))
+        y1, counts, stop = np.empty(_N_STATE), np.zeros(2, dtype=np.int64), np.zeros(_N_STATE + 4)
+        status = self.lib.qref_dop853(float(t0), float(t1), y.ctypes.data, len(samples), samples.ctypes.data,
+                                      float(rtol), float(atol), self._p, self._tableau.ctypes.data, float(_TILT),
+                                      y1.ctypes.data, states.ctypes.data, counts.ctypes.data, stop.ctypes.data)
+        done, nfev = int(counts[0]), int(counts[1])
+        if status == _SINGULAR:
+            t, thrust, cos_phi, cos_theta = float(stop[0]), *stop[1 + _N_STATE:].tolist()
+            self._check(t, stop[1:1 + _N_STATE], thrust, cos_phi, cos_theta)
+            raise RuntimeError(f"dop853.c stopped at t = {t!r} s on a state quadmodel does not find singular")
+        if status == _TOO_SMALL_STEP:
+            return y1, states[:done], nfev, (float(stop[0]), OdeSolver.TOO_SMALL_STEP)
+        if status != _FINISHED:
+            raise RuntimeError(f"dop853.c returned {status}")
+        return y1, states, nfev, None
 
     def outputs_many(self, times, states) -> np.ndarray:
         """The recorded outputs at many times and states (as ``IdealLoop.outputs`` row by row).
