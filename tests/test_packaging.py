@@ -41,6 +41,18 @@ def test_every_package_of_the_checkout_is_installed():
     assert "build_fmus" in setuptools["py-modules"]
 
 
+def test_every_c_source_of_the_orchestrator_is_package_data():
+    """The C compiled at first use (the stepping kernel, the reference's integrator) must be in a
+    non-editable install too."""
+    import fnmatch
+
+    data = pyproject()["tool"]["setuptools"]["package-data"]
+    for path in (ROOT / "orchestrator").rglob("*.c"):
+        package = ".".join(path.parent.relative_to(ROOT).parts)
+        assert any(fnmatch.fnmatch(path.name, pattern) for pattern in data.get(package, [])), \
+            f"{path.relative_to(ROOT)} is not in pyproject.toml's package-data of {package}"
+
+
 def test_user_cache_dir_follows_xdg(monkeypatch, tmp_path):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     assert locations.user_cache_dir() == tmp_path / "quadrotor-fmi"
