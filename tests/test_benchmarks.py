@@ -220,3 +220,23 @@ def test_main_job_times_the_quick_start_command_with_its_figures(tmp_path):
     assert 0 < figure["stepping_wall_s"] < figure["wall_s"] and math.isfinite(figure["wall_s"])
     assert figure["figures"] >= 5                  # Figs. 3-7 of the paper
     assert list(tmp_path.iterdir()) == []          # its output folder is removed
+
+
+def test_paper_time_reads_the_reports_own_timing_table(tmp_path):
+    """benchmarks/paper_time.py parses the table run_paper writes (its writer, not a copy of it),
+    and leaves the timings out of the lines it compares."""
+    from benchmarks import paper_time
+    from orchestrator.studies import paper
+
+    report = paper._Report(tmp_path)
+    report.add("| quantity | paper printed | monolithic reference | co-simulation |", "|---|---|---|---|",
+               "| ‖p~‖ at 1 s [m] | 0.6884 | 0.6884 | 0.6884 |", "")
+    stages = {"a": paper.Stage("a", "Section 5: ideal flight", 1, 1.25, 0.5),
+              "b": paper.Stage("b", "Section 6: practical grid", 40, 10.64, 15.4, 18)}
+    paper._timings(report, stages, 15.94, 62.51, "process", None, 2)
+    text = report.text()
+    assert paper_time.stage_times(text) == {"Section 5: ideal flight": 1.2, "Section 6: practical grid": 10.6,
+                                            "figures and report": 15.9, "total": 62.5}
+    kept = paper_time.numbers(text)
+    assert "| ‖p~‖ at 1 s [m] | 0.6884 | 0.6884 | 0.6884 |" in kept
+    assert not [line for line in kept if "Section" in line or "total" in line or "worker processes" in line]

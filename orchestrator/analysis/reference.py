@@ -7,6 +7,8 @@ integration error is far below any co-simulation error of interest), so the diff
 a co-simulation and this reference is the co-simulation error. ``integrate_segment`` steps the
 solver class as ``solve_ivp`` does and samples its dense output, bit for bit the samples of
 ``solve_ivp(..., dense_output=True)``, building a step's dense output only where a sample falls.
+With ``rhs="c"`` the same method runs in C over the generated right-hand side
+(``reference_c.CompiledLoop.integrate_segment``, ``dop853.c``): scipy's steps up to rounding.
 
 The state is ``[plant (12), controller (9), RF trajectory (3)]``. Integration proceeds in
 segments of ``segment`` seconds so that a singularity of the control law (quadmodel.ModelError)
@@ -203,8 +205,9 @@ def simulate(loop: IdealLoop, stop_time: float, output_interval: float = 0.01, r
     progress : callable, optional
         Called with the time reached after each segment.
     rhs : str, optional
-        ``"python"`` (default): the loop's own methods; ``"c"``: its generated C
-        (``reference_c.CompiledLoop``, bit-equal to them); ``"auto"``: the C where it can be
+        ``"python"`` (default): the loop's own methods, stepped by scipy's DOP853 class;
+        ``"c"``: its generated C (``reference_c.CompiledLoop``, bit-equal to them) stepped by
+        the same method in C (scipy's steps up to rounding); ``"auto"``: the C where it can be
         built (a C compiler and CasADi), else Python.
 
     Returns
@@ -470,7 +473,8 @@ def run_reference(system, out_dir=None, rtol: float = 1e-10, atol: float = 1e-12
     metrics = {
         "scenario": system.name, "status": ref.metrics["status"],
         "error": ref.metrics["error"] or None, "failure_time": ref.metrics["failure_time"],
-        "solver": f"scipy DOP853 (as solve_ivp steps it), rtol={rtol:g}, atol={atol:g}",
+        "solver": (f"scipy DOP853 stepped in C (dop853.c), rtol={rtol:g}, atol={atol:g}" if ref.metrics["rhs"] == RHS_C
+                   else f"scipy DOP853 (as solve_ivp steps it), rtol={rtol:g}, atol={atol:g}"),
         "rhs_evaluations": ref.metrics["rhs_evaluations"], "rhs": ref.metrics["rhs"],
         "rhs_note": ref.metrics["rhs_note"],
         "wall_time_s": wall, "simulated_time_s": float(ref.time[-1]) if len(ref.time) else 0.0,

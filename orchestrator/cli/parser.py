@@ -118,10 +118,12 @@ def _add_system_options(p: argparse.ArgumentParser, algorithm: bool = True) -> N
 
 def _add_rhs_option(p) -> None:
     p.add_argument("--rhs", choices=("auto", "c", "python"), default="auto",
-                   help="the monolithic reference's right-hand side: its C generated from the model "
-                        "(the native FMUs' generator, compiled at first use into build/reference/; equal to "
-                        "the Python bit for bit, about 3x faster), the Python one, or auto (default): the C "
-                        "where a C compiler and CasADi exist, else Python (metrics.json 'rhs' says which ran)")
+                   help="how the monolithic reference runs: c, its right-hand side generated from the model "
+                        "as C (the native FMUs' generator, bit-equal to the Python) and stepped by scipy's DOP853 "
+                        "written in C (the same steps to rounding, 40-85x faster), compiled at first use into "
+                        "build/reference/; python, the Python right-hand side stepped by scipy; or auto "
+                        "(default): c where a C compiler and CasADi exist, else python (metrics.json 'rhs' says "
+                        "which ran)")
 
 
 def _add_native_option(p: argparse.ArgumentParser) -> None:

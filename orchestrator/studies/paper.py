@@ -387,7 +387,8 @@ def _account(stage: Stage, rows: list[dict]) -> None:
     stage.failed = sum(r["status"] != RunStatus.COMPLETED for r in rows)
 
 
-_RHS_TEXT = {"c": "generated C", "python": "Python"}
+_RHS_TEXT = {"c": "in C: the generated right-hand side, DOP853 stepped in C",
+             "python": "in Python: the Python right-hand side, DOP853 stepped by scipy"}
 
 
 def _section5(report, out, ideal_rows, ref_rows, grid_ref_rows, grid_rows, plan, fmt, plots) -> None:
@@ -398,8 +399,8 @@ def _section5(report, out, ideal_rows, ref_rows, grid_ref_rows, grid_rows, plan,
     stop = m.get("stop_time_s", m.get("stop_time"))
     report.add(f"### The ideal flight (`paper-ideal`, eps1 = 1, eps2 = 0.5, {stop:g} s)", "",
                f"Co-simulation: {m.get('status')}, {_g(m.get('simulated_time_s'))} s simulated in "
-               f"{_g(m.get('wall_time_s'), 3)} s of wall time; reference (scipy DOP853, rtol 1e-10, "
-               f"{_RHS_TEXT.get(mr.get('rhs'), 'Python')} right-hand side): "
+               f"{_g(m.get('wall_time_s'), 3)} s of wall time; reference (scipy's DOP853, rtol 1e-10, "
+               f"{_RHS_TEXT.get(mr.get('rhs'), _RHS_TEXT['python'])}): "
                f"{mr.get('status')}, {_g(mr.get('wall_time_s'), 3)} s.", "",
                "| quantity | paper printed | monolithic reference | co-simulation |", "|---|---|---|---|")
     e, er = _position_error(cosim), _position_error(ref)
