@@ -422,7 +422,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "figure and table and report.md (measured numbers and timings) into one "
                                    "folder (default: runs/paper/, runs/paper-quick/ with --quick).")
     p.group("experiment").add_argument("--quick", action="store_true",
-                   help="the minutes-long version: 2 s flights and 2 x 2 grids (checks the pipeline; not the "
+                   help="the short version (seconds on the native FMUs): 2 s flights and 2 x 2 grids (checks the pipeline; not the "
                         "paper's numbers)")
     p.group("output").add_argument("--out", type=Path, metavar="DIR",
                                    help="report folder (default: runs/paper/, runs/paper-quick/ with --quick)")

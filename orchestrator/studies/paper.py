@@ -22,7 +22,7 @@ and writes ``report.md`` into ``out_dir``: every table (the measured numbers bes
 paper printed, ``paper_printed``), every figure with its caption (linked, relative to
 ``out_dir``) and the wall time of every stage; and ``report.html``, the same with the figures
 inline (``report_html``). ``quick=True`` (``QUICK``)
-is a minutes-long version: 2 s flights and 2 x 2 grids; the full version (``FULL``) has the
+is a short version: 2 s flights and 2 x 2 grids; the full version (``FULL``) has the
 paper's stop times and grids.
 """
 from __future__ import annotations
@@ -225,7 +225,7 @@ def run_paper(out_dir: str | os.PathLike, *, quick: bool = False, executor: str 
     out_dir : str or os.PathLike
         The report folder (created).
     quick : bool, optional
-        The minutes-long version (``QUICK``) instead of the full one (``FULL``).
+        The short version (``QUICK``) instead of the full one (``FULL``).
     executor : str, optional
         ``"process"`` (default) or ``"dask"``, as for ``sweep.run_sweep``; with ``"dask"`` and no
         ``scheduler`` one LocalCluster of ``workers`` processes serves every stage.
