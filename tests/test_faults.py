@@ -379,14 +379,18 @@ def test_an_isolated_segfault_says_which_streamed_rows_are_left(tmp_path, fmu, c
     assert "nothing it had recorded reached the disk" in said
 
 
-def test_reference_keeps_its_rows_on_a_signal(real_fmus, tmp_path, monkeypatch):
+@pytest.mark.parametrize("rhs", ["python", "c"])
+def test_reference_keeps_its_rows_on_a_signal(real_fmus, tmp_path, monkeypatch, rhs):
+    """SIGTERM in the third 1 s segment, stepped by scipy (python) or in C (c)."""
     import signal as signals_module
 
-    from orchestrator.analysis import reference
+    from orchestrator.analysis import reference, reference_c
     from orchestrator.core import signals
 
     calls = []
-    original = reference.integrate_segment
+    owner, name = (reference, "integrate_segment") if rhs == "python" else \
+        (reference_c.CompiledLoop, "integrate_segment")
+    original = getattr(owner, name)
 
     def interrupted_later(*args, **kwargs):
         calls.append(1)
@@ -394,11 +398,12 @@ def test_reference_keeps_its_rows_on_a_signal(real_fmus, tmp_path, monkeypatch):
             raise signals.Interrupted(signals_module.SIGTERM)
         return original(*args, **kwargs)
 
-    monkeypatch.setattr(reference, "integrate_segment", interrupted_later)
+    monkeypatch.setattr(owner, name, interrupted_later)
     out = tmp_path / "ref"
     assert cli.main(["reference", "paper-ideal", "--no-build", "--fmu-dir", str(real_fmus["Quadrotor"].parent),
-                     "--stop-time", "5", "--out", str(out), "--no-plot", "-q"]) == 143
+                     "--stop-time", "5", "--out", str(out), "--no-plot", "-q", "--rhs", rhs]) == 143
     written = Results.read(out)
     assert written.metrics["status"] == "interrupted" and written.metrics["signal"] == "SIGTERM"
+    assert written.metrics["rhs"] == rhs and len(calls) == 3
     assert written.time[-1] == pytest.approx(2.0)          # two 1 s segments integrated
     assert np.isfinite(written.data).all()
