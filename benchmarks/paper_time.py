@@ -1,7 +1,7 @@
 """The full ``paper`` at two git revisions, side by side in one run: its total and every stage.
 
 ``python3 -m benchmarks.paper_time --old REV [--new REV] [--rounds N] [--workers 2] [--quick]``
-checks ``--old`` out into a temporary worktree (``benchmarks.revisions.checkout``; ``--new`` is
+checks ``--old`` out into a temporary worktree (``benchmarks.revisions.revision_roots``; ``--new`` is
 this checkout's working tree unless a revision is given) and runs
 ``python3 -m orchestrator paper --workers W --out DIR`` with each revision's own checkout
 (``PYTHONPATH``: its ``orchestrator`` and its FMU build folders), the rounds interleaved (round
@@ -25,7 +25,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .revisions import REPO_ROOT, checkout
+from .revisions import REPO_ROOT, revision_roots
 
 __all__ = ["stage_times", "numbers", "run_paper", "main"]
 
@@ -130,26 +130,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     times: dict[str, list[dict[str, float]]] = {"old": [], "new": []}
     reports: dict[str, str] = {}
-    with tempfile.TemporaryDirectory(prefix="paper-time-") as tmp:
-        tmp = Path(tmp)
-        made = []
-        try:
-            roots = {"old": checkout(args.old, tmp / "old")}
-            made.append(roots["old"])
-            roots["new"] = REPO_ROOT
-            if args.new:
-                roots["new"] = checkout(args.new, tmp / "new")
-                made.append(roots["new"])
-            for root in roots.values():
-                _build(root)
-            for r in range(args.rounds):
-                for side in (("old", "new") if r % 2 == 0 else ("new", "old")):
-                    reports[side] = run_paper(roots[side], tmp / f"{side}-{r}", args.workers, args.quick)
-                    times[side].append(stage_times(reports[side]))
-                    print(f"round {r + 1}, {side}: {times[side][-1]['total']:.1f} s", file=sys.stderr)
-        finally:
-            for folder in made:
-                subprocess.run(["git", "worktree", "remove", "--force", str(folder)], cwd=REPO_ROOT, check=False)
+    with tempfile.TemporaryDirectory(prefix="paper-time-") as tmp, \
+            revision_roots(args.old, args.new, Path(tmp)) as roots:
+        for root in roots.values():
+            _build(root)
+        for r in range(args.rounds):
+            for side in (("old", "new") if r % 2 == 0 else ("new", "old")):
+                reports[side] = run_paper(roots[side], Path(tmp) / f"{side}-{r}", args.workers, args.quick)
+                times[side].append(stage_times(reports[side]))
+                print(f"round {r + 1}, {side}: {times[side][-1]['total']:.1f} s", file=sys.stderr)
     head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO_ROOT, capture_output=True,
                           text=True).stdout.strip()
     print(f"paper{' --quick' if args.quick else ''} --workers {args.workers}   old: {args.old}   new: "
@@ -161,7 +150,11 @@ def main(argv: list[str] | None = None) -> int:
         old = statistics.median(t.get(stage, float("nan")) for t in times["old"])
         new = statistics.median(t[stage] for t in times["new"])
         print(f"| {stage} | {old:.1f} | {new:.1f} | {new / old if old else float('nan'):.2f} |")
-    differ = [(a, b) for a, b in zip(numbers(reports["old"]), numbers(reports["new"])) if a != b]
+    old_lines, new_lines = numbers(reports["old"]), numbers(reports["new"])
+    differ = [(a, b) for a, b in zip(old_lines, new_lines) if a != b]
+    if len(old_lines) != len(new_lines):
+        print(f"the reports have {len(old_lines)} and {len(new_lines)} lines (timings and date left out); "
+              "the lines below are compared in order up to the shorter one")
     print(f"report lines that differ (timings and date left out): {len(differ)}")
     for a, b in differ:
         print(f"  old: {a}\n  new: {b}")

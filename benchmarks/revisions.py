@@ -26,6 +26,7 @@ for the kernel, where the old revision has none, the ratio is against the old Py
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import statistics
@@ -33,6 +34,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Iterator
 
 from . import trivial
 
@@ -40,7 +42,7 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 ALGORITHMS = ("gauss-seidel", "predictor-corrector")
 LOOPS = ("python", "kernel")
 
-__all__ = ["layout_parent", "checkout", "fly", "cases", "measure", "main"]
+__all__ = ["layout_parent", "checkout", "revision_roots", "fly", "cases", "measure", "main"]
 
 # The child: one flight with the checkout it runs in, its per-step cost as one JSON line.
 _CHILD = r"""
@@ -115,6 +117,40 @@ def checkout(revision: str, folder: Path, repo: Path = REPO_ROOT) -> Path:
     """
     subprocess.run(["git", "worktree", "add", "--detach", "--quiet", str(folder), revision], cwd=repo, check=True)
     return folder
+
+
+@contextlib.contextmanager
+def revision_roots(old: str, new: str | None, folder: Path, repo: Path = REPO_ROOT) -> Iterator[dict[str, Path]]:
+    """The checkouts of two revisions for a side-by-side run, removed on leaving.
+
+    Parameters
+    ----------
+    old : str
+        The old revision (a worktree under ``folder``).
+    new : str or None
+        The new revision (a worktree too), or None for this checkout's working tree.
+    folder : pathlib.Path
+        An empty folder for the worktrees.
+    repo : pathlib.Path, optional
+        The repository (default: this checkout).
+
+    Yields
+    ------
+    dict of str to pathlib.Path
+        ``{"old": ..., "new": ...}``.
+    """
+    made = []
+    try:
+        roots = {"old": checkout(old, folder / "old", repo)}
+        made.append(roots["old"])
+        roots["new"] = repo
+        if new:
+            roots["new"] = checkout(new, folder / "new", repo)
+            made.append(roots["new"])
+        yield roots
+    finally:
+        for worktree in made:
+            subprocess.run(["git", "worktree", "remove", "--force", str(worktree)], cwd=repo, check=False)
 
 
 def fly(root: Path, scenario: str, algorithm: str, loop: str, stop_time: float, fmu_dirs: list[str]) -> float:
@@ -271,21 +307,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, help="also write the rows into this JSON file")
     args = parser.parse_args(argv)
     old_rev = args.old or layout_parent()
-    with tempfile.TemporaryDirectory(prefix="revisions-") as tmp:
-        tmp = Path(tmp)
-        made = []
-        try:
-            old = checkout(old_rev, tmp / "old")
-            made.append(old)
-            new = REPO_ROOT
-            if args.new:
-                new = checkout(args.new, tmp / "new")
-                made.append(new)
-            flights = [case for case in cases(tmp, args.sim_time) if _selected(case, args.only)]
-            rows = measure(old, new, flights, args.rounds)
-        finally:
-            for folder in made:
-                subprocess.run(["git", "worktree", "remove", "--force", str(folder)], cwd=REPO_ROOT, check=False)
+    with tempfile.TemporaryDirectory(prefix="revisions-") as tmp, \
+            revision_roots(old_rev, args.new, Path(tmp)) as roots:
+        flights = [case for case in cases(Path(tmp), args.sim_time) if _selected(case, args.only)]
+        rows = measure(roots["old"], roots["new"], flights, args.rounds)
     head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO_ROOT, capture_output=True,
                           text=True).stdout.strip()
     print(f"old: {old_rev[:12]}   new: {args.new or f'working tree at {head}'}   rounds: {args.rounds}   "

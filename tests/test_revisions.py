@@ -38,3 +38,16 @@ def test_the_default_old_revision_is_the_parent_of_the_first_layout_commit():
     if log.returncode != 0 or not layout:
         pytest.skip("no git history with the layout commits (a shallow or exported checkout)")
     assert revisions.layout_parent() == layout[-1][1]
+
+
+def test_revision_roots_checks_out_the_old_one_and_removes_it(tmp_path):
+    """The side-by-side benchmarks' checkouts (revisions.py, paper_time.py): the old revision in a
+    worktree that holds its files, the new one this checkout, and nothing left afterwards."""
+    with revisions.revision_roots("HEAD", None, tmp_path) as roots:
+        assert roots["new"] == revisions.REPO_ROOT
+        assert (roots["old"] / "benchmarks" / "revisions.py").is_file()
+        old = roots["old"]
+    assert not old.exists()
+    listed = subprocess.run(["git", "worktree", "list"], cwd=revisions.REPO_ROOT, capture_output=True, text=True,
+                            check=True).stdout
+    assert str(old) not in listed
