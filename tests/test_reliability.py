@@ -192,7 +192,7 @@ def test_binary_file_as_scenario(tmp_path, capsys):
     assert "scenario.toml" in err and "Traceback" not in err
 
 
-@pytest.mark.parametrize("option, value", [("--rtol", "nan"), ("--rtol", "-1"), ("--atol", "inf")])
+@pytest.mark.parametrize("option, value", [("--rtol", "nan"), ("--rtol", "-1"), ("--atol", "inf"), ("--rtol", "1e-15")])
 def test_reference_tolerance_is_checked(option, value, capsys):
     assert main("reference", "paper-ideal", "--no-build", "--no-plot", option, value) == 2
     err = capsys.readouterr().err

@@ -335,7 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "can be measured. Default output folder: runs/<scenario>-reference/.")
     _add_experiment_options(p, out_default="runs/<scenario name>-reference/", algorithm=False)
     p.group("algorithm").add_argument("--rtol", type=float, default=1e-10,
-                                      help="relative tolerance of DOP853 (default: 1e-10)")
+                                      help="relative tolerance of DOP853, at least 2.2e-14 (default: 1e-10)")
     p.group("algorithm").add_argument("--atol", type=float, default=1e-12,
                                       help="absolute tolerance of DOP853 (default: 1e-12)")
     _add_rhs_option(p.group("algorithm"))

@@ -207,9 +207,12 @@ def _run_isolated(args, system, out: Path) -> int:
     return EXIT_OK
 
 
-def _check_tolerance(name: str, value: float) -> None:
+def _check_tolerance(name: str, value: float, floor: float = 0.0) -> None:
     if not (value > 0 and value < 1 and value == value):
         raise ConfigurationError(f"{name} must be a number in (0, 1), got {value}")
+    if value < floor:
+        raise ConfigurationError(f"{name} must be at least {floor:.3g} (100 machine epsilons: DOP853 cannot meet "
+                                 f"a tighter relative tolerance; scipy would raise it to that), got {value:g}")
 
 
 def cmd_reference(args) -> int:
@@ -230,7 +233,7 @@ def cmd_reference(args) -> int:
     orchestrator.system.ConfigurationError
         A bad scenario, option or ``--set`` (``main`` prints it and exits with status 2).
     """
-    _check_tolerance("--rtol", args.rtol)
+    _check_tolerance("--rtol", args.rtol, floor=100 * sys.float_info.epsilon)
     _check_tolerance("--atol", args.atol)
     system = load_system(args.scenario, parameters=args.overrides, fmu_dirs=fmu_folders(args),
                          **experiment_options(args))
